@@ -1,0 +1,60 @@
+"""The heuristic pusher: go to the push point behind the parcel, then push down the field.
+
+It reads only the observation (the blocks named by ``env.obs_layout``), so it is a policy like
+any learned one: the baseline, and later a source of affordance training data.
+
+- Approach: head for the push point (behind the parcel on the field direction ``u``). When the
+  straight path would cross the parcel, head first for a waypoint beside it, on the robot's side,
+  ``clear`` metres from the parcel centre, and then behind it.
+- Push: once on the push line behind the parcel, drive along ``u`` plus a correction that pulls
+  the robot back onto the line through the parcel centre (which keeps the push torque-free).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from relay_mjx.envs import geometry as geo
+
+
+def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
+                   line_tol: float = 0.04, margin: float = 0.06,
+                   direct_angle: float = 0.6, orbit_step: float = 1.0):
+  """-> ``policy(obs (..., obs_size)) -> action (..., 2)`` for ``env`` (a PushEnv)."""
+  lay = env.unwrapped.obs_layout
+  spec = env.unwrapped.spec
+  clear = spec.parcel_radius + spec.robot_radius + margin
+  vmax = spec.max_speed
+
+  def policy(obs):
+    parcel_rel = obs[..., lay["parcel_rel"]]  # parcel - robot
+    push_rel = obs[..., lay["push_rel"]]  # push point - robot
+    u = obs[..., lay["field_dir"]]
+    rp = -parcel_rel  # robot relative to parcel
+    along = jnp.sum(rp * u, -1, keepdims=True)  # > 0: robot in front of the parcel
+    perp = jnp.stack([-u[..., 1], u[..., 0]], -1)
+    # Orbit: unless the robot is already within `direct_angle` of the back of the parcel, head
+    # for a waypoint on the keep-out circle, rotated from the robot's bearing towards the back.
+    rp_u = geo.safe_unit(rp)
+    cos_phi = jnp.sum(rp_u * -u, -1, keepdims=True)
+    phi = jnp.arccos(jnp.clip(cos_phi, -1.0, 1.0))
+    cross = rp_u[..., :1] * -u[..., 1:] - rp_u[..., 1:] * -u[..., :1]
+    turn = jnp.where(cross >= 0, 1.0, -1.0) * jnp.minimum(phi, orbit_step)
+    c, s_ = jnp.cos(turn), jnp.sin(turn)
+    w = jnp.concatenate([c * rp_u[..., :1] - s_ * rp_u[..., 1:],
+                         s_ * rp_u[..., :1] + c * rp_u[..., 1:]], -1)
+    waypoint_rel = parcel_rel + clear * w
+    direct = cos_phi >= jnp.cos(direct_angle)
+    target_rel = jnp.where(direct, push_rel, waypoint_rel)
+    approach = approach_gain * target_rel
+    # push mode: on the push line, behind the parcel, close to it
+    lateral = jnp.abs(jnp.sum(push_rel * perp, -1, keepdims=True))
+    behind = (along < 0) & (lateral < line_tol) & (geo.safe_norm(push_rel, keepdims=True) < 0.08)
+    line_fix = push_rel - jnp.sum(push_rel * u, -1, keepdims=True) * u
+    push = u + push_gain * line_fix
+    v = jnp.where(behind, push, approach)
+    n = geo.safe_norm(v, keepdims=True)
+    return v / jnp.maximum(n, 1.0)
+
+  del vmax
+  return policy

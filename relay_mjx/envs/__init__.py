@@ -1,0 +1,58 @@
+"""Pure-functional pushing envs and their registry."""
+
+from __future__ import annotations
+
+import ml_collections
+
+from relay_mjx.envs.base import Env, State
+from relay_mjx.envs.corridor import CorridorEnv
+from relay_mjx.envs.room import RoomEnv
+from relay_mjx.envs.wrappers import TrainingEnv
+from relay_mjx.envs import corridor as _corridor
+from relay_mjx.envs import room as _room
+from relay_mjx.maps.layout import Layout, load_map
+
+_KINDS = {"room": (RoomEnv, lambda lesson: _room.default_config()),
+          "corridor": (CorridorEnv, lambda lesson: _corridor.default_config(lesson or 1))}
+
+
+def default_config(kind: str, lesson: int | None = None) -> ml_collections.ConfigDict:
+  if kind not in _KINDS:
+    raise ValueError(f"unknown env kind {kind!r}; known: {', '.join(sorted(_KINDS))} "
+                     "(standby and relay arrive with their issues)")
+  cfg = _KINDS[kind][1](lesson)
+  if lesson is not None:
+    cfg.lesson = lesson
+  return cfg
+
+
+def make_env(kind: str, map: str | Layout | None = None, lesson: int | None = None,
+             config: ml_collections.ConfigDict | None = None, **overrides) -> Env:
+  """Builds an env of ``kind`` ('room' or 'corridor').
+
+  ``map``: a shipped map name, a file path, map text or a `Layout` (default: the lesson's map).
+  ``config``: a full env config (default: the kind's `default_config`); ``overrides`` are merged
+  into it, nested dicts merging into sub-configs; an unknown key raises.
+  """
+  cfg = config.copy_and_resolve_references() if config is not None else default_config(kind,
+                                                                                          lesson)
+  if lesson is not None:
+    cfg.lesson = lesson
+  layout = None
+  if isinstance(map, Layout):
+    layout = map
+  elif map is not None:
+    cfg.map = map
+  with cfg.unlocked():
+    pass
+  cfg.lock()
+  try:
+    cfg.update(overrides)
+  except (AttributeError, KeyError) as e:
+    raise KeyError(f"unknown {kind} env option: {e}") from None
+  if layout is None:
+    layout = load_map(cfg.map)
+  return _KINDS[kind][0](cfg, layout)
+
+
+__all__ = ["Env", "State", "RoomEnv", "CorridorEnv", "TrainingEnv", "make_env", "default_config"]

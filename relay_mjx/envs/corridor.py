@@ -1,0 +1,73 @@
+"""Corridor Helper Pushing: push the parcel from one corridor mouth to the far handover zone.
+
+- Lesson 1: the straight 3 m corridor of ``maps/corridor.txt`` (zone 0 -> zone 1).
+- Lesson 2: the long corridor of ``maps/maze.txt`` that turns twice (zone 0 -> zone 3).
+
+The parcel starts at the start zone's centre (jittered); the robot starts behind it on the push
+line, ``start.backoff_min``-``start.backoff_max`` metres off the parcel. Success is the parcel
+centre inside the goal zone (its distance field below ``success_radius``).
+
+The observation adds, to the room observation, ``num_candidates`` candidate push positions around
+the parcel (relative to the robot and to the parcel, and their wall clearance): the inputs of the
+affordance map, which the affordance-guided learner evaluates on them (see ``obs_layout``).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+from relay_mjx.envs import geometry as geo
+from relay_mjx.envs.push import PushEnv, base_config
+from relay_mjx.maps import fields as F
+
+LESSONS = {1: dict(map="corridor", start_zone=0, goal_zone=1, episode_length=300),
+           2: dict(map="maze", start_zone=0, goal_zone=3, episode_length=800)}
+
+
+def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
+  if lesson not in LESSONS:
+    raise ValueError(f"corridor lessons are {sorted(LESSONS)}, not {lesson}")
+  c = base_config()
+  c.lesson = lesson
+  c.update(LESSONS[lesson])
+  c.success_radius = 0.05
+  c.num_candidates = 8  # candidate push positions evaluated by the affordance map
+  c.start = ml_collections.ConfigDict(dict(
+      jitter=0.05,  # parcel start: uniform +- this about the start zone's centre (m)
+      max_yaw=0.2,
+      backoff_min=0.01,  # robot behind the parcel on the push line, this far off it (m)
+      backoff_max=0.3,
+  ))
+  return c
+
+
+class CorridorEnv(PushEnv):
+  kind = "corridor"
+
+  def _goal_cells(self):
+    return [self.layout.zone_cells(self.config.goal_zone)]
+
+  def __init__(self, config, layout=None):
+    super().__init__(config, layout)
+    self._start_xy = jnp.asarray(self.layout.zone_center(config.start_zone), jnp.float32)
+
+  def _sample_start(self, key):
+    st = self.config.start
+    kp, ky, kb = jax.random.split(key, 3)
+    parcel = self._start_xy + jax.random.uniform(kp, (2,), minval=-st.jitter, maxval=st.jitter)
+    yaw = jax.random.uniform(ky, (), minval=-st.max_yaw, maxval=st.max_yaw)
+    u = F.direction(self.fields.dist[0], self.fields.cell, parcel)
+    back = jax.random.uniform(kb, (), minval=st.backoff_min, maxval=st.backoff_max)
+    robot = geo.push_point(parcel, yaw, self.spec.parcel_half, u, self.spec.robot_radius, back)
+    return parcel, yaw, robot
+
+  def _extra_obs(self, g):
+    cand = geo.candidate_push_points(g["parcel"], g["yaw"], self.spec.parcel_half,
+                                     self.spec.robot_radius, self.config.num_candidates,
+                                     self.config.push_gap)
+    clear = F.lookup(self.fields.clearance, self.fields.cell, cand)
+    return dict(candidates=jnp.concatenate(
+        [cand - g["robot"], cand - g["parcel"], clear[:, None]], -1))

@@ -1,0 +1,95 @@
+"""Geometry-aware contact: contact flag, normal and push points from poses and shapes alone.
+
+No force sensor and no MuJoCo contact buffer is read: the robot is a disc of radius ``r`` and the
+parcel a square of half side ``h`` at pose (x, y, yaw), and everything here is their analytic 2-D
+geometry. All functions are pure jnp, batch over leading axes, and are gradient-safe (norms use a
+double ``where`` so zero vectors give zero gradients, not NaN).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def rot(yaw):
+  """(..., 2, 2) rotation matrices."""
+  c, s = jnp.cos(yaw), jnp.sin(yaw)
+  return jnp.stack([jnp.stack([c, -s], -1), jnp.stack([s, c], -1)], -2)
+
+
+def safe_norm(v, axis=-1, keepdims=False, eps=1e-12):
+  n2 = jnp.sum(v * v, axis=axis, keepdims=keepdims)
+  ok = n2 > eps
+  return jnp.where(ok, jnp.sqrt(jnp.where(ok, n2, 1.0)), 0.0)
+
+
+def safe_unit(v, eps=1e-12):
+  n = safe_norm(v, keepdims=True, eps=eps)
+  return jnp.where(n > 0, v / jnp.where(n > 0, n, 1.0), 0.0)
+
+
+def to_box_frame(parcel_xy, yaw, q):
+  """World point(s) ``q`` (..., 2) in the parcel frame."""
+  d = q - parcel_xy
+  return jnp.einsum("...ji,...j->...i", rot(yaw), d)  # R^T d
+
+
+def box_signed_distance(parcel_xy, yaw, half, q):
+  """Signed distance from ``q`` to the square's boundary (negative inside) and outward normal.
+
+  Returns ``(dist (...,), normal (..., 2) world frame, closest (..., 2) world frame)``.
+  """
+  ql = to_box_frame(parcel_xy, yaw, q)
+  clamped = jnp.clip(ql, -half, half)
+  outside = ql - clamped
+  d_out = safe_norm(outside)
+  inside = jnp.all(jnp.abs(ql) <= half, -1)
+  # inside: distance to the nearest face, normal along that face's axis
+  depth = half - jnp.abs(ql)  # (..., 2)
+  axis = jnp.argmin(depth, -1)
+  n_in = jnp.where(axis[..., None] == jnp.arange(2), jnp.sign(ql) + (ql == 0), 0.0)
+  n_local = jnp.where(inside[..., None], n_in, safe_unit(outside))
+  dist = jnp.where(inside, -jnp.min(depth, -1), d_out)
+  closest_local = jnp.where(inside[..., None], ql + n_local * jnp.min(depth, -1)[..., None],
+                            clamped)
+  r = rot(yaw)
+  normal = jnp.einsum("...ij,...j->...i", r, n_local)
+  closest = parcel_xy + jnp.einsum("...ij,...j->...i", r, closest_local)
+  return dist, normal, closest
+
+
+def ray_to_boundary(yaw, half, u):
+  """Distance from the square's centre to its boundary along unit world direction(s) ``u``."""
+  ul = jnp.einsum("...ji,...j->...i", rot(yaw), u)
+  a = jnp.abs(ul)
+  t = jnp.minimum(half / jnp.maximum(a[..., 0], 1e-6), half / jnp.maximum(a[..., 1], 1e-6))
+  return jnp.minimum(t, jnp.sqrt(2.0) * half)
+
+
+def push_point(parcel_xy, yaw, half, u, radius, gap=0.0):
+  """Where a disc robot stands to push the parcel along unit direction ``u`` through its centre.
+
+  The point lies on the line through the parcel centre, behind it (along ``-u``), with the disc
+  ``gap`` metres off the boundary. Pushing there drives the parcel along ``u`` without torque.
+  """
+  t = ray_to_boundary(yaw, half, -u)
+  return parcel_xy - u * (t + radius + gap)[..., None]
+
+
+def candidate_push_points(parcel_xy, yaw, half, radius, num, gap=0.0):
+  """(..., num, 2) push positions on rays at ``yaw + 2 pi k / num`` around the parcel."""
+  ang = yaw[..., None] + 2.0 * jnp.pi * jnp.arange(num) / num
+  out = jnp.stack([jnp.cos(ang), jnp.sin(ang)], -1)  # (..., num, 2) outward ray directions
+  t = ray_to_boundary(yaw[..., None], half, out)
+  return parcel_xy[..., None, :] + out * (t + radius + gap)[..., None]
+
+
+def robot_parcel_contact(robot_xy, radius, parcel_xy, yaw, half, tol=0.01):
+  """Contact between a disc robot and the parcel from their geometry.
+
+  Returns ``(in_contact (...,) bool, gap (...,) metres (negative: overlap), normal (..., 2))``
+  where ``normal`` points from the parcel towards the robot.
+  """
+  d, n, _ = box_signed_distance(parcel_xy, yaw, half, robot_xy)
+  gap = d - radius
+  return gap <= tol, gap, n

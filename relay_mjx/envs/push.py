@@ -1,0 +1,271 @@
+"""The shared machinery of the pushing envs: scene, fields, geometry, reward terms, observation.
+
+`PushEnv` is the base of the Room Pushing and Corridor Helper envs (and later the relay). It owns
+a scene with ``num_robots`` robots of which robot ``active`` is driven by the action; the others
+hold still (velocity actuators at zero). Subclasses choose the goal cells, the start sampler
+(`_sample_start`), success, and extra observation blocks.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+from scipy import ndimage
+
+from relay_mjx.envs import geometry as geo
+from relay_mjx.envs.base import Env, State, strong_types
+from relay_mjx.maps import fields as F
+from relay_mjx.maps.layout import ROOM, Layout, load_map
+from relay_mjx.sim.scene import SceneSpec, build_scene, step_physics
+from mujoco import mjx
+
+
+def base_config() -> ml_collections.ConfigDict:
+  """Defaults shared by every pushing env; each field's comment says what it is."""
+  return ml_collections.ConfigDict(dict(
+      map="room",  # shipped map name or path of a map file
+      lesson=1,
+      ctrl_dt=0.1,  # seconds per env step (action repeat = ctrl_dt / scene.timestep)
+      episode_length=250,  # env steps before truncation (applied by the training wrapper)
+      field_clearance=0.2,  # walls are inflated by this much for the parcel's distance field (m)
+      field_slope=2.0,  # ramp of the field off the free graph (see maps.fields)
+      success_radius=0.15,  # parcel centre within this of the goal (m)
+      contact_tol=0.01,  # robot-parcel gap under which they are in contact (m)
+      push_gap=0.01,  # the push point's disc sits this far off the parcel (m)
+      effective_cos=0.5,  # contact counts as a push when its normal is within 60 deg of -u
+      patch_size=9,  # local occupancy patch around the robot: patch_size x patch_size samples
+      patch_spacing=0.1,  # metres between patch samples
+      scene=ml_collections.ConfigDict(dict(
+          num_robots=1, robot_radius=0.08, robot_mass=3.0, robot_kv=60.0, max_speed=0.5,
+          parcel_half=0.15, parcel_mass=2.0, parcel_damping=4.0, parcel_frictionloss=3.0,
+          parcel_yaw_damping=0.2, parcel_yaw_frictionloss=0.3, height=0.1, timestep=0.02,
+          solver_iterations=4, ls_iterations=6, max_geom_pairs=-1)),
+      reward=ml_collections.ConfigDict(dict(
+          scales=ml_collections.ConfigDict(dict(
+              progress=10.0,  # per metre the parcel moves down the distance field
+              reach=1.0,  # per metre the robot closes in on the push point
+              contact=0.1,  # per step in effective contact (pushing side)
+              collision=-0.5,  # per step the robot touches a wall or another robot
+              smooth=-0.05,  # times |a_t - a_{t-1}|^2
+              success=10.0,  # once, when the parcel reaches the goal
+          )),
+          progress_clip=0.2,  # |progress| per step is clipped (m): guards against field ramps
+      )),
+  ))
+
+
+class PushEnv(Env):
+  """One parcel, ``scene.num_robots`` robots, robot ``active`` driven by a 2-D velocity action."""
+
+  kind = "push"
+  active = 0
+
+  def __init__(self, config: ml_collections.ConfigDict, layout: Layout | None = None):
+    self.config = config
+    self.layout = layout if layout is not None else load_map(config.map)
+    self.spec = SceneSpec(**config.scene.to_dict())
+    self.scene = build_scene(self.layout, self.spec)
+    self._substeps = int(round(config.ctrl_dt / self.spec.timestep))
+    if self._substeps < 1 or abs(self._substeps * self.spec.timestep - config.ctrl_dt) > 1e-9:
+      raise ValueError(f"ctrl_dt={config.ctrl_dt} is not a multiple of the physics timestep "
+                       f"{self.spec.timestep}")
+    self.goal_cells = self._goal_cells()  # list of (n, 2) int arrays, one per field
+    self.fields = F.make_fields(self.layout, self.goal_cells, config.field_clearance,
+                                config.field_slope)
+    self._goal_xy = jnp.asarray(np.stack([self.layout.cell_center(g).mean(0)
+                                          for g in self.goal_cells]), jnp.float32)
+    self._data0 = strong_types(mjx.make_data(self.scene.mjx_model))
+    s = config.patch_spacing * (np.arange(config.patch_size) - (config.patch_size - 1) / 2)
+    self._patch = jnp.asarray(np.stack(np.meshgrid(s, s[::-1]), -1).reshape(-1, 2), jnp.float32)
+    self._park = jnp.asarray(self._parking_spots(), jnp.float32)  # (R, 2) idle robots' starts
+
+  # ---- things subclasses define ----
+  def _goal_cells(self) -> list[np.ndarray]:
+    raise NotImplementedError
+
+  def _sample_start(self, key) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """-> parcel xy (2,), parcel yaw (), active robot xy (2,)."""
+    raise NotImplementedError
+
+  def _success(self, g: dict[str, jax.Array]) -> jax.Array:
+    return g["dist"] <= self.config.success_radius
+
+  def _extra_obs(self, g: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    return {}
+
+  # ---- helpers for start sampling ----
+  def room_component(self, xy) -> np.ndarray:
+    """(H, W) bool: the room cells 4-connected to the cell holding ``xy``."""
+    lab, _ = ndimage.label((self.layout.region == ROOM) & ~self.layout.walls)
+    r, c = self.layout.xy_to_cell(xy)
+    if lab[r, c] == 0:
+      raise ValueError(f"{self.layout.source}: point {xy} is not in a room")
+    return lab == lab[r, c]
+
+  def cells_xy(self, mask: np.ndarray, clearance: float) -> jax.Array:
+    """(n, 2) centres of cells of ``mask`` with at least ``clearance`` to walls."""
+    ok = mask & (self.layout.clearance() >= clearance - 1e-9)
+    if not ok.any():
+      raise ValueError(f"{self.layout.source}: no cell has {clearance} m clearance here")
+    return jnp.asarray(self.layout.cell_center(np.argwhere(ok)), jnp.float32)
+
+  def pick(self, key, cells: jax.Array, valid_fn, num: int = 64, jitter: float = 0.25):
+    """A random cell centre (+ uniform jitter of ``jitter`` cells) satisfying ``valid_fn``.
+
+    Draws ``num`` candidates at once and takes the first valid one (the first candidate if none
+    is), so it is a fixed-shape, jit-friendly rejection sampler.
+    """
+    k1, k2 = jax.random.split(key)
+    idx = jax.random.randint(k1, (num,), 0, cells.shape[0])
+    j = jax.random.uniform(k2, (num, 2), minval=-jitter, maxval=jitter) * self.layout.cell
+    cand = cells[idx] + j
+    ok = valid_fn(cand)
+    return cand[jnp.argmax(ok)]
+
+  def _parking_spots(self) -> np.ndarray:
+    r = self.spec.num_robots
+    starts = self.layout.robot_starts
+    spots = []
+    for i in range(r):
+      if i in starts:
+        spots.append(starts[i])
+      else:  # a far corner of free space, apart from one another
+        free = np.argwhere(self.layout.clearance() >= self.spec.robot_radius + 0.02)
+        spots.append(self.layout.cell_center(free[(i * 7919) % len(free)]))
+    return np.asarray(spots).reshape(r, 2)
+
+  # ---- geometry of a physics state ----
+  def geometry(self, data: mjx.Data, goal: jax.Array) -> dict[str, jax.Array]:
+    sc, cfg = self.scene, self.config
+    q = data.qpos
+    p = q[sc.parcel_qpos[:2]]
+    yaw = q[sc.parcel_qpos[2]]
+    robots = q[sc.robot_qpos]  # (R, 2)
+    r = robots[self.active]
+    field = self.fields.dist[goal]
+    dist = F.lookup(field, self.fields.cell, p)
+    u = F.direction(field, self.fields.cell, p)
+    half, rad = self.spec.parcel_half, self.spec.robot_radius
+    push = geo.push_point(p, yaw, half, u, rad, cfg.push_gap)
+    touching, gap, normal = geo.robot_parcel_contact(r, rad, p, yaw, half, cfg.contact_tol)
+    effective = touching & (jnp.dot(normal, -u) >= cfg.effective_cos)
+    wall_clear = F.lookup(self.fields.clearance, self.fields.cell, robots)  # (R,)
+    hits_wall = wall_clear[self.active] <= rad + cfg.contact_tol
+    others = jnp.arange(robots.shape[0]) != self.active
+    rr = geo.safe_norm(robots - r)
+    hits_robot = jnp.any(others & (rr <= 2 * rad + cfg.contact_tol))
+    return dict(parcel=p, yaw=yaw, robot=r, robots=robots, dist=dist, u=u, push=push,
+                touching=touching, gap=gap, normal=normal, effective=effective,
+                collision=hits_wall | hits_robot,
+                reach=geo.safe_norm(push - r),
+                parcel_vel=data.qvel[sc.parcel_qvel[:2]], parcel_angvel=data.qvel[sc.parcel_qvel[2]],
+                robot_vel=data.qvel[sc.robot_qvel[self.active]],
+                goal_xy=self._goal_xy[goal])
+
+  def observe(self, g: dict[str, jax.Array], prev_action: jax.Array) -> dict[str, jax.Array]:
+    """Observation blocks (ordered); `obs_layout` names their slices in the flat vector."""
+    vmax = self.spec.max_speed
+    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["robot"] + self._patch)
+    blocks = dict(
+        robot_vel=g["robot_vel"] / vmax,
+        prev_action=prev_action,
+        parcel_rel=g["parcel"] - g["robot"],
+        parcel_vel=jnp.concatenate([g["parcel_vel"] / vmax, g["parcel_angvel"][None]]),
+        parcel_yaw=jnp.stack([jnp.cos(4 * g["yaw"]), jnp.sin(4 * g["yaw"])]),
+        target_rel=g["goal_xy"] - g["parcel"],
+        field_dir=g["u"],
+        field_dist=jnp.minimum(g["dist"], 10.0)[None],
+        push_rel=g["push"] - g["robot"],
+        contact=jnp.concatenate([g["touching"][None].astype(jnp.float32), g["normal"],
+                                 jnp.clip(g["gap"], -0.1, 1.0)[None]]),
+        occupancy=occ,
+    )
+    blocks.update(self._extra_obs(g))
+    return blocks
+
+  @property
+  def obs_layout(self) -> dict[str, slice]:
+    """Name -> slice of each observation block in the flat observation."""
+    names = []  # insertion order (a pytree round trip would sort the dict's keys)
+
+    def blocks(k):
+      b = self.observe(self.geometry(self._data0, jnp.int32(0)), jnp.zeros(2))
+      names.extend(b)
+      return b
+
+    shapes = jax.eval_shape(blocks, jax.random.PRNGKey(0))
+    out, i = {}, 0
+    for name in names:
+      n = int(np.prod(shapes[name].shape))
+      out[name] = slice(i, i + n)
+      i += n
+    return out
+
+  @staticmethod
+  def flatten(blocks: dict[str, jax.Array]) -> jax.Array:
+    return jnp.concatenate([jnp.ravel(b).astype(jnp.float32) for b in blocks.values()])
+
+  # ---- the API ----
+  @property
+  def action_size(self) -> int:
+    return 2
+
+  def make_data(self, parcel_xy, parcel_yaw, robots_xy) -> mjx.Data:
+    sc = self.scene
+    qpos = jnp.zeros(sc.nq, jnp.float32)
+    qpos = qpos.at[sc.parcel_qpos].set(jnp.concatenate([parcel_xy, parcel_yaw[None]]))
+    qpos = qpos.at[sc.robot_qpos.reshape(-1)].set(robots_xy.reshape(-1))
+    return self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),
+                               ctrl=jnp.zeros_like(self._data0.ctrl))
+
+  def reset(self, key: jax.Array) -> State:
+    parcel_xy, parcel_yaw, robot_xy = self._sample_start(key)
+    robots = self._park.at[self.active].set(robot_xy)
+    data = self.make_data(parcel_xy, parcel_yaw, robots)
+    goal = jnp.int32(0)
+    g = self.geometry(data, goal)
+    prev_action = jnp.zeros(2, jnp.float32)
+    obs = self.flatten(self.observe(g, prev_action))
+    zero = jnp.float32(0.0)
+    metrics = {f"reward/{k}": zero for k in self.config.reward.scales}
+    metrics.update(success=zero, nonfinite=zero, dist_to_goal=g["dist"])
+    info = dict(goal=goal, prev_action=prev_action, prev_dist=g["dist"], prev_reach=g["reach"],
+                start_dist=g["dist"])
+    return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    cfg = self.config
+    a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+    ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
+    ctrl = ctrl.at[2 * self.active:2 * self.active + 2].set(a * self.spec.max_speed)
+    data = step_physics(self.scene.mjx_model, state.data, ctrl, self._substeps)
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    # A non-finite physics state ends the episode with zero reward; the geometry is computed on
+    # the last finite state so nothing non-finite reaches the observation or the replay buffer.
+    data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, state.data)
+    goal = state.info["goal"]
+    g = self.geometry(data, goal)
+    success = self._success(g)
+    clip = cfg.reward.progress_clip
+    terms = dict(
+        progress=jnp.clip(state.info["prev_dist"] - g["dist"], -clip, clip),
+        reach=jnp.clip(state.info["prev_reach"] - g["reach"], -clip, clip),
+        contact=g["effective"].astype(jnp.float32),
+        collision=g["collision"].astype(jnp.float32),
+        smooth=jnp.sum(jnp.square(a - state.info["prev_action"])),
+        success=success.astype(jnp.float32),
+    )
+    scales = cfg.reward.scales
+    reward = sum(terms[k] * scales[k] for k in scales)
+    reward = jnp.where(finite, reward, 0.0)
+    done = (success | ~finite).astype(jnp.float32)
+    obs = self.flatten(self.observe(g, a))
+    metrics = {f"reward/{k}": v for k, v in terms.items()}
+    metrics.update(success=success.astype(jnp.float32), nonfinite=(~finite).astype(jnp.float32),
+                   dist_to_goal=g["dist"])
+    info = dict(state.info, prev_action=a, prev_dist=g["dist"], prev_reach=g["reach"])
+    return state.replace(data=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)

@@ -1,0 +1,155 @@
+"""MJCF generated from a `Layout`, the MJX model, and stepping with action repeat.
+
+The scene is planar: no gravity and no floor. Robots are spheres on slide x/y joints driven by
+velocity actuators (MJX cannot collide cylinders with boxes); the parcel is a box on slide x/y and
+a hinge about z whose joint damping and frictionloss stand in for floor friction; walls are the
+merged static boxes of `maps.boxes.wall_boxes`. Every body's frame sits at the world origin, so a
+robot's qpos *is* its world xy and the parcel's qpos is (x, y, yaw).
+
+Collision filtering (contype/conaffinity) keeps walls from testing each other: walls have
+contype 1 / conaffinity 0, movers contype 2 / conaffinity 3, so a pair collides iff at least one
+side moves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from relay_mjx.maps.boxes import wall_boxes
+from relay_mjx.maps.layout import Layout
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneSpec:
+  """Physical constants of the scene. Defaults are a 0.3 m parcel and 0.08 m robots."""
+
+  num_robots: int = 1
+  robot_radius: float = 0.08
+  robot_mass: float = 3.0
+  robot_kv: float = 60.0  # velocity-actuator gain (N per m/s): time constant mass/kv = 0.05 s
+  max_speed: float = 0.5  # m/s, the actuator ctrlrange
+  parcel_half: float = 0.15  # half side of the square parcel (m)
+  parcel_mass: float = 2.0
+  parcel_damping: float = 4.0  # viscous floor drag on x, y (N per m/s)
+  parcel_frictionloss: float = 3.0  # Coulomb floor friction on x, y (N)
+  parcel_yaw_damping: float = 0.2
+  parcel_yaw_frictionloss: float = 0.3
+  height: float = 0.1  # half height of every geom (the plane is z = height)
+  timestep: float = 0.02
+  solver_iterations: int = 4
+  ls_iterations: int = 6
+  # MJX keeps only the nearest N geom pairs of each collision type (-1: all). Walls dominate the
+  # step cost; a mover touches at most a few walls at once.
+  max_geom_pairs: int = -1
+
+  @property
+  def parcel_radius(self) -> float:
+    """Circumscribed radius of the parcel footprint (m)."""
+    return float(np.sqrt(2.0) * self.parcel_half)
+
+
+def build_mjcf(layout: Layout, spec: SceneSpec) -> str:
+  """The MJCF text of the scene for ``layout``."""
+  z = spec.height
+  walls = wall_boxes(layout)
+  wall_xml = "\n".join(
+      f'    <geom name="wall{i}" type="box" pos="{cx:.6g} {cy:.6g} {z:.6g}" '
+      f'size="{hx:.6g} {hy:.6g} {2 * z:.6g}" contype="1" conaffinity="0" rgba=".35 .35 .4 1"/>'
+      for i, (cx, cy, hx, hy) in enumerate(walls))
+  robots = []
+  actuators = []
+  for i in range(spec.num_robots):
+    robots.append(f"""    <body name="robot{i}">
+      <joint name="robot{i}_x" type="slide" axis="1 0 0"/>
+      <joint name="robot{i}_y" type="slide" axis="0 1 0"/>
+      <geom name="robot{i}" type="sphere" size="{spec.robot_radius}" pos="0 0 {z}"
+            mass="{spec.robot_mass}" contype="2" conaffinity="3" rgba=".2 .5 .9 1"/>
+    </body>""")
+    for ax in "xy":
+      actuators.append(
+          f'    <velocity name="robot{i}_v{ax}" joint="robot{i}_{ax}" kv="{spec.robot_kv}" '
+          f'ctrlrange="{-spec.max_speed} {spec.max_speed}" forcerange="-60 60"/>')
+  numeric = (f'  <custom><numeric name="max_geom_pairs" data="{spec.max_geom_pairs}"/></custom>'
+             if spec.max_geom_pairs >= 0 else "")
+  h = spec.parcel_half
+  return f"""<mujoco model="relay_{layout.shape[0]}x{layout.shape[1]}">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{spec.timestep}" gravity="0 0 0" integrator="implicitfast"
+          iterations="{spec.solver_iterations}" ls_iterations="{spec.ls_iterations}">
+    <flag eulerdamp="disable"/>
+  </option>
+{numeric}
+  <default>
+    <geom friction="0.5 0.005 0.0001" solref="0.02 1" solimp="0.9 0.95 0.001"/>
+  </default>
+  <worldbody>
+{wall_xml}
+    <body name="parcel">
+      <joint name="parcel_x" type="slide" axis="1 0 0" damping="{spec.parcel_damping}"
+             frictionloss="{spec.parcel_frictionloss}"/>
+      <joint name="parcel_y" type="slide" axis="0 1 0" damping="{spec.parcel_damping}"
+             frictionloss="{spec.parcel_frictionloss}"/>
+      <joint name="parcel_yaw" type="hinge" axis="0 0 1" damping="{spec.parcel_yaw_damping}"
+             frictionloss="{spec.parcel_yaw_frictionloss}"/>
+      <geom name="parcel" type="box" size="{h} {h} {z}" pos="0 0 {z}" mass="{spec.parcel_mass}"
+            contype="2" conaffinity="3" rgba=".85 .6 .25 1"/>
+    </body>
+{chr(10).join(robots)}
+  </worldbody>
+  <actuator>
+{chr(10).join(actuators)}
+  </actuator>
+</mujoco>
+"""
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+  """The compiled scene: C model, MJX model and the qpos/qvel addresses the envs need."""
+
+  spec: SceneSpec
+  mj_model: mujoco.MjModel
+  mjx_model: mjx.Model
+  parcel_qpos: np.ndarray  # (3,) qpos addresses of parcel x, y, yaw
+  parcel_qvel: np.ndarray  # (3,)
+  robot_qpos: np.ndarray  # (R, 2) qpos addresses of robot i's x, y
+  robot_qvel: np.ndarray  # (R, 2)
+  num_walls: int
+
+  @property
+  def nq(self) -> int:
+    return self.mj_model.nq
+
+
+def build_scene(layout: Layout, spec: SceneSpec) -> Scene:
+  xml = build_mjcf(layout, spec)
+  mj_model = mujoco.MjModel.from_xml_string(xml)
+
+  def adr(name):
+    j = mj_model.joint(name)
+    return int(j.qposadr[0]), int(j.dofadr[0])
+
+  p = [adr(f"parcel_{a}") for a in ("x", "y", "yaw")]
+  r = [[adr(f"robot{i}_{a}") for a in "xy"] for i in range(spec.num_robots)]
+  return Scene(
+      spec=spec, mj_model=mj_model, mjx_model=mjx.put_model(mj_model),
+      parcel_qpos=np.array([a for a, _ in p]), parcel_qvel=np.array([b for _, b in p]),
+      robot_qpos=np.array([[a for a, _ in rr] for rr in r]).reshape(-1, 2),
+      robot_qvel=np.array([[b for _, b in rr] for rr in r]).reshape(-1, 2),
+      num_walls=int(sum(mj_model.geom(i).name.startswith("wall") for i in range(mj_model.ngeom))))
+
+
+def step_physics(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, n_substeps: int) -> mjx.Data:
+  """Holds ``ctrl`` for ``n_substeps`` physics steps (action repeat as one `lax.scan`)."""
+  data = data.replace(ctrl=ctrl)
+
+  def body(d, _):
+    return mjx.step(model, d), None
+
+  data, _ = jax.lax.scan(body, data, None, length=n_substeps)
+  return data
