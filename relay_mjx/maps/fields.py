@@ -32,8 +32,10 @@ _STEPS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
 def free_mask(layout: Layout, clearance: float) -> np.ndarray:
-  """(H, W) bool: cells at least ``clearance`` metres from every wall."""
-  return layout.clearance() >= clearance - 1e-9
+  """(H, W) bool: floor cells at least ``clearance`` metres from every wall."""
+  # `clearance()` is 0 on wall cells, so without `~walls` a clearance of 0 made walls free and
+  # paths ran through them.
+  return ~layout.walls & (layout.clearance() >= clearance - 1e-9)
 
 
 def grid_graph(free: np.ndarray, cell: float):

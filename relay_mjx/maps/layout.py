@@ -115,7 +115,8 @@ class Layout:
 
   def free_cells(self, clearance: float, region: int | None = None) -> np.ndarray:
     """(n, 2) (row, col) of cells whose clearance is >= ``clearance`` (optionally in ``region``)."""
-    ok = self.clearance() >= clearance - 1e-9
+    # ~walls: clearance() is 0 on walls, which must not count as free for a clearance of 0
+    ok = ~self.walls & (self.clearance() >= clearance - 1e-9)
     if region is not None:
       ok &= self.region == region
     return np.argwhere(ok)
@@ -134,7 +135,9 @@ def _is_path_like(s: str) -> bool:
 def load_map(path_or_text: str | os.PathLike, **kw) -> Layout:
   """Loads a map from a file path, a shipped map name (``"maze"``) or the map text itself."""
   s = os.fspath(path_or_text)
-  if _is_path_like(s):
+  # an os.PathLike (pathlib.Path) is always a path, never map text: a missing one must give
+  # FileNotFoundError, not a parse of its name
+  if isinstance(path_or_text, os.PathLike) or _is_path_like(s):
     if not os.path.exists(s):
       shipped = os.path.join(shipped_maps_dir(), s if s.endswith(".txt") else s + ".txt")
       if os.path.exists(shipped):
@@ -167,8 +170,10 @@ def parse_map(text: str, source: str = "<map>", parcel_clearance: float = PARCEL
   rows: list[str] = []
   line_no: list[int] = []
   seen_content = False
-  for i, raw in enumerate(text.splitlines(), start=1):
-    line = raw.rstrip("\r\n").rstrip()
+  # split on "\n" only: str.splitlines() also breaks at \f, \v, \x1c-\x1e, \u2028..., which
+  # would silently cut a row in two (and shift line numbers) instead of rejecting the character.
+  for i, raw in enumerate(text.split("\n"), start=1):
+    line = raw.rstrip("\r").rstrip(" \t\r")
     if line.lstrip().startswith(";"):
       continue
     if not seen_content and not line:
@@ -182,7 +187,9 @@ def parse_map(text: str, source: str = "<map>", parcel_clearance: float = PARCEL
       except ValueError:
         raise MapError(f"bad cell line {line!r}: expected 'cell <metres>'", i, 1, source) from None
       if not np.isfinite(cell) or cell <= 0:
-        raise MapError(f"cell size must be a positive number of metres, got {parts[1]}", i, 6,
+        # the column of the value itself (not a fixed 6: there may be extra spaces)
+        col = line.index(parts[1], line.index("cell") + 4) + 1
+        raise MapError(f"cell size must be a positive number of metres, got {parts[1]}", i, col,
                        source)
       seen_content = True
       continue
@@ -237,7 +244,8 @@ def _region_of_marks(chars: np.ndarray, line_no: np.ndarray, source: str) -> np.
 def _build(chars, cell, line_no, source, parcel_clearance, robot_clearance, check_reachable):
   walls = chars == "#"
   if walls.all():
-    raise MapError("the map has no floor cells", None, None, source)
+    # name the first grid cell: every MapError names a line and column
+    raise MapError("the map has no floor cells", int(line_no[0]), 1, source)
   region = _region_of_marks(chars, line_no, source)
 
   def where(ch):

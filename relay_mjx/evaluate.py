@@ -1,0 +1,77 @@
+"""Evaluate a trained policy: python -m relay_mjx.evaluate --run DIR [--map FILE] [--lesson N]
+[--episodes N] [--json]
+
+``--run`` is a training workdir or a directory under results/policies/. ``--map`` takes any map
+file in the shipped format (held-out maps included); the policy's env kind and settings come from
+the run's saved config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import jax
+
+
+def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = None,
+                 episodes: int = 1000, seed: int = 0) -> dict:
+  import ml_collections
+
+  from relay_mjx import provenance
+  from relay_mjx.training import checkpoint as ckpt
+  from relay_mjx.training.loop import build, load_policy_dir
+  from relay_mjx.training.rollout import evaluate_policy, wilson_ci
+
+  policy_dir = os.path.join(run, "policy") if os.path.isdir(os.path.join(run, "policy")) else run
+  marker = os.path.join(policy_dir, ckpt.MARKER)
+  if not os.path.exists(marker):
+    raise FileNotFoundError(f"{run}: no policy checkpoint ({marker} missing)")
+  with open(marker, encoding="utf-8") as f:
+    meta = json.load(f)
+  cfg = ml_collections.ConfigDict(meta["config"])
+  if map_file is not None:
+    cfg.env.map = map_file
+  lesson = int(lesson if lesson is not None else meta.get("lesson", cfg.env.lesson))
+  cfg.env.lesson = lesson
+  cfg.curriculum.lessons = ()
+  cfg.sac.min_replay_size = cfg.sac.num_envs
+  cfg.sac.max_replay_size = cfg.sac.num_envs  # no training here: keep the buffer tiny
+  env, _, agent = build(cfg, lesson)
+  params, _ = load_policy_dir(policy_dir, agent)
+  policy = agent.make_policy((params["normalizer_params"], params["policy_params"]))
+  r = evaluate_policy(env, policy, jax.random.PRNGKey(seed), episodes)
+  lo, hi = wilson_ci(float(r["success"].sum()), episodes)
+  return dict(run=run, map=cfg.env.map, lesson=lesson, episodes=episodes,
+              success=float(r["success"].mean()), success_ci95=[lo, hi],
+              **{"return": float(r["return"].mean())}, length=float(r["length"].mean()),
+              nonfinite=int(r["nonfinite"].sum()), **provenance.provenance())
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  p.add_argument("--run", required=True)
+  p.add_argument("--map", default=None)
+  p.add_argument("--lesson", type=int, default=None)
+  p.add_argument("--episodes", type=int, default=1000)
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--json", action="store_true", help="print the result as JSON")
+  a = p.parse_args(argv)
+  try:
+    res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed)
+  except (FileNotFoundError, ValueError) as e:
+    print(f"relay_mjx.evaluate: error: {e}", file=sys.stderr)
+    return 2
+  if a.json:
+    print(json.dumps(res, indent=2))
+  else:
+    print(f"{res['run']} on {res['map']} lesson {res['lesson']}: success {res['success']:.3f} "
+          f"(95% CI {res['success_ci95'][0]:.3f}-{res['success_ci95'][1]:.3f}), return "
+          f"{res['return']:.1f}, length {res['length']:.0f}, {res['episodes']} episodes")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,65 @@
+"""Provenance of every figure the program writes under results/: config, commit, device, command."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+from typing import Any
+
+import jax
+
+
+def git_commit(short: bool = False) -> str:
+  """HEAD's commit, with ``+dirty`` when the working tree has uncommitted changes to tracked files."""
+  here = os.path.dirname(os.path.abspath(__file__))
+  try:
+    sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                           capture_output=True, text=True, check=True).stdout.strip()
+  except (OSError, subprocess.CalledProcessError):
+    return os.environ.get("RELAY_MJX_COMMIT", "unknown")
+  sha = sha[:12] if short else sha
+  return sha + ("+dirty" if dirty else "")
+
+
+def device_name() -> str:
+  d = jax.devices()[0]
+  if d.platform == "cpu":
+    return f"cpu ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)"
+  return getattr(d, "device_kind", d.platform)
+
+
+def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
+  return dict(
+      commit=git_commit(), device=device_name(), jax=jax.__version__,
+      command=command if command is not None else " ".join([os.path.basename(sys.executable)]
+                                                            + sys.argv),
+      date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+      **extra)
+
+
+def write_json(path: str, payload: dict[str, Any]) -> str:
+  """Writes ``payload`` atomically (temp file + rename) as indented JSON."""
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  tmp = path + ".tmp"
+  with open(tmp, "w", encoding="utf-8") as f:
+    json.dump(payload, f, indent=2, sort_keys=False, default=_default)
+    f.write("\n")
+  os.replace(tmp, path)
+  return path
+
+
+def _default(o):
+  import numpy as np
+  if isinstance(o, np.generic):
+    return o.item()
+  if isinstance(o, np.ndarray):
+    return o.tolist()
+  if hasattr(o, "to_dict"):
+    return o.to_dict()
+  raise TypeError(f"not JSON serialisable: {type(o)}")

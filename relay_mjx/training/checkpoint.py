@@ -1,0 +1,143 @@
+"""Checkpoints with orbax: the whole training state, atomically, the last N kept.
+
+Layout of a run's ``checkpoints/`` folder::
+
+    step_000000123456/          one complete checkpoint (orbax StandardCheckpointer)
+      state/                    TrainingState (+ env state and replay buffer when saved)
+      relay_mjx.json            the commit marker: written last, after orbax has finished
+    policy/                     the newest policy alone (normalizer + policy params [+ aux])
+
+A checkpoint counts only when its marker exists and names it, so a directory left by a process
+killed mid-write (the GPU machine cuts calls at 10 minutes) is never loaded. Restoring a marked
+checkpoint that turns out to be corrupt raises `CheckpointError` naming it, and `restore_latest`
+then falls back to the next older one, saying so.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import warnings
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+MARKER = "relay_mjx.json"
+
+
+class CheckpointError(RuntimeError):
+  pass
+
+
+def _step_dir(root: str, step: int) -> str:
+  return os.path.join(root, f"step_{int(step):012d}")
+
+
+def complete_steps(root: str) -> list[int]:
+  """Steps of the complete (marked) checkpoints under ``root``, oldest first."""
+  if not os.path.isdir(root):
+    return []
+  out = []
+  for name in os.listdir(root):
+    if not name.startswith("step_") or not name[5:].isdigit():
+      continue
+    marker = os.path.join(root, name, MARKER)
+    try:
+      with open(marker, encoding="utf-8") as f:
+        meta = json.load(f)
+    except (OSError, ValueError):
+      continue  # unmarked or half-written: not a checkpoint
+    if meta.get("step") == int(name[5:]):
+      out.append(int(name[5:]))
+  return sorted(out)
+
+
+def _to_numpy(tree):
+  return jax.tree.map(lambda x: np.asarray(jax.device_get(x)), tree)
+
+
+def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], keep: int) -> str:
+  """Saves ``payload`` (a dict of pytrees) as checkpoint ``step``; keeps the newest ``keep``."""
+  os.makedirs(root, exist_ok=True)
+  path = _step_dir(root, step)
+  if os.path.exists(path):  # an unmarked leftover of a killed run at the same step
+    shutil.rmtree(path)
+  ckptr = ocp.StandardCheckpointer()
+  ckptr.save(os.path.abspath(os.path.join(path, "state")), _to_numpy(payload))
+  ckptr.wait_until_finished()
+  tmp = os.path.join(path, MARKER + ".tmp")
+  with open(tmp, "w", encoding="utf-8") as f:
+    json.dump(dict(meta, step=int(step), keys=sorted(payload)), f, indent=2, default=str)
+  os.replace(tmp, os.path.join(path, MARKER))
+  for old in complete_steps(root)[:-keep] if keep > 0 else []:
+    shutil.rmtree(_step_dir(root, old), ignore_errors=True)
+  return path
+
+
+def read_meta(root: str, step: int) -> dict[str, Any]:
+  with open(os.path.join(_step_dir(root, step), MARKER), encoding="utf-8") as f:
+    return json.load(f)
+
+
+def restore(root: str, step: int, target: dict[str, Any]) -> dict[str, Any]:
+  """Restores checkpoint ``step`` into the structure (and dtypes/shapes) of ``target``."""
+  path = os.path.abspath(os.path.join(_step_dir(root, step), "state"))
+  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _to_numpy(target))
+  try:
+    out = ocp.StandardCheckpointer().restore(path, abstract)
+  except Exception as e:  # orbax raises many kinds; all mean "this checkpoint is unusable"
+    raise CheckpointError(f"checkpoint {path} is corrupt or does not match this run's "
+                          f"config: {type(e).__name__}: {str(e)[:400]}") from e
+  return out
+
+
+def restore_latest(root: str, target: dict[str, Any]) -> tuple[int, dict[str, Any]] | None:
+  """The newest complete checkpoint that restores, or None when there is none."""
+  steps = complete_steps(root)
+  for step in reversed(steps):
+    try:
+      return step, restore(root, step, target)
+    except CheckpointError as e:
+      warnings.warn(f"{e}; trying an older checkpoint", stacklevel=2)
+  if steps:
+    raise CheckpointError(f"no checkpoint under {root} could be restored (tried {steps})")
+  return None
+
+
+def save_policy(path: str, params: Any, meta: dict[str, Any]) -> str:
+  """The small policy checkpoint evaluation loads: replaced atomically (write + rename)."""
+  path = os.path.abspath(path)
+  tmp = path + ".tmp"
+  if os.path.exists(tmp):
+    shutil.rmtree(tmp)
+  ckptr = ocp.StandardCheckpointer()
+  ckptr.save(os.path.join(tmp, "params"), _to_numpy(params))
+  ckptr.wait_until_finished()
+  with open(os.path.join(tmp, MARKER), "w", encoding="utf-8") as f:
+    json.dump(meta, f, indent=2, default=str)
+  old = path + ".old"
+  if os.path.exists(path):
+    os.replace(path, old)
+  os.replace(tmp, path)
+  shutil.rmtree(old, ignore_errors=True)
+  return path
+
+
+def load_policy(path: str, target: Any) -> tuple[Any, dict[str, Any]]:
+  """-> (params, meta) of a policy checkpoint written by `save_policy`."""
+  marker = os.path.join(path, MARKER)
+  if not os.path.exists(marker):
+    raise CheckpointError(f"{path} is not a complete policy checkpoint (no {MARKER})")
+  with open(marker, encoding="utf-8") as f:
+    meta = json.load(f)
+  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _to_numpy(target))
+  try:
+    params = ocp.StandardCheckpointer().restore(os.path.join(os.path.abspath(path), "params"),
+                                                abstract)
+  except Exception as e:
+    raise CheckpointError(f"policy checkpoint {path} is corrupt or does not match: "
+                          f"{type(e).__name__}: {str(e)[:400]}") from e
+  return params, meta
