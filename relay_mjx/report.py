@@ -1,0 +1,78 @@
+"""Writes the README's results table from the files under results/ (nothing typed by hand).
+
+  python -m relay_mjx.report      # rewrites the block between the results markers in README.md
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import sys
+
+from relay_mjx.training.config import REPO
+
+START, END = "<!-- results:start -->", "<!-- results:end -->"
+
+
+def _load(path):
+  with open(path, encoding="utf-8") as f:
+    return json.load(f)
+
+
+def _commit(r):
+  return str(r.get("commit", "?"))[:10]
+
+
+def table() -> str:
+  res = os.path.join(REPO, "results")
+  lines = ["| result | success (95% CI) | episodes | env steps | wall time | device | commit | file |",
+           "|---|---|---|---|---|---|---|---|"]
+  for path in sorted(glob.glob(os.path.join(res, "*.json"))):
+    r = _load(path)
+    name = os.path.basename(path)
+    if "lessons" in r:  # a baseline over several lessons
+      for row in r["lessons"]:
+        lo, hi = row["success_ci95"]
+        lines.append(f"| {r['name']}: {row['name']} | {row['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
+                     f"{row['episodes']} | - | {row['wall_time_s']:.0f} s | {r['device']} | "
+                     f"{_commit(r)} | `results/{name}` |")
+    elif "success" in r:
+      lo, hi = r["success_ci95"]
+      lines.append(f"| {r['name']} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | {r['episodes']} | "
+                   f"{r['env_steps']:,} | {r['wall_time_s']:.0f} s | {r['device']} | "
+                   f"{_commit(r)} | `results/{name}` |")
+  thr = []
+  for path in sorted(glob.glob(os.path.join(res, "env_throughput_*.json"))):
+    r = _load(path)
+    for env_name, e in r.get("envs", {}).items():
+      best = e.get("best") or {}
+      c = e.get("mujoco_c", {})
+      thr.append(f"| {env_name} | {r['device']} | {best.get('batch', '-')} | "
+                 f"{best.get('physics_steps_per_s', float('nan')):,.0f} | "
+                 f"{c.get('all_threads', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
+                 f"{c.get('one_thread', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
+                 f"`results/{os.path.basename(path)}` |")
+  out = "\n".join(lines)
+  if thr:
+    out += ("\n\n| env | device | best batch | MJX physics steps/s | C MuJoCo, all threads | "
+            "C MuJoCo, one thread | file |\n|---|---|---|---|---|---|---|\n" + "\n".join(thr))
+  return out
+
+
+def main() -> int:
+  readme = os.path.join(REPO, "README.md")
+  with open(readme, encoding="utf-8") as f:
+    text = f.read()
+  if START not in text or END not in text:
+    print(f"{readme} has no results markers", file=sys.stderr)
+    return 2
+  head, rest = text.split(START, 1)
+  _, tail = rest.split(END, 1)
+  with open(readme, "w", encoding="utf-8") as f:
+    f.write(head + START + "\n" + table() + "\n" + END + tail)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
