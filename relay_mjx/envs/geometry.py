@@ -66,14 +66,42 @@ def ray_to_boundary(yaw, half, u):
   return jnp.minimum(t, jnp.sqrt(2.0) * half)
 
 
-def push_point(parcel_xy, yaw, half, u, radius, gap=0.0):
+def push_point(parcel_xy, yaw, half, u, radius, gap=0.0, lateral=0.0):
   """Where a disc robot stands to push the parcel along unit direction ``u`` through its centre.
 
   The point lies on the line through the parcel centre, behind it (along ``-u``), with the disc
   ``gap`` metres off the boundary. Pushing there drives the parcel along ``u`` without torque.
+  ``lateral`` (|lateral| < half) shifts that line sideways, to the left of ``u``; the disc stays
+  ``gap`` off the boundary.
   """
-  t = ray_to_boundary(yaw, half, -u)
-  return parcel_xy - u * (t + radius + gap)[..., None]
+  # Fix: this used to stand at ``ray_to_boundary + radius + gap`` along -u. Off a face normal the
+  # disc then sits only ``(radius + gap) cos(angle)`` off the face, so for a yawed parcel it
+  # overlapped the parcel (up to 1.4 cm at room lesson-1 starts). Now the distance along the ray
+  # is the exit of the square dilated by ``radius + gap``, so the disc is exactly ``gap`` off.
+  u = jnp.asarray(u)
+  perp = jnp.stack([-u[..., 1], u[..., 0]], -1)
+  lateral = jnp.asarray(lateral)[..., None]
+  rho = jnp.asarray(radius + gap)
+  r = rot(yaw)
+  d = jnp.einsum("...ji,...j->...i", r, -u)  # ray direction in the parcel frame
+  o = jnp.einsum("...ji,...j->...i", r, lateral * perp)  # ray origin (inside the square)
+  # reflect into the first quadrant: the ray then leaves through the +x face, the +y face or
+  # the rounded corner at (half, half)
+  flip = jnp.where(d < 0, -1.0, 1.0)
+  a, o = d * flip, o * flip
+  hr = half + rho
+  sx = (hr - o[..., 0]) / jnp.maximum(a[..., 0], 1e-9)
+  sy = (hr - o[..., 1]) / jnp.maximum(a[..., 1], 1e-9)
+  x_first = sx <= sy
+  s_face = jnp.where(x_first, sx, sy)
+  on_face = jnp.where(x_first, o[..., 1] + sx * a[..., 1], o[..., 0] + sy * a[..., 0]) <= half
+  c = half - o  # corner relative to the origin; solve |s a - c| = rho for the far root
+  b = jnp.sum(a * c, -1)
+  disc = b * b - jnp.sum(c * c, -1) + rho * rho
+  ok = disc > 0
+  s_corner = b + jnp.where(ok, jnp.sqrt(jnp.where(ok, disc, 1.0)), 0.0)
+  s = jnp.where(on_face, s_face, s_corner)
+  return parcel_xy + lateral * perp - u * s[..., None]
 
 
 def candidate_push_points(parcel_xy, yaw, half, radius, num, gap=0.0):

@@ -77,26 +77,31 @@ class RoomEnv(PushEnv):
     half, rad = self.spec.parcel_half, self.spec.robot_radius
     yaw = jax.random.uniform(ky, (), minval=-st.max_yaw, maxval=st.max_yaw)
     goal_xy = self._goal_xy[0]
-    if cfg.lesson in (1, 2):
-      parcel = self.pick(kp, self._parcel_near, lambda c: jnp.ones(c.shape[0], bool))
-    else:
-      parcel = self.pick(kp, self._parcel_cells,
-                         lambda c: geo.safe_norm(c - goal_xy) >= st.min_goal_dist)
     clear = self.spec.parcel_radius + rad + st.clear_margin
     if cfg.lesson == 1:
-      field = self.fields.dist[0]
-      u = F.direction(field, self.fields.cell, parcel)
       k1, k2 = jax.random.split(kr)
       gap = jax.random.uniform(k1, (), minval=0.0, maxval=st.ready_gap)
       lat = jax.random.uniform(k2, (), minval=-st.ready_lateral, maxval=st.ready_lateral)
-      robot = geo.push_point(parcel, yaw, half, u, rad, cfg.push_gap + gap)
-      robot = robot + lat * jnp.stack([-u[1], u[0]])
+
+      def ready(c):  # (n, 2) parcel candidates -> (n, 2) robot spots behind them
+        u = F.direction(self.fields.dist[0], self.fields.cell, c)
+        return geo.push_point(c, yaw, half, u, rad, cfg.push_gap + gap, lateral=lat)
+
+      # Fix: the parcel used to be drawn without looking at where the robot then stands; with
+      # the parcel near a wall and the field pointing away from it, the robot landed inside the
+      # wall (16% of starts on the shipped room map). Now only parcel candidates whose push spot
+      # is clear of walls (by the margin of `_robot_cells`) are valid.
+      parcel = self.pick(kp, self._parcel_near, lambda c: F.lookup(
+          self.fields.clearance, self.fields.cell, ready(c)) >= rad + 0.02)
+      robot = ready(parcel[None])[0]
     elif cfg.lesson == 2:
+      parcel = self.pick(kp, self._parcel_near, lambda c: jnp.ones(c.shape[0], bool))
       robot = self.pick(kr, self._robot_cells, lambda c: (
           (geo.safe_norm(c - parcel) >= jnp.maximum(st.far_min, clear))
           & (geo.safe_norm(c - parcel) <= st.far_max)), num=128)
     else:
+      parcel = self.pick(kp, self._parcel_cells,
+                         lambda c: geo.safe_norm(c - goal_xy) >= st.min_goal_dist)
       robot = self.pick(kr, self._robot_cells, lambda c: geo.safe_norm(c - parcel) >= clear,
                         num=64)
     return parcel, yaw, robot
-

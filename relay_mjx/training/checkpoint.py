@@ -59,6 +59,19 @@ def _to_numpy(tree):
   return jax.tree.map(lambda x: np.asarray(jax.device_get(x)), tree)
 
 
+# Orbax refuses zero-size arrays ("Cannot save arrays with zero size"), and an MJX env state is
+# full of them (mjx.Data.act, mocap_pos, sensordata, ... on a model without such elements), so
+# saving with ``checkpoint.save_replay`` failed outright. Each zero-size leaf is stored as a
+# one-element placeholder and rebuilt from the restore target, whose shape and dtype it shares.
+def _storable(tree):
+  return jax.tree.map(lambda x: np.zeros((1,), x.dtype) if x.size == 0 else x, _to_numpy(tree))
+
+
+def _unplaceholder(restored, target):
+  return jax.tree.map(lambda r, t: np.zeros(t.shape, t.dtype) if t.size == 0 else r,
+                      restored, _to_numpy(target))
+
+
 def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], keep: int) -> str:
   """Saves ``payload`` (a dict of pytrees) as checkpoint ``step``; keeps the newest ``keep``."""
   os.makedirs(root, exist_ok=True)
@@ -66,7 +79,7 @@ def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], ke
   if os.path.exists(path):  # an unmarked leftover of a killed run at the same step
     shutil.rmtree(path)
   ckptr = ocp.StandardCheckpointer()
-  ckptr.save(os.path.abspath(os.path.join(path, "state")), _to_numpy(payload))
+  ckptr.save(os.path.abspath(os.path.join(path, "state")), _storable(payload))
   ckptr.wait_until_finished()
   tmp = os.path.join(path, MARKER + ".tmp")
   with open(tmp, "w", encoding="utf-8") as f:
@@ -85,13 +98,13 @@ def read_meta(root: str, step: int) -> dict[str, Any]:
 def restore(root: str, step: int, target: dict[str, Any]) -> dict[str, Any]:
   """Restores checkpoint ``step`` into the structure (and dtypes/shapes) of ``target``."""
   path = os.path.abspath(os.path.join(_step_dir(root, step), "state"))
-  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _to_numpy(target))
+  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(target))
   try:
     out = ocp.StandardCheckpointer().restore(path, abstract)
   except Exception as e:  # orbax raises many kinds; all mean "this checkpoint is unusable"
     raise CheckpointError(f"checkpoint {path} is corrupt or does not match this run's "
                           f"config: {type(e).__name__}: {str(e)[:400]}") from e
-  return out
+  return _unplaceholder(out, target)
 
 
 def restore_latest(root: str, target: dict[str, Any]) -> tuple[int, dict[str, Any]] | None:
@@ -114,7 +127,7 @@ def save_policy(path: str, params: Any, meta: dict[str, Any]) -> str:
   if os.path.exists(tmp):
     shutil.rmtree(tmp)
   ckptr = ocp.StandardCheckpointer()
-  ckptr.save(os.path.join(tmp, "params"), _to_numpy(params))
+  ckptr.save(os.path.join(tmp, "params"), _storable(params))
   ckptr.wait_until_finished()
   with open(os.path.join(tmp, MARKER), "w", encoding="utf-8") as f:
     json.dump(meta, f, indent=2, default=str)
@@ -133,10 +146,11 @@ def load_policy(path: str, target: Any) -> tuple[Any, dict[str, Any]]:
     raise CheckpointError(f"{path} is not a complete policy checkpoint (no {MARKER})")
   with open(marker, encoding="utf-8") as f:
     meta = json.load(f)
-  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _to_numpy(target))
+  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(target))
   try:
     params = ocp.StandardCheckpointer().restore(os.path.join(os.path.abspath(path), "params"),
                                                 abstract)
+    params = _unplaceholder(params, target)
   except Exception as e:
     raise CheckpointError(f"policy checkpoint {path} is corrupt or does not match: "
                           f"{type(e).__name__}: {str(e)[:400]}") from e
