@@ -17,7 +17,8 @@ maze map, which has the most walls; ``kind:lesson`` picks another lesson) and ea
 - C MuJoCo: ``mujoco.rollout.rollout`` on ``env.scene.mj_model`` (the model the MJX model was put
   from) from the same reset states (full physics state of each env) with the same constant
   controls, ``steps * substeps`` physics steps, once on all CPU threads (one MjData per thread)
-  and once on the calling thread. C MuJoCo runs in float64, MJX in float32.
+  and once on the calling thread (up to batch 1024: one thread's rate is flat beyond a few
+  envs), up to ``--c-max-batch``. C MuJoCo runs in float64, MJX in float32.
   ``max_abs_qpos_diff_vs_mjx`` is the largest final-qpos difference between the two (metres or
   radians): a sanity check that both stepped the same scene, not a correctness test.
 
@@ -48,17 +49,21 @@ from relay_mjx.provenance import provenance, write_json
 ENV_SPECS = {"room": ("room", 3), "corridor": ("corridor", 2)}
 
 # Defaults per platform: (batches, steps, max_seconds, c_max_batch).
-# CPU (2 cores here): compiling one (env, batch) takes ~15 s and the maze env runs ~700 env
-# steps/s, so 5 batches x 2 envs fit in ~6 min. GPU: compiles dominate small batches; the budget
-# keeps the whole run (including compiles) inside ~6 min.
+# CPU (2 cores): compiling one (env, batch) takes 15-20 s (more on a busy machine) and the maze
+# env runs a few hundred to ~1000 env steps/s, so 5 batches x 2 envs fit in ~7 min; the budget
+# drops the largest batch when the machine is slow. GPU (H100): each compile takes 10-13 s and
+# the maze env's step nearly saturates at 16384 envs (~7 s per 100-step call), so 50 steps per
+# call let both envs reach 65536 inside the budget, ~5 min for the whole run.
 DEFAULTS = {
     "cpu": dict(batches=(1, 8, 64, 512, 2048), steps=10, max_seconds=420.0, c_max_batch=2048),
-    "gpu": dict(batches=(1, 64, 512, 4096, 16384, 65536), steps=100, max_seconds=300.0,
+    "gpu": dict(batches=(1, 64, 512, 4096, 16384, 65536), steps=50, max_seconds=330.0,
                 c_max_batch=4096),
 }
 QUICK = dict(batches=(1, 8), steps=2, max_seconds=120.0, c_max_batch=8)
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+# One C thread's rate is flat from a few envs on; larger one-thread batches only cost time.
+C_ONE_THREAD_MAX_BATCH = 1024
 
 
 def platform_name() -> str:
@@ -76,7 +81,7 @@ def cpu_threads() -> int:
 def is_oom(e: BaseException) -> bool:
   s = f"{type(e).__name__}: {e}".lower()
   return isinstance(e, MemoryError) or any(k in s for k in (
-      "resource_exhausted", "resource exhausted", "out of memory", "oom", "failed to allocate",
+      "resource_exhausted", "resource exhausted", "out of memory", "failed to allocate",
       "cannot allocate"))
 
 
@@ -249,8 +254,8 @@ def bench_env(name, kind, lesson, args, deadline, report, save):
   res = dict(kind=kind, lesson=lesson, map=env.config.map, num_walls=env.scene.num_walls,
              ngeom=m.ngeom, nq=m.nq, nu=m.nu, substeps=env._substeps,
              timestep=float(m.opt.timestep), steps_per_call=args.steps,
-             physics_steps_per_call=nstep, c_threads=args.c_threads, rows=[], c_rows=[], best_batch=None, best=None,
-             c_best=None, stopped=None, errors=[])
+             physics_steps_per_call=nstep, c_threads=args.c_threads, rows=[], c_rows=[],
+             best_batch=None, best=None, c_best=None, stopped=None, errors=[])
   report[name] = res
   reset = jax.jit(jax.vmap(env.reset))
   run_fn = make_rollout(env, args.steps)
@@ -260,9 +265,10 @@ def bench_env(name, kind, lesson, args, deadline, report, save):
     if prev is not None:
       pb, prow, pc = prev
       r = batch / pb
-      est = prow["reset_s"] + prow["compile_s"] + (sum(prow["warmup_s"]) + prow["wall_s"] * prow["reps"]) * r
-      est += sum(2 * c["wall_s"] * c["reps"] * r for c in pc.values()
-                 if batch <= args.c_max_batch)
+      run_s = sum(prow["warmup_s"]) + prow["wall_s"] * prow["reps"]
+      est = prow["reset_s"] + prow["compile_s"] + run_s * r
+      est += sum(2 * c["wall_s"] * c["reps"] * r for th, c in pc.items()
+                 if batch <= args.c_max_batch and (th > 1 or batch <= C_ONE_THREAD_MAX_BATCH))
       left = deadline - time.perf_counter()
       if est > left:
         res["stopped"] = (f"time budget: batch {batch} predicted {est:.0f} s, {left:.0f} s left "
@@ -292,14 +298,17 @@ def bench_env(name, kind, lesson, args, deadline, report, save):
       init, ctrl = c_inputs(env, state, action)
       mjx_q = np.asarray(out.data.qpos, np.float64)
       for th in threads:
+        if th == 1 and len(threads) > 1 and batch > C_ONE_THREAD_MAX_BATCH:
+          continue
         try:
           crow, last = measure_c(env, init, ctrl, nstep, th, args.min_time)
         except MemoryError as e:
           res["errors"].append(f"C MuJoCo batch {batch}, {th} threads: {short(e)}")
           args.c_max_batch = batch - 1
           break
-        diff = float(np.max(np.abs(last[:, qpos_slice] - mjx_q)))
-        crow["max_abs_qpos_diff_vs_mjx"] = diff
+        diff = np.max(np.abs(last[:, qpos_slice] - mjx_q), axis=-1)  # (B,) per env
+        crow["max_abs_qpos_diff_vs_mjx"] = float(np.max(diff))
+        crow["median_abs_qpos_diff_vs_mjx"] = float(np.median(diff))
         res["c_rows"].append(crow)
         crows[th] = crow
     res["rows"].append(row)

@@ -41,8 +41,8 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
   cfg.sac.max_replay_size = cfg.sac.num_envs  # no training here: keep the buffer tiny
   env, _, agent = build(cfg, lesson)
   params, _ = load_policy_dir(policy_dir, agent)
-  policy = agent.make_policy((params["normalizer_params"], params["policy_params"]))
-  r = evaluate_policy(env, policy, jax.random.PRNGKey(seed), episodes)
+  r = evaluate_policy(env, agent.policy_apply, jax.random.PRNGKey(seed), episodes,
+                      params=(params["normalizer_params"], params["policy_params"]))
   lo, hi = wilson_ci(float(r["success"].sum()), episodes)
   return dict(run=run, map=cfg.env.map, lesson=lesson, episodes=episodes,
               success=float(r["success"].mean()), success_ci95=[lo, hi],

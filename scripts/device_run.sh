@@ -15,5 +15,5 @@ for cmd in "$@"; do
   bash -c "$cmd" 2>&1 | grep -v -e "Failed to import warp" -e "Failed to import mujoco_warp" \
     | tee "$OUT/log_$i.txt" | tail -n 40
   echo "=== [$i] exit ${PIPESTATUS[0]} after $(( $(date +%s) - start )) s"
+  tar czf "$OUT/results.tar.gz" results  # after each command: a later kill loses only its own
 done
-tar czf "$OUT/results.tar.gz" results

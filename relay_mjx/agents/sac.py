@@ -179,6 +179,11 @@ class SAC:
     pol = self._make_policy(params, deterministic=deterministic)
     return lambda obs, key=jax.random.PRNGKey(0): pol(obs, key)[0]
 
+  def policy_apply(self, params, obs):
+    """Deterministic action of ``params`` (`policy_params`) at ``obs``. A bound method is one
+    stable function, so a jitted rollout taking ``params`` as an argument compiles once."""
+    return self._make_policy(params, deterministic=True)(obs, jax.random.PRNGKey(0))[0]
+
   # ---- acting ----
   def _act(self, ts: TrainingState, env_state, buffer_state, key, explore: bool = True):
     if explore:

@@ -98,8 +98,9 @@ class _Logger:
 
 
 def _evaluate(env, agent, ts, key, episodes) -> dict[str, Any]:
-  policy = agent.make_policy(agent.policy_params(ts), deterministic=True)
-  r = evaluate_policy(env, policy, key, episodes)
+  # params as an argument: every eval of the run reuses one compiled rollout (a policy closing
+  # over its params recompiled the env rollout at each eval)
+  r = evaluate_policy(env, agent.policy_apply, key, episodes, params=agent.policy_params(ts))
   s = float(r["success"].mean())
   lo, hi = wilson_ci(float(r["success"].sum()), len(r["success"]))
   return dict(success=s, success_ci95=[lo, hi], episodes=int(len(r["success"])),

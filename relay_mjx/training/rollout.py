@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Callable
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -11,15 +12,27 @@ import numpy as np
 
 
 def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
-                    episode_length: int | None = None, batch: int | None = None) -> dict:
+                    episode_length: int | None = None, batch: int | None = None,
+                    params: Any = None) -> dict:
   """Runs ``episodes`` episodes of ``policy(obs) -> action`` (batched, deterministic given key).
+
+  With ``params`` given, ``policy`` is ``policy(params, obs) -> action`` and the params are an
+  argument of the jitted rollout, which is cached per (env, policy, episode_length): evaluating
+  new params of the same shapes (every eval of a training run) reuses the compiled rollout.
+  (A policy closing over its params is a new function each time and recompiles the whole env
+  rollout at every call: tens of seconds per eval for the MJX envs.)
 
   Each episode runs to its first ``done`` or ``episode_length`` steps. Returns numpy arrays per
   episode: ``success``, ``return``, ``length``, and ``nonfinite``.
   """
   episode_length = int(episode_length or env.config.episode_length)
   batch = int(batch or episodes)
-  run = _batched_rollout(env, policy, episode_length)
+  if params is None:
+    closed = policy
+    run = functools.partial(_batched_rollout(env, lambda _, obs: closed(obs), episode_length),
+                            params=None)
+  else:
+    run = functools.partial(_cached_rollout(env, policy, episode_length), params=params)
   out = []
   keys = jax.random.split(key, episodes)
   for i in range(0, episodes, batch):
@@ -33,14 +46,14 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
 
 def _batched_rollout(env, policy, episode_length):
   @jax.jit
-  def run(keys):
+  def run(keys, params):
     state = jax.vmap(env.reset)(keys)
     b = keys.shape[0]
     z = jnp.zeros(b, jnp.float32)
 
     def body(carry, _):
       s, alive, ret, length, succ, bad = carry
-      ns = jax.vmap(env.step)(s, policy(s.obs))
+      ns = jax.vmap(env.step)(s, policy(params, s.obs))
       ret = ret + alive * ns.reward
       length = length + alive
       succ = jnp.maximum(succ, alive * ns.metrics["success"])
@@ -52,6 +65,9 @@ def _batched_rollout(env, policy, episode_length):
     (_, _, ret, length, succ, bad), _ = jax.lax.scan(body, init, None, length=episode_length)
     return {"success": succ, "return": ret, "length": length, "nonfinite": bad}
   return run
+
+
+_cached_rollout = functools.lru_cache(maxsize=16)(_batched_rollout)
 
 
 def wilson_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
