@@ -43,9 +43,9 @@ from flax import struct
 
 def default_config() -> ml_collections.ConfigDict:
   return ml_collections.ConfigDict(dict(
-      num_envs=1024,  # parallel training envs
+      num_envs=512,  # parallel training envs
       batch_size=512,  # transitions per SGD step
-      grad_updates_per_step=8,  # SGD steps per env step of all envs
+      grad_updates_per_step=16,  # SGD steps per env step of all envs
       learning_rate=3e-4,
       alpha_learning_rate=3e-4,
       discounting=0.99,
