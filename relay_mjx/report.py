@@ -21,7 +21,8 @@ def _load(path):
 
 
 def _commit(r):
-  return str(r.get("commit", "?"))[:10]
+  c = str(r.get("commit", "?"))
+  return c[:10] + ("+dirty" if c.endswith("+dirty") else "")
 
 
 def table() -> str:
@@ -31,6 +32,8 @@ def table() -> str:
   for path in sorted(glob.glob(os.path.join(res, "*.json"))):
     r = _load(path)
     name = os.path.basename(path)
+    if name.startswith("env_throughput"):
+      continue
     if "lessons" in r:  # a baseline over several lessons
       for row in r["lessons"]:
         lo, hi = row["success_ci95"]
@@ -47,7 +50,7 @@ def table() -> str:
     r = _load(path)
     for env_name, e in r.get("envs", {}).items():
       best = e.get("best") or {}
-      c = e.get("mujoco_c", {})
+      c = e.get("c_best", {})
       thr.append(f"| {env_name} | {r['device']} | {best.get('batch', '-')} | "
                  f"{best.get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"{c.get('all_threads', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
