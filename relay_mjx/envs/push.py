@@ -43,7 +43,12 @@ def base_config() -> ml_collections.ConfigDict:
           num_robots=1, robot_radius=0.08, robot_mass=3.0, robot_kv=60.0, max_speed=0.5,
           parcel_half=0.15, parcel_mass=2.0, parcel_damping=4.0, parcel_frictionloss=3.0,
           parcel_yaw_damping=0.2, parcel_yaw_frictionloss=0.3, height=0.1, timestep=0.02,
-          solver_iterations=4, ls_iterations=6, max_geom_pairs=-1)),
+          solver_iterations=4, ls_iterations=6,
+          # MJX can keep only the nearest N geom pairs per collision type (-1: all), but it
+          # ranks pairs by bounding-sphere distance, and a long merged wall box has a huge
+          # bounding sphere: with N=4 the room's obstacles stopped colliding (heuristic success
+          # fell from 0.9 to 0.67). Off until walls are split into short segments.
+          max_geom_pairs=-1)),
       reward=ml_collections.ConfigDict(dict(
           scales=ml_collections.ConfigDict(dict(
               progress=10.0,  # per metre the parcel moves down the distance field
