@@ -130,7 +130,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   key = jax.random.PRNGKey(cfg.seed)
   env, tenv, agent = build(cfg, lessons[0])
   ts, env_state, buffer_state = agent.init(key)
-  lesson_idx, restored_from, need_fill = 0, None, True
+  lesson_idx, restored_from, need_fill, train_time0 = 0, None, True, 0.0
   if resume:
     target = _payload(ts, env_state, buffer_state, cfg, lesson_idx)
     got = ckpt.restore_latest(ckpt_dir, target)
@@ -138,6 +138,9 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
       step, payload = got
       meta = ckpt.read_meta(ckpt_dir, step)
       lesson_idx = int(meta.get("lesson_idx", 0))
+      # wall time and train time accumulate over the processes of one run
+      t_start -= float(meta.get("wall_time_s", 0.0))
+      train_time0 = float(meta.get("train_time_s", 0.0))
       if lesson_idx != 0:
         env, tenv, agent = build(cfg, lessons[lesson_idx])
       ts = jax.tree.map(jnp.asarray, payload["ts"])
@@ -155,7 +158,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
                     normalizer_params=params["normalizer_params"])
   prov = provenance.provenance(command)
   history: list[dict[str, Any]] = []
-  train_time = 0.0
+  train_time = train_time0
   compile_s = None
   final: dict[str, Any] | None = None
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
@@ -203,7 +206,8 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
         history.append(row)
         log.eval_row(row)
         log.scalars("eval", {k: row[k] for k in ("success", "return", "length")}, steps)
-        _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov)
+        _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
+              (time.time() - t_start, train_time))
         _save_policy(workdir, ts, cfg, lesson, prov)
         msg = (f"[eval] lesson {lesson} env_steps {steps:,} success {ev['success']:.3f} "
                f"return {ev['return']:.1f} length {ev['length']:.0f} sps {per_call / dt:,.0f} "
@@ -219,7 +223,8 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
     if lesson_idx < len(lessons):
       env, tenv, agent = build(cfg, lessons[lesson_idx])
       env_state = agent.reset_envs(jax.random.fold_in(ts.key, lesson_idx))
-      _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov)
+      _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
+              (time.time() - t_start, train_time))
   ev = _evaluate(env, agent, ts, jax.random.PRNGKey(20_000 + cfg.seed),
                  cfg.train.final_eval_episodes)
   wall = time.time() - t_start
@@ -255,8 +260,9 @@ def _payload(ts, env_state, buffer_state, cfg, lesson_idx):
   return p
 
 
-def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov):
+def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times):
   meta = dict(env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps), lesson_idx=lesson_idx,
+              wall_time_s=times[0], train_time_s=times[1],
               commit=prov["commit"], name=cfg.name)
   ckpt.save(ckpt_dir, int(ts.env_steps) * 10 + lesson_idx,
             _payload(ts, env_state, buffer_state, cfg, lesson_idx), meta, cfg.checkpoint.keep)
