@@ -28,6 +28,9 @@ def main(argv=None) -> int:
   a = p.parse_args(argv)
   rows = []
   t_all = time.time()
+  # provenance of the code that runs: taken before the runs, not after
+  prov = provenance.provenance(" ".join(["python", "benchmarks/heuristic_baseline.py"] + (
+      argv if argv is not None else sys.argv[1:])))
   for kind, lesson in LESSONS:
     t = time.time()
     env = make_env(kind, lesson=lesson)
@@ -42,9 +45,7 @@ def main(argv=None) -> int:
           f"[{lo:.3f}, {hi:.3f}] ({time.time() - t:.0f} s)", flush=True)
   provenance.write_json(a.out, dict(
       name="heuristic_baseline", policy="relay_mjx.agents.heuristic.make_heuristic (defaults)",
-      seeds=[a.seed], lessons=rows, wall_time_s=time.time() - t_all,
-      **provenance.provenance(" ".join(["python", "benchmarks/heuristic_baseline.py"] + (
-          argv if argv is not None else sys.argv[1:])))))
+      seeds=[a.seed], lessons=rows, wall_time_s=time.time() - t_all, **prov))
   return 0
 
 

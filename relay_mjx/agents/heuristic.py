@@ -19,7 +19,8 @@ from relay_mjx.envs import geometry as geo
 
 def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
                    line_tol: float = 0.04, margin: float = 0.06,
-                   direct_angle: float = 0.6, orbit_step: float = 1.0):
+                   direct_angle: float = 0.6, orbit_step: float = 1.0,
+                   standoff: float = -0.03):
   """-> ``policy(obs (..., obs_size)) -> action (..., 2)`` for ``env`` (a PushEnv)."""
   lay = env.unwrapped.obs_layout
   spec = env.unwrapped.spec
@@ -28,8 +29,12 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
 
   def policy(obs):
     parcel_rel = obs[..., lay["parcel_rel"]]  # parcel - robot
-    push_rel = obs[..., lay["push_rel"]]  # push point - robot
     u = obs[..., lay["field_dir"]]
+    # Aim `standoff` behind the env's push point; negative aims into contact. The env's point
+    # keeps the disc `push_gap` off the boundary along the push ray, and on a yawed parcel that
+    # is farther out than contact: aiming there, the push often started at a glancing angle
+    # (room lesson 1: 0.60 success at standoff 0, 0.97 at -0.02, 0.98 at -0.04; 128 episodes).
+    push_rel = obs[..., lay["push_rel"]] - standoff * u  # push point - robot
     rp = -parcel_rel  # robot relative to parcel
     along = jnp.sum(rp * u, -1, keepdims=True)  # > 0: robot in front of the parcel
     perp = jnp.stack([-u[..., 1], u[..., 0]], -1)

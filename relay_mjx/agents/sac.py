@@ -40,6 +40,8 @@ from brax.training.agents.sac import losses as sac_losses
 from brax.training.agents.sac import networks as sac_networks
 from flax import struct
 
+from relay_mjx.envs.base import strong_types
+
 
 def default_config() -> ml_collections.ConfigDict:
   return ml_collections.ConfigDict(dict(
@@ -251,7 +253,8 @@ class SAC:
       return (ts, es, bs), m
     (ts, env_state, buffer_state), m = jax.lax.scan(body, (ts, env_state, buffer_state), None,
                                                     length=n)
-    return ts, env_state, buffer_state, _reduce_metrics(m)
+    # strong types out (see `collect`)
+    return (*strong_types((ts, env_state, buffer_state)), _reduce_metrics(m))
 
   @functools.partial(jax.jit, static_argnums=(0, 4, 5), donate_argnums=(2, 3))
   def collect(self, ts, env_state, buffer_state, n: int, explore: bool):
@@ -263,7 +266,10 @@ class SAC:
       return (ts, es, bs), m
     (ts, env_state, buffer_state), m = jax.lax.scan(body, (ts, env_state, buffer_state), None,
                                                     length=n)
-    return ts, env_state, buffer_state, _reduce_metrics(m)
+    # Strong types out: acting leaves weak-typed leaves (the normalizer's std_eps, the wrapper's
+    # info['truncation']); a state restored from a checkpoint has none, so a resumed run
+    # retraced and recompiled train_steps (a full env compile) on its first call.
+    return (*strong_types((ts, env_state, buffer_state)), _reduce_metrics(m))
 
 
 def _episode_metrics(env_state) -> dict[str, jax.Array]:

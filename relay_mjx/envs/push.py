@@ -48,7 +48,7 @@ def base_config() -> ml_collections.ConfigDict:
           # ranks pairs by bounding-sphere distance, and a long merged wall box has a huge
           # bounding sphere: with N=4 the room's obstacles stopped colliding (heuristic success
           # fell from 0.9 to 0.67). Off until walls are split into short segments.
-          max_geom_pairs=-1)),
+          max_geom_pairs=-1, wall_max_cells=0)),
       reward=ml_collections.ConfigDict(dict(
           scales=ml_collections.ConfigDict(dict(
               progress=10.0,  # per metre the parcel moves down the distance field

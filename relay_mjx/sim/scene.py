@@ -46,6 +46,9 @@ class SceneSpec:
   # MJX keeps only the nearest N geom pairs of each collision type (-1: all). Walls dominate the
   # step cost; a mover touches at most a few walls at once.
   max_geom_pairs: int = -1
+  # Wall boxes of at most this many cells a side (0: merge freely). Use with max_geom_pairs: its
+  # broadphase ranks pairs by bounding-sphere distance, which a long wall box defeats.
+  wall_max_cells: int = 0
 
   @property
   def parcel_radius(self) -> float:
@@ -56,7 +59,7 @@ class SceneSpec:
 def build_mjcf(layout: Layout, spec: SceneSpec) -> str:
   """The MJCF text of the scene for ``layout``."""
   z = spec.height
-  walls = wall_boxes(layout)
+  walls = wall_boxes(layout, max_cells=spec.wall_max_cells)
   wall_xml = "\n".join(
       f'    <geom name="wall{i}" type="box" pos="{cx:.6g} {cy:.6g} {z:.6g}" '
       f'size="{hx:.6g} {hy:.6g} {2 * z:.6g}" contype="1" conaffinity="0" rgba=".35 .35 .4 1"/>'
