@@ -124,9 +124,20 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
   p.add_argument("--min-time", type=float, default=1.0,
                  help="repeat timed calls until this many seconds are timed (at most 5 calls)")
   p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--scene", action="append", default=[], metavar="KEY=VALUE",
+                 help="override a scene setting of every env (e.g. max_geom_pairs=4 "
+                      "wall_max_cells=6); repeatable")
   p.add_argument("--quick", action="store_true",
                  help="tiny smoke run: batches 1,8, 2 env steps (for tests)")
   a = p.parse_args(argv)
+  scene = {}
+  for item in a.scene:
+    k, _, v = item.partition("=")
+    try:
+      scene[k] = int(v)
+    except ValueError:
+      scene[k] = float(v)
+  a.scene = scene
   plat = platform_name()
   d = QUICK if a.quick else DEFAULTS.get(plat, DEFAULTS["gpu"])
   a.platform = plat
@@ -246,7 +257,7 @@ def measure_c(env, init, ctrl, nstep: int, threads: int, min_time: float):
 
 def bench_env(name, kind, lesson, args, deadline, report, save):
   t_env = time.perf_counter()
-  env = make_env(kind, lesson=lesson)
+  env = make_env(kind, lesson=lesson, scene=dict(args.scene))
   m = env.scene.mj_model
   nstep = args.steps * env._substeps
   qpos_slice = slice(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME),
@@ -366,7 +377,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                  settings=dict(envs=[n for n, _, _ in args.env_list], batches=list(args.batches),
                                steps=args.steps, max_seconds=args.max_seconds,
                                c_max_batch=args.c_max_batch, min_time=args.min_time,
-                               quick=args.quick,
+                               quick=args.quick, scene=args.scene,
                                action="uniform(-1, 1) per env, held for the whole rollout"),
                  envs={})
   print(f"device: {payload['device']}; platform {args.platform}; batches {list(args.batches)}; "
