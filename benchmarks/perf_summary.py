@@ -33,21 +33,36 @@ def _src(r, path):
 
 def main() -> int:
   out = {}
-  thr, p = _load("env_throughput_gpu.json")
-  if thr and "corridor" in thr.get("envs", {}):
+  runs = []
+  for path in glob.glob(os.path.join(RES, "env_throughput_gpu*.json")):
+    r, _ = _load(os.path.basename(path))
+    if "corridor" in r.get("envs", {}):
+      runs.append((r.get("date", ""), path, r))
+  runs.sort()
+  if runs:
+    _, p, thr = runs[-1]
     e = thr["envs"]["corridor"]
-    out["corridor_physics_steps_per_s"] = dict(value=e["best"]["physics_steps_per_s"],
-                                               batch=e["best"]["batch"], **_src(thr, p))
-    out["corridor_vs_mujoco_cpu_ratio"] = dict(value=e["mjx_over_c_all_threads"],
-                                               c_threads=e["c_best"]["all_threads"]["threads"],
-                                               **_src(thr, p))
+    out["corridor_physics_steps_per_s"] = dict(
+        value=e["best"]["physics_steps_per_s"], batch=e["best"]["batch"],
+        scene=thr.get("settings", {}).get("scene", {}), **_src(thr, p))
+    with_c = [(d, p, r) for d, p, r in runs if r["envs"]["corridor"].get("c_best")]
+    if with_c:  # the ratio only from a run that stepped C MuJoCo on the same machine
+      _, p, thr = with_c[-1]
+      e = thr["envs"]["corridor"]
+      out["corridor_vs_mujoco_cpu_ratio"] = dict(
+          value=e["mjx_over_c_all_threads"], c_threads=e["c_best"]["all_threads"]["threads"],
+          scene=thr.get("settings", {}).get("scene", {}), **_src(thr, p))
+    else:
+      out["corridor_vs_mujoco_cpu_ratio"] = dict(value=None, why="no GPU run stepped C MuJoCo")
   else:
     out["corridor_physics_steps_per_s"] = dict(value=None, why="no GPU throughput run yet")
     out["corridor_vs_mujoco_cpu_ratio"] = dict(value=None, why="no GPU throughput run yet")
   sac = sorted(glob.glob(os.path.join(RES, "sac_throughput_gpu.json")))
   if sac:
     r, p = _load(os.path.basename(sac[0]))
-    out["sac_vs_brax_sps_ratio"] = dict(value=r.get("ratio"), **_src(r, p))
+    out["sac_vs_brax_sps_ratio"] = dict(value=r.get("sps_ratio_ours_over_brax"),
+                                        ours_sps=r["ours"]["sps"], brax_sps=r["brax"]["sps"],
+                                        **_src(r, p))
   else:
     out["sac_vs_brax_sps_ratio"] = dict(value=None, why="no GPU run of benchmarks/sac_throughput.py yet")
   for name in ("room_l1", "room_l3"):

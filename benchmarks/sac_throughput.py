@@ -20,7 +20,9 @@ jitted call, Brax per pmapped epoch): the config's ``train.steps_per_call``, as 
   (compile + run), ``--warmup`` untimed calls, then ``--calls`` timed calls of
   ``--steps-per-call`` train steps (``block_until_ready``), through the same jit path as the
   training loop. SPS = env steps of the timed calls / their summed wall time; ``compile_s`` =
-  first call - the median timed call; ``retraced`` flags a second cache entry.
+  first call - the median timed call; ``retraced`` flags a second cache entry. Ours is timed
+  twice, before and after Brax (``ours.before_brax``, ``ours.after_brax``: no second compile),
+  so that load drifting during the run (a shared machine) shows; ``ours.sps`` pools both.
 - Brax: ``brax.training.agents.sac.train.train`` on the same `TrainingEnv`, unwrapped (Brax pmaps
   ``reset``/``step`` over a leading axis of one device; `TrainingEnv.reset` takes the per-device
   batch of keys as it is), ``max_devices_per_host=1``, ``network_factory =
@@ -222,7 +224,8 @@ def alarm_at(deadline: float):
 # ours
 
 
-def bench_ours(agent, cfg, args, res: dict[str, Any], save) -> None:
+def bench_ours(agent, cfg, args, res: dict[str, Any], save):
+  """-> ``timed_block(key)``, which times more calls from where this left off."""
   n, num_envs = args.steps_per_call, int(cfg.sac.num_envs)
   res.update(calls_planned=args.calls, steps_per_call=n, warmup_calls=args.warmup)
   t = time.perf_counter()
@@ -252,37 +255,68 @@ def bench_ours(agent, cfg, args, res: dict[str, Any], save) -> None:
         agent.train_steps(ts, env_state, buffer_state, n))
     warm.append(time.perf_counter() - t)
   res["warmup_s"] = warm
-  steps0 = int(ts.env_steps)
-  times, nonfinite = [], []
-  try:
-    while len(times) < args.calls or (sum(times) < args.min_time
-                                      and len(times) < 20 * args.calls):
-      t = time.perf_counter()
-      ts, env_state, buffer_state, m = jax.block_until_ready(
-          agent.train_steps(ts, env_state, buffer_state, n))
-      times.append(time.perf_counter() - t)
-      nonfinite.append(m["nonfinite"])  # read after the timing
-  except BudgetExceeded:
-    res["stopped"] = f"--max-seconds {args.max_seconds:g} reached after {len(times)} timed calls"
-  if cache0 is not None:
-    res["retraced"] = fn._cache_size() - cache0 > 1
-  res["call_s"] = times
-  res["calls"] = len(times)
-  if times:
-    env_steps = len(times) * n * num_envs
-    if int(ts.env_steps) - steps0 != env_steps and "stopped" not in res:
-      raise AssertionError(f"env_steps advanced {int(ts.env_steps) - steps0}, expected {env_steps}")
-    res.update(timed_env_steps=env_steps, timed_s=sum(times), sps=env_steps / sum(times),
-               median_call_sps=n * num_envs / statistics.median(times),
-               grad_steps_per_s=len(times) * n * int(cfg.sac.grad_updates_per_step) / sum(times),
-               nonfinite=int(sum(int(x) for x in nonfinite)),
-               critic_loss_last=float(m["critic_loss"]),
-               compile_s=res["first_call_s"] - statistics.median(times))
-    print(f"[ours] {res['sps']:,.0f} env steps/s over {len(times)} calls x {n} steps x "
-          f"{num_envs} envs (median call {statistics.median(times):.3f} s; first call "
+  state = dict(ts=ts, env_state=env_state, buffer_state=buffer_state, m=m)
+  del ts, env_state, buffer_state, m  # the state lives on in ``state`` only
+
+  def timed_block(key: str) -> None:
+    """Timed calls into ``res[key]`` (a dict), continuing from the state the last call left."""
+    blk = res[key] = {}
+    steps0 = int(state["ts"].env_steps)
+    times, nonfinite = [], []
+    try:
+      while len(times) < args.calls or (sum(times) < args.min_time
+                                        and len(times) < 20 * args.calls):
+        t = time.perf_counter()
+        out = jax.block_until_ready(
+            agent.train_steps(state["ts"], state["env_state"], state["buffer_state"], n))
+        times.append(time.perf_counter() - t)
+        state.update(zip(("ts", "env_state", "buffer_state", "m"), out))
+        nonfinite.append(state["m"]["nonfinite"])  # read after the timing
+    except BudgetExceeded:
+      blk["stopped"] = (f"--max-seconds {args.max_seconds:g} reached after {len(times)} timed "
+                        "calls")
+    blk.update(calls=len(times), call_s=times)
+    if times:
+      env_steps = len(times) * n * num_envs
+      got = int(state["ts"].env_steps) - steps0
+      if got != env_steps and "stopped" not in blk:
+        raise AssertionError(f"env_steps advanced {got}, expected {env_steps}")
+      blk.update(timed_env_steps=env_steps, timed_s=sum(times), sps=env_steps / sum(times),
+                 median_call_sps=n * num_envs / statistics.median(times),
+                 nonfinite=int(sum(int(x) for x in nonfinite)),
+                 critic_loss_last=float(state["m"]["critic_loss"]),
+                 load_avg=_loadavg())
+    _pool(res, n, num_envs, int(cfg.sac.grad_updates_per_step))
+    if cache0 is not None:
+      res["retraced"] = fn._cache_size() - cache0 > 1
+    save()
+
+  timed_block("before_brax")
+  b = res["before_brax"]
+  if b.get("sps"):
+    res["compile_s"] = res["first_call_s"] - statistics.median(b["call_s"])
+    print(f"[ours] {b['sps']:,.0f} env steps/s over {b['calls']} calls x {n} steps x "
+          f"{num_envs} envs (median call {statistics.median(b['call_s']):.3f} s; first call "
           f"{res['first_call_s']:.1f} s incl. compile; init {res['init_s']:.1f} s, prefill "
           f"{fill} steps {res['prefill_s']:.1f} s)", flush=True)
-  save()
+  if "stopped" in b:
+    raise BudgetExceeded(b["stopped"])
+  return timed_block
+
+
+def _pool(res: dict[str, Any], n: int, num_envs: int, grad_updates: int) -> None:
+  """Ours over all its timed blocks (before and after Brax: load that drifts during the run
+  shows as a difference between the two)."""
+  blocks = [res[k] for k in ("before_brax", "after_brax") if res.get(k, {}).get("calls")]
+  calls = sum(b["calls"] for b in blocks)
+  if not calls:
+    return
+  times = [t for b in blocks for t in b["call_s"]]
+  res.update(calls=calls, timed_env_steps=calls * n * num_envs, timed_s=sum(times),
+             sps=calls * n * num_envs / sum(times),
+             median_call_sps=n * num_envs / statistics.median(times),
+             grad_steps_per_s=calls * n * grad_updates / sum(times),
+             nonfinite=sum(b["nonfinite"] for b in blocks))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -493,8 +527,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
   payload["env"].update(observation_size=int(tenv.observation_size),
                         action_size=int(tenv.action_size))
   with alarm_at(deadline):
+    rerun = None
     try:
-      bench_ours(agent, cfg, args, payload["ours"], save)
+      rerun = bench_ours(agent, cfg, args, payload["ours"], save)
     except BudgetExceeded:
       payload["ours"].setdefault("stopped", f"--max-seconds {args.max_seconds:g} reached")
     left = deadline - time.perf_counter()
@@ -510,6 +545,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         bench_brax(tenv, cfg, args, epochs, payload["brax"], save)
       except BudgetExceeded:  # between Brax's return and our bookkeeping
         payload["brax"].setdefault("stopped", f"--max-seconds {args.max_seconds:g} reached")
+      # ours once more, after Brax (no compile: the same executable and state): an A-B-A order
+      ours = payload["ours"]
+      if rerun is not None and payload["brax"].get("sps") and time.perf_counter() < deadline:
+        try:
+          rerun("after_brax")
+          a = ours["after_brax"]
+          if a.get("sps"):
+            print(f"[ours] after Brax: {a['sps']:,.0f} env steps/s over {a['calls']} calls; "
+                  f"both blocks: {ours['sps']:,.0f}", flush=True)
+        except BudgetExceeded:
+          ours.setdefault("after_brax", {})["stopped"] = f"--max-seconds {args.max_seconds:g}"
   ours_sps, brax_sps = payload["ours"].get("sps"), payload["brax"].get("sps")
   if ours_sps and brax_sps:
     payload["sps_ratio_ours_over_brax"] = ours_sps / brax_sps

@@ -165,7 +165,9 @@ class SAC:
             specs.Array((self.obs_size,), jnp.dtype("float32"))),
         env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32), key=k_run)
     env_state = self.reset_envs(k_env)
-    return ts, env_state, self.replay.init(k_buf)
+    # strong types: init_state leaves python scalars (std_eps); as weak-typed leaves they made
+    # the first call of every jitted function on this state (an eval too) trace a second time
+    return strong_types((ts, env_state, self.replay.init(k_buf)))
 
   @functools.partial(jax.jit, static_argnums=0)
   def reset_envs(self, key):

@@ -68,7 +68,10 @@ def _storable(tree):
 
 
 def _unplaceholder(restored, target):
-  return jax.tree.map(lambda r, t: np.zeros(t.shape, t.dtype) if t.size == 0 else r,
+  # numpy out, every leaf: orbax hands some leaves back as committed jax arrays (those whose
+  # target was a python scalar, like the normalizer's UInt64 count); committed inputs lower to
+  # another program, so a resumed run recompiled train_steps on its first call.
+  return jax.tree.map(lambda r, t: np.zeros(t.shape, t.dtype) if t.size == 0 else np.asarray(r),
                       restored, _to_numpy(target))
 
 

@@ -1,0 +1,138 @@
+"""Shared fixtures: every env is built and jitted once per session.
+
+Compiling is what costs here (about 10 s per jitted env step on a 2-core CPU, against a few ms to
+run one), so the suite is organised around compiling as little as possible:
+
+- `EnvKit` holds one env and its jitted functions (batched reset and step, an unbatched step),
+  wrapped with trace counters so that tests can assert that nothing retraces. Kits live in a
+  session-wide `KitBank`, built lazily on first use, so a kit is built once however pytest
+  orders or selects the tests that use it.
+- `EnvKit.episode()` is one random-action episode per env, run once and shared by every test
+  that reads it (contract, vmap-vs-loop, retrace).
+- A persistent XLA compilation cache in a fresh temporary directory (unless the user set one)
+  lets envs whose programs are identical share one compile: the three room lessons differ only
+  in their start sampler, so their step functions lower to the same HLO. Being fresh per
+  session, it never carries anything over from an earlier run.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import os
+import shutil
+import tempfile
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import relay_mjx
+from relay_mjx.envs.base import State
+
+BATCH = 8  # episodes per batched call
+EPISODE_STEPS = 20  # env steps of the shared random-action episode
+# name -> (kind, lesson); the ids the env tests are parametrized over
+ENV_CASES = {
+    "room-L1": ("room", 1),
+    "room-L2": ("room", 2),
+    "room-L3": ("room", 3),
+    "corridor-L1": ("corridor", 1),
+    "corridor-L2": ("corridor", 2),
+}
+
+_CACHE_DIR = None
+
+
+def pytest_configure(config):
+  global _CACHE_DIR
+  if jax.config.jax_compilation_cache_dir or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+    return  # the user's own cache wins
+  _CACHE_DIR = tempfile.mkdtemp(prefix="relay_mjx_xla_cache_")
+  jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+  jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+def pytest_unconfigure(config):
+  if _CACHE_DIR is not None:
+    shutil.rmtree(_CACHE_DIR, ignore_errors=True)
+
+
+@dataclasses.dataclass
+class Episode:
+  """A random-action episode of ``BATCH`` envs: ``states[t]`` is the state before ``actions[t]``."""
+
+  keys: jax.Array  # (B, 2) reset keys
+  actions: jax.Array  # (T, B, action_size)
+  states: list[State]  # T + 1 batched states
+  traces_after_two: dict[str, int]  # trace counts after the first two reset/step calls
+
+
+class EnvKit:
+  """One env, its jitted functions and the number of times each was traced."""
+
+  def __init__(self, name: str, kind: str, lesson: int):
+    self.name = name
+    self.env = relay_mjx.make_env(kind, lesson=lesson)
+    self.traces: collections.Counter = collections.Counter()
+    env = self.env
+    self.reset = jax.jit(jax.vmap(self._counted("reset", env.reset)))  # (B, 2) keys
+    self.step = jax.jit(jax.vmap(self._counted("step", env.step)))  # batched state, (B, 2)
+    self.step_one = jax.jit(self._counted("step_one", env.step))  # one state, (2,)
+    self._episode: Episode | None = None
+
+  def _counted(self, name: str, fn: Callable) -> Callable:
+    def traced(*args):
+      self.traces[name] += 1  # runs only while jax traces, never when the compiled code runs
+      return fn(*args)
+    return traced
+
+  def episode(self) -> Episode:
+    if self._episode is None:
+      seed = sum(map(ord, self.name))
+      keys = jax.random.split(jax.random.PRNGKey(seed), BATCH)
+      actions = jax.random.uniform(jax.random.PRNGKey(seed + 1),
+                                   (EPISODE_STEPS, BATCH, self.env.action_size),
+                                   minval=-1.0, maxval=1.0)
+      states = [self.reset(keys)]
+      states.append(self.step(states[0], actions[0]))
+      # the second reset call compares the cached trace against fresh, differently-valued keys
+      self.reset(jax.random.split(jax.random.PRNGKey(seed + 2), BATCH))
+      traces_after_two = dict(self.traces)
+      for t in range(1, EPISODE_STEPS):
+        states.append(self.step(states[-1], actions[t]))
+      jax.block_until_ready(states[-1])
+      self._episode = Episode(keys, actions, states, traces_after_two)
+    return self._episode
+
+
+class KitBank:
+  """Session-wide store of `EnvKit`s, each built on first request."""
+
+  def __init__(self):
+    self._kits: dict[str, EnvKit] = {}
+
+  def __getitem__(self, name: str) -> EnvKit:
+    if name not in self._kits:
+      kind, lesson = ENV_CASES[name]
+      self._kits[name] = EnvKit(name, kind, lesson)
+    return self._kits[name]
+
+
+@pytest.fixture(scope="session")
+def kits() -> KitBank:
+  return KitBank()
+
+
+@pytest.fixture(params=list(ENV_CASES))
+def kit(request, kits) -> EnvKit:
+  """Each env case in turn (built once per session, however many tests use it)."""
+  return kits[request.param]
+
+
+@pytest.fixture
+def room1(kits) -> EnvKit:
+  return kits["room-L1"]
+

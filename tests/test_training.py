@@ -1,0 +1,516 @@
+"""The learner and the training machinery: SAC on PointMass, retracing, determinism, checkpoints,
+resume (in a new process), the train.py / evaluate CLIs.
+
+Compiling dominates on a 2-core CPU (~20-50 s per jitted MJX program), so:
+
+- the learner tests share one PointMass run (`pm_run`, in this process);
+- the end-to-end cases share one set of ``train.py`` / ``relay_mjx.evaluate`` subprocesses
+  (`runs`), all on the same tiny room_l1 settings, so their programs are identical and (through
+  the session's persistent XLA cache, passed to the subprocesses) compile once: the first run
+  pays, the others reuse it. The cache only changes compile time, never what runs.
+- that first run starts with the module (`first_run`, autouse) and compiles while the in-process
+  tests run; the later subprocesses start as soon as what they need exists.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+import pytest
+
+from relay_mjx.agents import sac
+from relay_mjx.agents.sac import SAC, TrainingState
+from relay_mjx.envs.toy import PointMass
+from relay_mjx.envs.wrappers import TrainingEnv
+from relay_mjx.training import checkpoint as ckpt
+from relay_mjx.training import loop
+
+REPO = Path(__file__).resolve().parents[1]
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+
+
+def leaves(tree):
+  return [(jax.tree_util.keystr(p), np.asarray(x))
+          for p, x in jax.tree_util.tree_leaves_with_path(tree)]
+
+
+def assert_bitwise_equal(a, b, what=""):
+  """Same structure, same dtypes, same bits in every leaf."""
+  assert jax.tree.structure(a) == jax.tree.structure(b), what
+  bad = [p for (p, x), (_, y) in zip(leaves(a), leaves(b))
+         if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes()]
+  assert not bad, f"{what}: {len(bad)} leaves differ, e.g. {bad[:5]}"
+
+
+def differing(a, b):
+  return [p for (p, x), (_, y) in zip(leaves(a), leaves(b)) if not np.array_equal(x, y)]
+
+
+# ---------------------------------------------------------------------------------------------
+# PointMass: learning, tracing, determinism (in this process)
+
+PM_EPISODE = 50
+PM_PREFILL = 32  # random-action steps of all envs (32 * 16 = min_replay_size)
+PM_CALL = 50  # train steps per jitted call
+PM_CALLS = 8  # 400 train steps, 6,912 env steps with the prefill
+PM_SUCCESS = 0.8  # measured: 1.0 after ~5k env steps; an untrained policy gets ~0.03
+PM_UNTRAINED_MAX = 0.3
+
+
+def pm_config():
+  c = sac.default_config()
+  c.num_envs = 16
+  c.batch_size = 128
+  c.grad_updates_per_step = 4
+  c.min_replay_size = 512
+  c.max_replay_size = 20_000
+  c.hidden_sizes = (64, 64)
+  c.init_log_alpha = math.log(0.1)
+  return c
+
+
+class Counted:
+  """Wraps an env's ``step`` with a counter: it runs only when jax traces the step."""
+
+  def __init__(self, env):
+    self.n = 0
+    inner = env.step
+
+    def step(state, action):
+      self.n += 1
+      return inner(state, action)
+    env.step = step  # instance attribute: what SAC (acting) and the rollout call
+
+
+def pm_agent():
+  tenv = TrainingEnv(PointMass(), PM_EPISODE)
+  return tenv, SAC(tenv, pm_config())
+
+
+def pm_short_run(seed: int):
+  """init + random prefill + one call of train steps, with a fresh learner (its own jit cache)."""
+  _, agent = pm_agent()
+  ts, es, bs = agent.init(jax.random.PRNGKey(seed))
+  ts, es, bs, _ = agent.collect(ts, es, bs, PM_PREFILL, False)
+  ts, es, bs, _ = agent.train_steps(ts, es, bs, PM_CALL)
+  return jax.device_get((ts, es, bs))
+
+
+@pytest.fixture(scope="module")
+def pm_run(tmp_path_factory):
+  tenv, agent = pm_agent()
+  train_traces = Counted(tenv)
+  eval_env = PointMass()  # evaluation runs the bare env to its first done (<= 50 steps)
+  eval_traces = Counted(eval_env)
+  key = jax.random.PRNGKey(123)
+  out = dict(traces=[])
+
+  def note(what):  # traces of the env step; executables compiled for SAC.train_steps
+    out["traces"].append((what, train_traces.n))
+    out.setdefault("compiled", {})[what] = SAC.train_steps._cache_size()
+
+  ts, es, bs = agent.init(jax.random.PRNGKey(0))
+  note("init")
+  out["untrained"] = loop._evaluate(eval_env, agent, ts, key, 64)
+  ts, es, bs, _ = agent.collect(ts, es, bs, PM_PREFILL, False)
+  note("collect")
+  for i in range(PM_CALLS - 1):
+    ts, es, bs, m = agent.train_steps(ts, es, bs, PM_CALL)
+    note(f"train_steps #{i + 1}")
+  # the last call starts from a checkpoint, as a resumed run does (numpy leaves, no weak types)
+  root = str(tmp_path_factory.mktemp("pm_ckpt"))
+  payload = dict(ts=ts, env=es, buffer=bs)
+  ckpt.save(root, 1, payload, {}, keep=1)
+  _, got = ckpt.restore_latest(root, payload)
+  ts, es, bs = (jax.tree.map(jnp.asarray, got[k]) for k in ("ts", "env", "buffer"))
+  ts, es, bs, m = agent.train_steps(ts, es, bs, PM_CALL)
+  note(f"train_steps #{PM_CALLS} (restored)")
+  out["trained"] = loop._evaluate(eval_env, agent, ts, key, 64)
+  out.update(ts=jax.device_get(ts), metrics=jax.device_get(m), eval_traces=eval_traces.n)
+  return out
+
+
+def test_sac_solves_point_mass(pm_run):
+  ts, untrained, trained = pm_run["ts"], pm_run["untrained"], pm_run["trained"]
+  assert int(ts.env_steps) == 16 * (PM_PREFILL + PM_CALL * PM_CALLS)
+  assert int(ts.grad_steps) == PM_CALL * PM_CALLS * 4
+  assert untrained["episodes"] == trained["episodes"] == 64
+  assert untrained["success"] <= PM_UNTRAINED_MAX, untrained
+  assert trained["success"] >= PM_SUCCESS, (untrained, trained)
+  assert trained["return"] > untrained["return"] + 5.0, (untrained, trained)
+  assert np.isfinite([float(v) for v in pm_run["metrics"].values()]).all(), pm_run["metrics"]
+  assert trained["nonfinite"] == 0
+
+
+def test_env_step_traced_at_most_twice(pm_run):
+  traces = dict(pm_run["traces"])
+  assert traces["init"] == 0, pm_run["traces"]  # init resets, it does not step
+  assert traces["collect"] == 1, pm_run["traces"]
+  # train_steps traces the step once, however often it is called (a weak type or a changed
+  # dtype in the state it returns would make the second call retrace)
+  assert traces["train_steps #1"] == 2, pm_run["traces"]
+  assert traces[f"train_steps #{PM_CALLS - 1}"] == 2, pm_run["traces"]
+  assert traces[f"train_steps #{PM_CALLS} (restored)"] == 2, pm_run["traces"]
+  # nor compiles it again: a restored state (numpy leaves through jnp.asarray) must lower to the
+  # same program (a committed leaf or a weak type in either would compile a second executable)
+  compiled = pm_run["compiled"]
+  assert compiled[f"train_steps #{PM_CALLS} (restored)"] == compiled["train_steps #1"], compiled
+  # and every evaluation of the run reuses one compiled rollout (new params, same program)
+  assert pm_run["eval_traces"] == 1, pm_run["eval_traces"]
+
+
+def test_same_seed_same_bits_other_seed_differs():
+  a, b, c = pm_short_run(0), pm_short_run(0), pm_short_run(1)
+  assert_bitwise_equal(a, b, "seed 0 twice")  # TrainingState, env states and replay buffer
+  pa, pc = a[0].policy_params, c[0].policy_params
+  assert len(differing(pa, pc)) == len(leaves(pa)), "seed 1 should change every policy leaf"
+  assert differing(a[0].q_params, c[0].q_params)
+  assert not np.array_equal(a[0].key, c[0].key)
+
+
+# ---------------------------------------------------------------------------------------------
+# checkpoints (unit level)
+
+
+def test_checkpoint_round_trip_is_exact(pm_run, tmp_path):
+  ts = pm_run["ts"]
+  # MJX env states hold zero-size arrays (orbax refuses to write those) and bools
+  payload = {"ts": ts, "env": {"empty": np.zeros((3, 0, 2), np.float32),
+                               "flags": np.array([True, False]), "ids": np.arange(5, dtype=np.int32)}}
+  root = str(tmp_path / "checkpoints")
+  ckpt.save(root, 1230, payload, dict(note="x"), keep=3)
+  assert ckpt.complete_steps(root) == [1230]
+  assert ckpt.read_meta(root, 1230)["note"] == "x"
+  target = jax.tree.map(np.zeros_like, payload)  # zeros: what comes back must come from disk
+  step, got = ckpt.restore_latest(root, target)
+  assert step == 1230
+  assert isinstance(got["ts"], TrainingState)
+  assert_bitwise_equal(payload, got, "restored checkpoint")
+  assert got["ts"].env_steps.dtype == np.int32 and got["ts"].key.dtype == np.uint32
+  # the small policy checkpoint too
+  pol = loop.policy_payload(ts)
+  ckpt.save_policy(str(tmp_path / "policy"), pol, dict(lesson=1))
+  params, meta = ckpt.load_policy(str(tmp_path / "policy"), jax.tree.map(np.zeros_like, pol))
+  assert meta == dict(lesson=1)
+  assert_bitwise_equal(pol, params, "policy checkpoint")
+
+
+def _small(v):
+  return {"ts": {"w": np.full((64,), v, np.float32), "n": np.int32(v)}}
+
+
+def test_incomplete_and_corrupt_checkpoints(tmp_path):
+  root = tmp_path / "checkpoints"
+  ckpt.save(str(root), 10, _small(1.0), {}, keep=5)
+  ckpt.save(str(root), 20, _small(2.0), {}, keep=5)
+  good = root / "step_000000000020"
+  # killed mid-write: partial state, no marker
+  partial = root / "step_999999999990"
+  shutil.copytree(good / "state", partial / "state")
+  for f in sorted((partial / "state").rglob("*"))[::2]:
+    if f.is_file():
+      f.unlink()
+  # a marker naming another step (a copied or renamed directory)
+  shutil.copytree(good, root / "step_999999999980")
+  meta = json.loads((root / "step_999999999980" / ckpt.MARKER).read_text())
+  (root / "step_999999999980" / ckpt.MARKER).write_text(json.dumps(dict(meta, step=20)))
+  # a half-written marker
+  shutil.copytree(good, root / "step_999999999970")
+  (root / "step_999999999970" / ckpt.MARKER).write_text('{"step": 9999999')
+  (root / "step_junk").mkdir()
+  assert ckpt.complete_steps(str(root)) == [10, 20]
+  target = jax.tree.map(np.zeros_like, _small(0.0))
+  step, got = ckpt.restore_latest(str(root), target)
+  assert step == 20 and float(got["ts"]["w"][0]) == 2.0
+
+  # marked but corrupt: its array data truncated / overwritten -> falls back to 10, warning
+  data = [f for f in (good / "state").rglob("*") if f.is_file() and f.parent.name == "d"]
+  assert data, list((good / "state").rglob("*"))
+  for i, f in enumerate(data):
+    if i % 2:
+      f.write_bytes(os.urandom(f.stat().st_size))
+    else:
+      with open(f, "r+b") as fh:
+        fh.truncate(f.stat().st_size // 2)
+  with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    step, got = ckpt.restore_latest(str(root), target)
+  assert step == 10 and float(got["ts"]["w"][0]) == 1.0 and int(got["ts"]["n"]) == 1
+  msgs = [str(x.message) for x in w]
+  assert any("step_000000000020" in m and "older" in m for m in msgs), msgs
+  # nothing restorable at all is an error, not a silent fresh start
+  shutil.rmtree(root / "step_000000000010" / "state")
+  with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    with pytest.raises(ckpt.CheckpointError, match="could be restored"):
+      ckpt.restore_latest(str(root), target)
+  assert ckpt.restore_latest(str(tmp_path / "none"), target) is None
+
+
+# ---------------------------------------------------------------------------------------------
+# train.py rejects bad input (before it builds anything)
+
+
+def test_train_py_rejects_bad_config_names_and_values(sub_env, tmp_path):
+  cases = {
+      "name": (["--config", "room_l9"], ["room_l9", "room_l1"]),
+      "key": (["--config", "room_l1", "--set", "sac.num_env=8"], ["sac.num_env", "sac.num_envs"]),
+      "int": (["--config", "room_l1", "--set", "sac.num_envs=abc"], ["sac.num_envs", "abc", "int"]),
+      "bool": (["--config", "room_l1", "--set", "train.publish=3"], ["train.publish", "bool"]),
+  }
+  procs = {name: Proc(["train.py", *args, "--workdir", tmp_path / name], sub_env, tmp_path)
+           for name, (args, _) in cases.items()}
+  for name, (_, expect) in cases.items():
+    p = procs[name].result(timeout=300, ok=False)
+    assert p.returncode == 2, (name, p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr, (name, p.stderr)
+    for s in expect:
+      assert s in p.stderr, (name, s, p.stderr)
+    assert not (tmp_path / name).exists(), name  # nothing was started
+
+
+# ---------------------------------------------------------------------------------------------
+# train.py / evaluate end to end (subprocesses)
+
+NUM_ENVS = 8
+MIN_REPLAY = 16  # prefill: 2 steps of 8 envs = 16 env steps
+PER_CALL = 5 * NUM_ENVS  # steps_per_call * num_envs = 40 env steps per jitted call
+# env steps after the prefill and each call: 16, 56, 96, 136, 176. Evals (and checkpoints) at
+# the first call reaching a multiple of 80: 96 (after 2 calls) and 176 (after 4).
+K_STEPS = MIN_REPLAY + 2 * PER_CALL  # 96
+END_STEPS = K_STEPS + 2 * PER_CALL  # 176
+TINY = [
+    "sac.num_envs=8", "sac.batch_size=32", "sac.grad_updates_per_step=2",
+    "sac.hidden_sizes=(32,32)", f"sac.min_replay_size={MIN_REPLAY}", "sac.max_replay_size=1000",
+    "env.episode_length=30", "train.steps_per_call=5", "train.eval_every=80",
+    f"train.num_timesteps={END_STEPS}", "train.eval_episodes=8", "train.final_eval_episodes=8",
+    "train.progress_bar=False", "train.max_wall_time_s=100000.0",
+]
+ONE_RUN = ["train.stop_at_target=False"]
+# the same config, split over two processes: an eval that reaches target 0 stops the first one
+# at K_STEPS (after its checkpoint); --resume with the same config goes on to END_STEPS
+SPLIT = ["train.stop_at_target=True", "train.target_success=0.0"]
+REPLAY = ["checkpoint.save_replay=True"]
+NO_REPLAY = ["checkpoint.save_replay=False"]
+EVAL_JSON_FIELDS = ["name", "success", "success_ci95", "episodes", "env_steps", "wall_time_s",
+                    "device", "commit", "command", "seeds", "config"]
+HELD_OUT_MAP = """\
+; a small held-out room written by the test (not a shipped map)
+######################
+#....................#
+#....................#
+#....................#
+#.....P.........T....#
+#....................#
+#....................#
+#..0.................#
+#....................#
+######################
+"""
+
+
+@pytest.fixture(scope="module")
+def sub_env(tmp_path_factory):
+  """Environment of the subprocesses: the session's persistent XLA cache (or a fresh one)."""
+  env = dict(os.environ)
+  cache = (jax.config.jax_compilation_cache_dir or env.get("JAX_COMPILATION_CACHE_DIR")
+           or str(tmp_path_factory.mktemp("xla_cache")))
+  env.update(JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+             JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="-1")
+  return env
+
+
+class Proc:
+  """A subprocess started now and awaited later (output to files: no pipe can fill up)."""
+
+  started: list["Proc"] = []
+
+  def __init__(self, args, env, log_dir):
+    self.args = [sys.executable, *map(str, args)]
+    name = f"p{len(Proc.started)}"
+    self._out, self._err = Path(log_dir) / f"{name}.out", Path(log_dir) / f"{name}.err"
+    with open(self._out, "w") as out, open(self._err, "w") as err:
+      self.p = subprocess.Popen(self.args, cwd=REPO, env=env, stdout=out, stderr=err)
+    Proc.started.append(self)
+
+  def result(self, timeout=600, ok=True):
+    """Waits; with ``ok``, asserts exit status 0 (showing the output otherwise)."""
+    self.returncode = self.p.wait(timeout=timeout)
+    self.stdout, self.stderr = self._out.read_text(), self._err.read_text()
+    if ok:
+      assert self.returncode == 0, (f"{self.args}\nrc {self.returncode}\n{self.stdout[-3000:]}\n"
+                                    f"{self.stderr[-6000:]}")
+    return self
+
+
+def train_py(workdir, sets, env, resume=False):
+  args = ["train.py", "--config", "room_l1", "--workdir", workdir, "--seed", "3"]
+  for s in TINY + sets:
+    args += ["--set", s]
+  return Proc(args + (["--resume"] if resume else []), env, Path(workdir).parent)
+
+
+def ckpt_dir(workdir, env_steps, lesson_idx=0):
+  return Path(workdir) / "checkpoints" / f"step_{env_steps * 10 + lesson_idx:012d}"
+
+
+def load_ckpt(workdir, env_steps):
+  """A checkpoint's whole payload, as orbax wrote it (no target needed)."""
+  d = ckpt_dir(workdir, env_steps)
+  assert (d / ckpt.MARKER).exists(), sorted(os.listdir(Path(workdir) / "checkpoints"))
+  return ocp.StandardCheckpointer().restore(str(d / "state"))
+
+
+def read_csv(path):
+  import csv
+  with open(path, encoding="utf-8") as f:
+    return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+  return tmp_path_factory.mktemp("runs")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def first_run(work, sub_env):
+  """Starts the one-process run at module start: the in-process tests overlap its compiles
+  (which fill the XLA cache the later runs reuse). Kills what is left at the end."""
+  yield train_py(work / "one", ONE_RUN + REPLAY, sub_env)
+  for proc in Proc.started:
+    if proc.p.poll() is None:
+      proc.p.kill()
+      proc.p.wait()
+
+
+@pytest.fixture(scope="module")
+def runs(first_run, work, sub_env):
+  """All the train.py runs, once: one (2K), split (K, then --resume K), bufferless split; and the
+  two evaluations of the first, all started as soon as what they need is there."""
+  w = dict(one=work / "one", split=work / "split", nobuf=work / "nobuf")
+  out = dict(dirs=w)
+  out["one"] = first_run.result()
+  split1 = train_py(w["split"], SPLIT + REPLAY, sub_env)
+  nobuf1 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env)
+  map_file = work / "held_out.txt"
+  map_file.write_text(HELD_OUT_MAP)
+  out["map_file"] = map_file
+  evaluate = ["-m", "relay_mjx.evaluate", "--run", w["one"], "--episodes", "8", "--json"]
+  out["eval_run"] = Proc(evaluate, sub_env, work)
+  out["eval_map"] = Proc(evaluate + ["--map", map_file], sub_env, work)
+  split1.result()
+  out["split1_eval"] = json.loads((w["split"] / "eval.json").read_text())
+  # plant what a killed or confused run leaves behind: --resume must not take them
+  good = ckpt_dir(w["split"], K_STEPS)
+  partial = w["split"] / "checkpoints" / "step_999999999990"
+  shutil.copytree(good / "state", partial / "state")
+  for f in sorted((partial / "state").rglob("*"))[::2]:
+    if f.is_file():
+      f.unlink()
+  other = w["split"] / "checkpoints" / "step_999999999980"
+  shutil.copytree(good, other)
+  meta = json.loads((other / ckpt.MARKER).read_text())
+  (other / ckpt.MARKER).write_text(json.dumps(dict(meta, step=K_STEPS * 10)))
+  split2 = train_py(w["split"], SPLIT + REPLAY, sub_env, resume=True)
+  nobuf1.result()
+  out["nobuf1_eval"] = json.loads((w["nobuf"] / "eval.json").read_text())
+  nobuf2 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env, resume=True)
+  out["split2"], out["nobuf2"] = split2.result(), nobuf2.result()
+  return out
+
+
+def test_train_py_end_to_end_outputs(runs):
+  wd = runs["dirs"]["one"]
+  ev = json.loads((wd / "eval.json").read_text())
+  missing = [k for k in EVAL_JSON_FIELDS if k not in ev]
+  assert not missing, missing
+  assert ev["name"] == "room_l1"
+  assert 0.0 <= ev["success"] <= 1.0
+  lo, hi = ev["success_ci95"]
+  assert 0.0 <= lo <= ev["success"] <= hi <= 1.0
+  assert ev["episodes"] == 8
+  assert ev["env_steps"] == END_STEPS
+  assert ev["grad_steps"] == 4 * 5 * 2  # 4 calls of 5 train steps, 2 SGD steps each
+  assert ev["wall_time_s"] > 0 and ev["seeds"] == [3]
+  assert ev["device"] and ev["commit"]
+  assert "train.py --config room_l1" in ev["command"] and "--seed 3" in ev["command"]
+  assert ev["config"]["sac"]["num_envs"] == NUM_ENVS and ev["config"]["seed"] == 3
+  assert ev["resumed_from_step"] is None
+  rows = read_csv(wd / "metrics.csv")
+  assert [int(r["env_steps"]) for r in rows] == [K_STEPS, END_STEPS]
+  assert set(loop.CSV_FIELDS) <= set(rows[0])
+  assert all(0.0 <= float(r["success"]) <= 1.0 and int(r["episodes"]) == 8 for r in rows)
+  assert ckpt.complete_steps(str(wd / "checkpoints")) == [K_STEPS * 10, END_STEPS * 10]
+  assert (wd / "policy" / ckpt.MARKER).exists() and (wd / "config.json").exists()
+  assert "room_l1: success" in runs["one"].stdout
+
+
+def test_evaluate_cli_on_run_and_held_out_map(runs):
+  res = json.loads(runs["eval_run"].result().stdout)  # stdout is the JSON alone
+  assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8 and res["lesson"] == 1
+  assert res["map"] == "room"
+  res = json.loads(runs["eval_map"].result().stdout)
+  assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8
+  assert res["map"] == str(runs["map_file"])
+  assert np.isfinite(res["return"]) and res["nonfinite"] == 0
+
+
+def test_resume_with_replay_is_bitwise_equal_to_one_run(runs):
+  one, split = runs["dirs"]["one"], runs["dirs"]["split"]
+  first = runs["split1_eval"]
+  assert first["env_steps"] == K_STEPS and first["resumed_from_step"] is None
+  ev = json.loads((split / "eval.json").read_text())
+  # the planted directories were ignored (not tried and failed): it resumed from the real
+  # checkpoint at K, without a fallback warning
+  assert ev["resumed_from_step"] == K_STEPS * 10, ev["resumed_from_step"]
+  assert "trying an older checkpoint" not in runs["split2"].stderr, runs["split2"].stderr[-3000:]
+  assert ev["env_steps"] == END_STEPS
+  # the first half is the same computation in both workdirs ...
+  assert_bitwise_equal(load_ckpt(one, K_STEPS), load_ckpt(split, K_STEPS), "checkpoint at K")
+  # ... and so is the second: one process K+K == K, new process, restore, K (policy, Q, target
+  # Q, alpha, optimizer states, normalizer, counters, RNG, env states and replay buffer)
+  a, b = load_ckpt(one, END_STEPS), load_ckpt(split, END_STEPS)
+  assert_bitwise_equal(a, b, "checkpoint at 2K")
+  assert differing(load_ckpt(one, K_STEPS)["ts"]["policy_params"], a["ts"]["policy_params"])
+  ev_one = json.loads((one / "eval.json").read_text())
+  for k in ("success", "return", "length", "env_steps", "grad_steps"):
+    assert ev[k] == ev_one[k], k
+  rows_one, rows_split = read_csv(one / "metrics.csv"), read_csv(split / "metrics.csv")
+  keys = ("env_steps", "grad_steps", "success", "return", "length")
+  assert [[r[k] for k in keys] for r in rows_one] == [[r[k] for k in keys] for r in rows_split]
+
+
+def test_resume_without_replay_refills_and_keeps_counting(runs):
+  wd = runs["dirs"]["nobuf"]
+  first = runs["nobuf1_eval"]
+  assert first["env_steps"] == K_STEPS
+  saved = load_ckpt(wd, K_STEPS)
+  assert set(saved) == {"ts"}  # no env states, no buffer
+  assert int(saved["ts"]["env_steps"]) == K_STEPS
+  ev = json.loads((wd / "eval.json").read_text())
+  assert ev["resumed_from_step"] == K_STEPS * 10
+  # the step count goes on from the checkpoint (never back to 0): + a refill of min_replay_size
+  # transitions with the restored policy, + two calls of training to the next eval
+  refill_end = K_STEPS + MIN_REPLAY
+  assert ev["env_steps"] == refill_end + 2 * PER_CALL > K_STEPS
+  assert ev["grad_steps"] == first["grad_steps"] + 2 * 5 * 2
+  rows = read_csv(wd / "metrics.csv")
+  assert [int(r["env_steps"]) for r in rows] == [K_STEPS, refill_end + 2 * PER_CALL]
+  assert [int(r["grad_steps"]) for r in rows] == [first["grad_steps"], ev["grad_steps"]]
+  end = load_ckpt(wd, ev["env_steps"])
+  assert int(end["ts"]["grad_steps"]) == ev["grad_steps"]
+  # it learned on: the policy moved away from the restored one
+  assert differing(saved["ts"]["policy_params"], end["ts"]["policy_params"])
