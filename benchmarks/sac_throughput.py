@@ -29,8 +29,8 @@ jitted call, Brax per pmapped epoch): the config's ``train.steps_per_call``, as 
   make_sac_networks(hidden_layer_sizes=..., q_network_layer_norm=...)``, ``--brax-epochs``
   epochs of ``--brax-steps-per-epoch`` train steps after its own prefill. Brax times each
   epoch itself and reports ``training/sps`` to ``progress_fn``; the first epoch includes its
-  compile, so SPS = env steps of epochs 2.. / their summed wall time and ``compile_s`` = first
-  epoch - the median timed epoch.
+  compile and, like ours, ``--warmup`` more are not timed, so SPS = env steps of the epochs after
+  those / their summed wall time; ``compile_s`` = first epoch - the median timed epoch.
   Two things stand in Brax 0.14.2's way, both handled here only:
   ``jax.device_put_replicated``, gone from jax >= 0.10, gets a shim (stack a leading device
   axis, ``device_put`` onto a one-axis mesh) set on ``jax`` for the duration of the call; and
@@ -88,15 +88,16 @@ from relay_mjx.training.loop import build
 # None: the same as ours, so both learners run the same number of train steps per dispatch.
 # GPU (H100, full config: 512 envs, 16 SGD steps of 512 per env step, 256x256 networks): the
 # run is mostly its five big compiles (two resets, Brax's prefill and the two training
-# programs, 10-25 s each) -- ours times 6 x 50 train steps, Brax 3 x 50 after its compile epoch.
+# programs, 10-25 s each) -- ours times 6 x 50 train steps, Brax 3 x 50 after its compile
+# epoch and one warm-up epoch.
 # CPU (2 cores): a train step of 512 envs takes ~1 s.
 DEFAULTS = {
-    "gpu": dict(calls=6, steps_per_call=None, warmup=1, brax_epochs=4,
+    "gpu": dict(calls=6, steps_per_call=None, warmup=1, brax_epochs=5,
                 brax_steps_per_epoch=None, max_seconds=150.0),
-    "cpu": dict(calls=2, steps_per_call=5, warmup=1, brax_epochs=3, brax_steps_per_epoch=None,
+    "cpu": dict(calls=2, steps_per_call=5, warmup=1, brax_epochs=4, brax_steps_per_epoch=None,
                 max_seconds=900.0),
 }
-QUICK = dict(calls=4, steps_per_call=25, warmup=1, brax_epochs=3, brax_steps_per_epoch=None,
+QUICK = dict(calls=4, steps_per_call=25, warmup=1, brax_epochs=4, brax_steps_per_epoch=None,
              max_seconds=170.0)
 # --quick: tiny learner settings (the env is the config's, unchanged)
 QUICK_SAC = dict(num_envs=8, batch_size=32, grad_updates_per_step=1, hidden_sizes=(32, 32),
@@ -126,12 +127,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                  help="train steps per call of ours (default: gpu the config's "
                       f"train.steps_per_call, cpu {DEFAULTS['cpu']['steps_per_call']}, quick "
                       f"{QUICK['steps_per_call']})")
-  p.add_argument("--warmup", type=int, default=None, help="untimed calls after the compile")
+  p.add_argument("--warmup", type=int, default=None,
+                 help="untimed calls (ours) and epochs (Brax) after the compiling one "
+                      "(default 1)")
   p.add_argument("--min-time", type=float, default=1.0,
                  help="time at least this many seconds of each learner: ours takes more calls "
                       "(up to 20x --calls), Brax more epochs (predicted from ours, up to 20)")
   p.add_argument("--brax-epochs", type=int, default=None,
-                 help="Brax training epochs, the first untimed (compile); >= 2 (default: gpu "
+                 help="Brax training epochs, the first (compile) and --warmup more untimed; "
+                      ">= 2 + --warmup (default: gpu "
                       f"{DEFAULTS['gpu']['brax_epochs']}, cpu {DEFAULTS['cpu']['brax_epochs']})")
   p.add_argument("--brax-steps-per-epoch", type=int, default=None,
                  help="train steps per Brax epoch (default: --steps-per-call)")
@@ -162,8 +166,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
   if a.calls < 1 or (a.steps_per_call or 1) < 1 or a.warmup < 0 or (
       a.brax_steps_per_epoch or 1) < 1:
     p.error("--calls, --steps-per-call, --brax-steps-per-epoch must be >= 1, --warmup >= 0")
-  if a.brax_epochs < 2:
-    p.error("--brax-epochs must be >= 2 (the first one compiles)")
+  if a.brax_epochs < 2 + a.warmup:
+    p.error("--brax-epochs must be >= 2 + --warmup (the first one compiles, --warmup more "
+            "warm up)")
   # a --quick run never overwrites the real figures
   a.out = a.out or os.path.join(
       "results", f"sac_throughput_{a.platform}{'_quick' if a.quick else ''}.json")
@@ -401,10 +406,10 @@ def plan_brax(args, ours: dict[str, Any], left: float, num_envs: int) -> tuple[i
     return epochs, None
   per_epoch = args.brax_steps_per_epoch * num_envs / ours["sps"]
   # enough timed epochs for --min-time at our rate (Brax's is of the same order)
-  epochs = max(epochs, min(1 + math.ceil(args.min_time / per_epoch), 21))
+  epochs = max(epochs, min(1 + args.warmup + math.ceil(args.min_time / per_epoch), 21))
   fixed = 1.2 * (ours.get("init_s", 0) + ours.get("prefill_s", 0) + ours.get("compile_s", 0))
   wanted = epochs
-  while epochs > 2 and fixed + epochs * per_epoch > left:
+  while epochs > 2 + args.warmup and fixed + epochs * per_epoch > left:
     epochs -= 1
   note = None
   if epochs < wanted:
@@ -461,7 +466,8 @@ def bench_brax(tenv, cfg, args, epochs: int, res: dict[str, Any], save) -> None:
     first_s = epoch_env_steps / first["sps"]
     res["prefill_s"] = first["walltime_s"] - first_s  # Brax starts its clock at the prefill
     res["first_epoch_s"] = first_s
-  timed = rows[1:]
+  res["warmup_epochs"] = args.warmup
+  timed = rows[1 + args.warmup:]
   if timed:
     times = [epoch_env_steps / r["sps"] for r in timed]
     res.update(timed_epochs=len(timed), timed_env_steps=len(timed) * epoch_env_steps,

@@ -1,8 +1,8 @@
 """Smoke tests of benchmarks/sac_throughput.py (ours against Brax's stock SAC) in --quick mode.
 
-The default test runs both learners on the toy PointMass env (``--env point_mass``: ~20 s on a
-2-core CPU). On the room env a --quick run compiles four MJX programs (~100 s on an idle 2-core
-CPU, 2-3 min on a busy one); that case runs only with RELAY_MJX_SLOW_TESTS=1.
+The tests run both learners on the toy PointMass env (``--env point_mass``: ~20 s on a 2-core
+CPU). On the room env a --quick run compiles four MJX programs (~100 s on an idle 2-core CPU):
+that is a benchmark run (``python benchmarks/sac_throughput.py --quick``), not a test.
 """
 
 from __future__ import annotations
@@ -56,7 +56,8 @@ def _check(bench, r: dict, env_kind: str) -> None:
   assert "error" not in brax, brax.get("traceback", brax.get("error"))
   for k in ("sps", "median_epoch_sps", "compile_s", "first_epoch_s", "timed_s"):
     assert _positive(brax[k]), (k, brax)
-  assert brax["timed_epochs"] >= bench.QUICK["brax_epochs"] - 1
+  assert brax["timed_epochs"] >= bench.QUICK["brax_epochs"] - 1 - bench.QUICK["warmup"]
+  assert brax["timed_epochs"] == len(brax["epochs"]) - 1 - brax["warmup_epochs"]
   assert brax["steps_per_epoch"] == 25 and brax["epoch_env_steps"] == 25 * s["num_envs"]
   assert [e["env_steps"] for e in brax["epochs"]] == [
       (i + 1) * brax["epoch_env_steps"] for i in range(len(brax["epochs"]))]
@@ -74,18 +75,6 @@ def test_sac_throughput_quick_point_mass(tmp_path):
   assert r["ours"]["sps"] == pytest.approx(payload["ours"]["sps"])
   _check(bench, r, "point_mass")
   assert hasattr(jax, "device_put_replicated") == had_shim  # the shim did not outlive Brax
-
-
-@pytest.mark.skipif(not os.environ.get("RELAY_MJX_SLOW_TESTS"),
-                    reason="room env: four MJX compiles (set RELAY_MJX_SLOW_TESTS=1)")
-@pytest.mark.timeout(600)
-def test_sac_throughput_quick_room(tmp_path):
-  bench = _load()
-  out = tmp_path / "sac_throughput.json"
-  bench.main(["--quick", "--out", str(out)])
-  r = json.loads(out.read_text())
-  _check(bench, r, "room")
-  assert r["config"] == "room_l1" and r["env"]["lesson"] == 1
 
 
 @pytest.mark.timeout(120)
@@ -113,10 +102,11 @@ def test_sac_throughput_defaults():
                               else bench.DEFAULTS["cpu"]["steps_per_call"])
   assert a.brax_steps_per_epoch == a.steps_per_call
   assert cfg.sac.num_envs == 512  # the config's own settings unless --quick / --set
-  q = bench.parse_args(["--quick", "--set", "sac.batch_size=16", "--brax-epochs", "2"])
+  q = bench.parse_args(["--quick", "--set", "sac.batch_size=16", "--brax-epochs", "3"])
   assert q.out == os.path.join("results", f"sac_throughput_{q.platform}_quick.json")
   qc = bench.make_config(q)
-  assert qc.sac.num_envs == 8 and qc.sac.batch_size == 16 and q.brax_epochs == 2
+  assert qc.sac.num_envs == 8 and qc.sac.batch_size == 16 and q.brax_epochs == 3
   assert q.steps_per_call == bench.QUICK["steps_per_call"] == q.brax_steps_per_epoch
   with pytest.raises(SystemExit):
-    bench.parse_args(["--brax-epochs", "1"])
+    bench.parse_args(["--brax-epochs", "2"])  # with the default --warmup 1: nothing left to time
+  assert bench.parse_args(["--brax-epochs", "2", "--warmup", "0"]).brax_epochs == 2
