@@ -50,7 +50,7 @@ def table() -> str:
     r = _load(path)
     for env_name, e in r.get("envs", {}).items():
       best = e.get("best") or {}
-      c = e.get("c_best", {})
+      c = e.get("c_best") or {}  # a run may skip C MuJoCo (--c-max-batch below its batches)
       thr.append(f"| {env_name} | {r['device']} | {best.get('batch', '-')} | "
                  f"{best.get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"{c.get('all_threads', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
@@ -72,8 +72,11 @@ def main() -> int:
     return 2
   head, rest = text.split(START, 1)
   _, tail = rest.split(END, 1)
-  with open(readme, "w", encoding="utf-8") as f:
-    f.write(head + START + "\n" + table() + "\n" + END + tail)
+  new = head + START + "\n" + table() + "\n" + END + tail  # built first: a failure keeps README
+  tmp = readme + ".tmp"
+  with open(tmp, "w", encoding="utf-8") as f:
+    f.write(new)
+  os.replace(tmp, readme)
   return 0
 
 
