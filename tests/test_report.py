@@ -1,0 +1,39 @@
+"""The README's results table comes from results/*.json, and a failure never truncates README."""
+
+import json
+
+import pytest
+
+from relay_mjx import report
+
+
+def _repo(tmp_path, results):
+  (tmp_path / "results").mkdir()
+  for name, payload in results.items():
+    (tmp_path / "results" / name).write_text(json.dumps(payload))
+  readme = tmp_path / "README.md"
+  readme.write_text(f"# title\n\n{report.START}\nold table\n{report.END}\ntail text\n")
+  return readme
+
+
+def test_table_copies_the_result_files(tmp_path, monkeypatch):
+  readme = _repo(tmp_path, {
+      "room_l9.json": dict(name="room_l9", success=0.8125, success_ci95=[0.7, 0.9], episodes=16,
+                           env_steps=12345, wall_time_s=42.0, device="cpu", commit="abc" * 5),
+      "env_throughput_gpu_x.json": dict(device="gpu", envs={"corridor": dict(
+          best=dict(batch=64, physics_steps_per_s=1234.0), c_best=None)})})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert "| room_l9 | 0.812 (0.700-0.900) | 16 | 12,345 | 42 s | cpu |" in text
+  assert "| corridor | gpu | 64 | 1,234 | nan | nan |" in text  # no C MuJoCo rows: nan, no crash
+  assert "old table" not in text and text.startswith("# title") and text.endswith("tail text\n")
+
+
+def test_a_broken_result_file_leaves_readme_intact(tmp_path, monkeypatch):
+  readme = _repo(tmp_path, {"bad.json": dict(name="bad", success=0.5)})  # no success_ci95
+  before = readme.read_text()
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  with pytest.raises(KeyError):
+    report.main()
+  assert readme.read_text() == before
