@@ -43,8 +43,6 @@ def make_env(kind: str, map: str | Layout | None = None, lesson: int | None = No
     layout = map
   elif map is not None:
     cfg.map = map
-  with cfg.unlocked():
-    pass
   cfg.lock()
   try:
     cfg.update(overrides)
