@@ -555,3 +555,13 @@ def test_heuristic_solves_room_lesson_1(room1):
   assert res["success"].mean() >= 0.8, res["success"].mean()
   # a success ends the episode early
   assert np.all(res["length"][res["success"] > 0] < env.config.episode_length)
+
+
+def test_make_env_rejects_unknown_options_by_name():
+  import relay_mjx
+  with pytest.raises(KeyError, match="'episode_lenght'; did you mean episode_length"):
+    relay_mjx.make_env("room", episode_lenght=3)
+  with pytest.raises(KeyError, match="'scene.robot_radus'; did you mean scene.robot_radius"):
+    relay_mjx.make_env("corridor", scene={"robot_radus": 0.1})
+  with pytest.raises(ValueError, match="unknown env kind 'hallway'"):
+    relay_mjx.make_env("hallway")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import difflib
+
 import ml_collections
 
 from relay_mjx.envs.base import Env, State
@@ -44,13 +46,22 @@ def make_env(kind: str, map: str | Layout | None = None, lesson: int | None = No
   elif map is not None:
     cfg.map = map
   cfg.lock()
-  try:
-    cfg.update(overrides)
-  except (AttributeError, KeyError) as e:
-    raise KeyError(f"unknown {kind} env option: {e}") from None
+  _check_keys(kind, cfg, overrides)
+  cfg.update(overrides)
   if layout is None:
     layout = load_map(cfg.map)
   return _KINDS[kind][0](cfg, layout)
+
+
+def _check_keys(kind, cfg, overrides, prefix=""):
+  """Unknown override keys raise a KeyError naming them and the closest known keys."""
+  for k, v in overrides.items():
+    if k not in cfg:
+      close = difflib.get_close_matches(k, list(cfg.keys()), n=3)
+      hint = f"; did you mean {', '.join(prefix + c for c in close)}?" if close else ""
+      raise KeyError(f"unknown {kind} env option {prefix + k!r}{hint}")
+    if isinstance(v, dict) and isinstance(cfg[k], ml_collections.ConfigDict):
+      _check_keys(kind, cfg[k], v, prefix + k + ".")
 
 
 __all__ = ["Env", "State", "RoomEnv", "CorridorEnv", "TrainingEnv", "make_env", "default_config"]
