@@ -25,7 +25,6 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
   lay = env.unwrapped.obs_layout
   spec = env.unwrapped.spec
   clear = spec.parcel_radius + spec.robot_radius + margin
-  vmax = spec.max_speed
 
   def policy(obs):
     parcel_rel = obs[..., lay["parcel_rel"]]  # parcel - robot
@@ -61,5 +60,4 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
     n = geo.safe_norm(v, keepdims=True)
     return v / jnp.maximum(n, 1.0)
 
-  del vmax
   return policy

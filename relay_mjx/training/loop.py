@@ -132,7 +132,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   ts, env_state, buffer_state = agent.init(key)
   lesson_idx, restored_from, need_fill, train_time0 = 0, None, True, 0.0
   if resume:
-    target = _payload(ts, env_state, buffer_state, cfg, lesson_idx)
+    target = _payload(ts, env_state, buffer_state, cfg)
     got = ckpt.restore_latest(ckpt_dir, target)
     if got is not None:
       step, payload = got
@@ -160,7 +160,6 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   history: list[dict[str, Any]] = []
   train_time = train_time0
   compile_s = None
-  final: dict[str, Any] | None = None
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
   while lesson_idx < len(lessons):
     lesson = lessons[lesson_idx]
@@ -175,7 +174,6 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
     need_fill = False
     next_eval = (int(ts.env_steps) // cfg.train.eval_every + 1) * cfg.train.eval_every
     bar = _progress(cfg, int(ts.env_steps))
-    reached = False
     while int(ts.env_steps) < cfg.train.num_timesteps:
       t0 = time.time()
       ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call)
@@ -253,7 +251,7 @@ def _resolve(path: str) -> str:
   return path if os.path.isabs(path) or os.path.exists(path) else os.path.join(REPO, path)
 
 
-def _payload(ts, env_state, buffer_state, cfg, lesson_idx):
+def _payload(ts, env_state, buffer_state, cfg):
   p = {"ts": ts}
   if cfg.checkpoint.save_replay:
     p.update(env=env_state, buffer=buffer_state)
@@ -265,7 +263,7 @@ def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times):
               wall_time_s=times[0], train_time_s=times[1],
               commit=prov["commit"], name=cfg.name)
   ckpt.save(ckpt_dir, int(ts.env_steps) * 10 + lesson_idx,
-            _payload(ts, env_state, buffer_state, cfg, lesson_idx), meta, cfg.checkpoint.keep)
+            _payload(ts, env_state, buffer_state, cfg), meta, cfg.checkpoint.keep)
 
 
 def _save_policy(workdir, ts, cfg, lesson, prov):
