@@ -1,26 +1,40 @@
-"""A jitted SAC learner built from brax.training parts.
+"""A jitted, data-parallel SAC learner built from brax.training parts.
 
 Brax's own ``sac.train`` cannot serve (it breaks on jax >= 0.10 where
 ``jax.device_put_replicated`` is gone, refuses dict observations, saves only the policy, and has
 no room for a second network), so this module composes its parts instead:
 
 - networks: ``brax.training.agents.sac.networks.make_sac_networks`` (tanh-normal policy, twin Q);
-- losses: ``brax.training.agents.sac.losses.make_losses`` (Haarnoja et al. 2018, eqs. 5, 7, 18);
-- updates: ``brax.training.gradients.gradient_update_fn``;
 - acting: ``brax.training.acting.actor_step``;
 - observation normaliser: ``brax.training.acme.running_statistics``;
 - replay: a ring buffer on ``brax.training.replay_buffers.QueueBase`` (Brax's
   ``UniformSamplingQueue`` rolls the whole buffer on every insert once it is full, which costs a
   full copy per step on a GPU; a ring write costs only the rows inserted).
 
-Two departures from Brax's SAC, both deliberate:
+Departures from Brax's SAC, all deliberate:
 
 - Truncated episodes bootstrap from the true final observation (the training wrapper keeps it in
   ``info['terminal_obs']``) with discount 1, instead of being masked out of the critic loss.
+- The three SAC losses (Haarnoja et al. 2018, eqs. 5, 7, 18, as ``brax.training.agents.sac.
+  losses``) are one function with one backward pass (`SAC.losses`): the actor and temperature
+  terms share one policy forward pass and one sampled action, every term sees the parameters
+  of the start of the SGD step, and ``stop_gradient`` keeps each term to its own parameters.
+  Brax runs three updates, each with its own forward passes, in sequence.
+- The policy noise is an input (``noise``, standard normal, one row per transition), drawn once
+  per train step beside the replay sample. So an SGD step is a pure function of its batch, and
+  the data-parallel step is exactly the single-device step on the same batch.
 - ONE jitted `train_step` does everything per iteration: step all envs with the current policy,
-  insert, and run ``grad_updates_per_step`` SGD steps. `train_steps` scans it. No ``pmap``: the
-  leading (env) axis of every batch is a plain array axis, so the step can later be sharded over
-  a device mesh with ``jax.sharding`` without a rewrite.
+  insert, and run ``grad_updates_per_step`` SGD steps. `train_steps` scans it.
+
+Data parallelism (``jax.sharding``, no ``pmap``): the learner runs under ``jax.shard_map`` over a
+one-axis `Mesh` (axis ``'data'``) of ``devices`` devices (all by default; one device runs the
+same code). The env batch is split over the devices, each device owns a ring buffer of
+``max_replay_size / devices`` rows that its own envs fill and sample
+``batch_size / devices`` rows per SGD step from; parameters, optimizer and normaliser states are
+replicated, gradients and the normaliser's statistics are averaged over devices (``lax.pmean`` /
+``psum``), so every device applies the same update. ``num_envs``, ``batch_size`` and
+``max_replay_size`` are global and must divide by the device count. The buffer state carries a
+leading device axis; `relayout_replay` moves a saved buffer onto another device count.
 
 Everything that must survive a restart lives in one `TrainingState`.
 """
@@ -33,12 +47,13 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 import ml_collections
+import numpy as np
 import optax
-from brax.training import acting, gradients, replay_buffers, types
+from brax.training import acting, replay_buffers, types
 from brax.training.acme import running_statistics, specs
-from brax.training.agents.sac import losses as sac_losses
 from brax.training.agents.sac import networks as sac_networks
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from relay_mjx.envs.base import strong_types
 
@@ -114,14 +129,49 @@ class RingReplay(replay_buffers.QueueBase):
     return buffer_state.sample_position
 
 
-class SAC:
-  """SAC on a batched `TrainingEnv` (``reset(keys)``, ``step(states, actions)``)."""
+AXIS = "data"  # the mesh axis the env batch and the replay buffer are split over
 
-  def __init__(self, env, config: ml_collections.ConfigDict):
+
+def make_mesh(devices: int = 0) -> Mesh:
+  """A one-axis mesh (``'data'``) over the first ``devices`` devices (0: all, of every host)."""
+  avail = jax.devices()
+  n = len(avail) if int(devices) <= 0 else int(devices)
+  if n > len(avail):
+    raise ValueError(f"parallel.devices={devices}: only {len(avail)} {avail[0].platform} "
+                     f"device(s) are visible")
+  return Mesh(np.asarray(avail[:n]), (AXIS,))
+
+
+def _squeeze(tree):  # a device's block of a leading-device-axis tree -> that device's own tree
+  return jax.tree.map(lambda x: x[0], tree)
+
+
+def _unsqueeze(tree):
+  return jax.tree.map(lambda x: x[None], tree)
+
+
+class SAC:
+  """SAC on a batched `TrainingEnv` (``reset(keys)``, ``step(states, actions)``).
+
+  ``mesh``: the devices to run on (`make_mesh`; default all). Every public jitted method takes
+  and returns global arrays: the `TrainingState` replicated, the env state split over
+  ``'data'`` along its env axis, the replay state along its leading device axis.
+  """
+
+  def __init__(self, env, config: ml_collections.ConfigDict, mesh: Mesh | None = None):
     self.env = env
     self.config = c = config
+    self.mesh = make_mesh() if mesh is None else mesh
+    self.num_devices = n = int(self.mesh.devices.size)
+    for k in ("num_envs", "batch_size", "max_replay_size"):
+      if int(c[k]) % n:
+        raise ValueError(f"sac.{k}={c[k]} does not split evenly over {n} devices "
+                         "(set parallel.devices, or make it a multiple)")
+    if c.max_replay_size < c.num_envs:
+      raise ValueError(f"max_replay_size {c.max_replay_size} < num_envs {c.num_envs}")
     self.obs_size = env.observation_size
     self.action_size = env.action_size
+    self.target_entropy = -0.5 * self.action_size  # as Brax's SAC
     normalize = running_statistics.normalize if c.normalize_observations else (lambda x, y: x)
     self.networks = sac_networks.make_sac_networks(
         observation_size=self.obs_size, action_size=self.action_size,
@@ -136,21 +186,23 @@ class SAC:
         observation=dummy_obs, action=jnp.zeros((self.action_size,)), reward=jnp.float32(0),
         discount=jnp.float32(0), next_observation=dummy_obs,
         extras={"state_extras": {"truncation": jnp.float32(0)}, "policy_extras": {}})
-    if c.max_replay_size < c.num_envs:
-      raise ValueError(f"max_replay_size {c.max_replay_size} < num_envs {c.num_envs}")
-    self.replay = RingReplay(max_replay_size=int(c.max_replay_size),
+    # one ring per device, sampled for its share of every SGD batch
+    self.replay = RingReplay(max_replay_size=int(c.max_replay_size) // n,
                              dummy_data_sample=self._dummy_transition,
-                             sample_batch_size=int(c.batch_size * c.grad_updates_per_step))
-    alpha_loss, critic_loss, actor_loss = sac_losses.make_losses(
-        self.networks, reward_scaling=c.reward_scaling, discounting=c.discounting,
-        action_size=self.action_size)
-    self._alpha_update = gradients.gradient_update_fn(alpha_loss, self.alpha_optimizer, None)
-    self._critic_update = gradients.gradient_update_fn(critic_loss, self.q_optimizer, None)
-    self._actor_update = gradients.gradient_update_fn(actor_loss, self.policy_optimizer, None)
+                             sample_batch_size=int(c.batch_size * c.grad_updates_per_step) // n)
+    self.replicated = NamedSharding(self.mesh, P())
+    self.split = NamedSharding(self.mesh, P(AXIS))
+
+  def _sharded(self, f, in_specs, out_specs):
+    # check_vma off: parameters are kept replicated by averaging gradients explicitly (pmean),
+    # as a pmapped learner does; with it on, jax would also psum the gradients of replicated
+    # inputs on its own.
+    return jax.shard_map(f, mesh=self.mesh, in_specs=in_specs, out_specs=out_specs,
+                         check_vma=False)
 
   # ---- state ----
   def init(self, key: jax.Array):
-    """-> (TrainingState, env_state, buffer_state), all fresh."""
+    """-> (TrainingState, env_state, buffer_state), all fresh and placed on the mesh."""
     k_pol, k_q, k_env, k_buf, k_run = jax.random.split(key, 5)
     policy_params = self.networks.policy_network.init(k_pol)
     q_params = self.networks.q_network.init(k_q)
@@ -164,15 +216,34 @@ class SAC:
         normalizer_params=running_statistics.init_state(
             specs.Array((self.obs_size,), jnp.dtype("float32"))),
         env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32), key=k_run)
-    env_state = self.reset_envs(k_env)
+    buffer_state = jax.vmap(self.replay.init)(jax.random.split(k_buf, self.num_devices))
     # strong types: init_state leaves python scalars (std_eps); as weak-typed leaves they made
     # the first call of every jitted function on this state (an eval too) trace a second time
-    return strong_types((ts, env_state, self.replay.init(k_buf)))
+    return self.shard(*strong_types((ts, self.reset_envs(k_env), buffer_state)))
+
+  def shard(self, ts, env_state, buffer_state):
+    """Places the three states on the mesh (after a restore or a warm start, say)."""
+    return (jax.device_put(ts, self.replicated), jax.device_put(env_state, self.split),
+            jax.device_put(buffer_state, self.split))
+
+  def replay_shapes(self, devices: int | None = None):
+    """Shapes and dtypes of a replay state split over ``devices`` (default: this mesh's)."""
+    n = self.num_devices if devices is None else int(devices)
+    cap, dim = int(self.config.max_replay_size), self.replay._data_shape[1]
+    if cap % n:
+      raise ValueError(f"max_replay_size {cap} does not split over {n} devices")
+    s = jax.ShapeDtypeStruct
+    return replay_buffers.ReplayBufferState(
+        data=s((n, cap // n, dim), self.replay._data_dtype),
+        insert_position=s((n,), jnp.int32), sample_position=s((n,), jnp.int32),
+        key=s((n, 2), jnp.uint32))
 
   @functools.partial(jax.jit, static_argnums=0)
   def reset_envs(self, key):
+    # the keys are split globally, so the env states are the same on any number of devices;
     # jitted: every output leaf gets a buffer of its own, so the env state can be donated
-    return self.env.reset(jax.random.split(key, self.config.num_envs))
+    keys = jax.random.split(key, self.config.num_envs)
+    return self._sharded(self.env.reset, P(AXIS), P(AXIS))(keys)
 
   # ---- policies ----
   def policy_params(self, ts: TrainingState):
@@ -188,8 +259,9 @@ class SAC:
     stable function, so a jitted rollout taking ``params`` as an argument compiles once."""
     return self._make_policy(params, deterministic=True)(obs, jax.random.PRNGKey(0))[0]
 
-  # ---- acting ----
+  # ---- acting (runs per device, inside shard_map) ----
   def _act(self, ts: TrainingState, env_state, buffer_state, key, explore: bool = True):
+    key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))  # each device its own actions
     if explore:
       policy = self._make_policy(self.policy_params(ts), deterministic=False)
     else:  # uniform random actions (prefill before the policy is worth anything)
@@ -204,87 +276,173 @@ class SAC:
         discount=tr.discount + trunc,  # = 1 - termination, termination = done - truncation
         extras={"state_extras": {"truncation": jnp.zeros_like(trunc)}, "policy_extras": {}})
     normalizer = ts.normalizer_params
-    if self.config.normalize_observations:
-      normalizer = running_statistics.update(normalizer, tr.observation)
+    if self.config.normalize_observations:  # statistics of every device's observations
+      normalizer = running_statistics.update(normalizer, tr.observation, pmap_axis_name=AXIS)
     buffer_state = self.replay.insert(buffer_state, tr)
-    ts = ts.replace(normalizer_params=normalizer, env_steps=ts.env_steps + env_state.obs.shape[0])
+    ts = ts.replace(normalizer_params=normalizer,
+                    env_steps=ts.env_steps + int(self.config.num_envs))
     return ts, env_state, buffer_state, _episode_metrics(env_state)
 
   # ---- learning ----
-  def _sgd_step(self, carry, transitions):
-    ts, key = carry
-    c = self.config
-    key, k_alpha, k_critic, k_actor = jax.random.split(key, 4)
-    alpha_loss, log_alpha, alpha_opt = self._alpha_update(
-        ts.log_alpha, ts.policy_params, ts.normalizer_params, transitions, k_alpha,
-        optimizer_state=ts.alpha_optimizer_state)
+  def losses(self, params, target_q_params, normalizer_params, batch):
+    """The SAC losses on ``batch = (transitions, noise)``, ``noise``: (B, 2, action_size).
+
+    ``params = (q_params, policy_params, log_alpha)``; -> (sum, parts). Each term reaches only
+    its own parameters (``stop_gradient`` elsewhere), so the gradient of the sum is the three
+    gradients of Brax's three updates, each at the parameters of the start of the step.
+    """
+    q_params, policy_params, log_alpha = params
+    tr, noise = batch
+    c, sg = self.config, jax.lax.stop_gradient
+    pol, qnet = self.networks.policy_network, self.networks.q_network
+    dist = self.networks.parametric_action_distribution
     alpha = jnp.exp(log_alpha)
-    critic_loss, q_params, q_opt = self._critic_update(
-        ts.q_params, ts.policy_params, ts.normalizer_params, ts.target_q_params, alpha,
-        transitions, k_critic, optimizer_state=ts.q_optimizer_state)
-    actor_loss, policy_params, policy_opt = self._actor_update(
-        ts.policy_params, ts.normalizer_params, q_params, alpha, transitions, k_actor,
-        optimizer_state=ts.policy_optimizer_state)
-    target = jax.tree.map(lambda t, q: t * (1 - c.tau) + q * c.tau, ts.target_q_params, q_params)
+
+    def sample(obs, policy, eps):  # reparametrised pre-tanh sample and its log-probability
+      p = pol.apply(normalizer_params, policy, obs)
+      d = dist.create_dist(p)
+      raw = d.loc + d.scale * eps
+      return dist.postprocess(raw), dist.log_prob(p, raw)
+
+    # critic (eq. 5): Q(s, a) -> r + gamma d (min_i Q'_i(s', a') - alpha log pi(a'|s'))
+    next_action, next_logp = sample(tr.next_observation, sg(policy_params), noise[:, 1])
+    next_q = qnet.apply(normalizer_params, target_q_params, tr.next_observation, next_action)
+    next_v = jnp.min(next_q, axis=-1) - sg(alpha) * next_logp
+    target = sg(tr.reward * c.reward_scaling + tr.discount * c.discounting * next_v)
+    q = qnet.apply(normalizer_params, q_params, tr.observation, tr.action)
+    critic_loss = 0.5 * jnp.mean(jnp.square(q - target[:, None]))
+    # actor (eq. 7) and temperature (eq. 18), on one sampled action
+    action, logp = sample(tr.observation, policy_params, noise[:, 0])
+    q_pi = qnet.apply(normalizer_params, sg(q_params), tr.observation, action)
+    actor_loss = jnp.mean(sg(alpha) * logp - jnp.min(q_pi, axis=-1))
+    alpha_loss = jnp.mean(alpha * sg(-logp - self.target_entropy))
+    parts = dict(critic_loss=critic_loss, actor_loss=actor_loss, alpha_loss=alpha_loss)
+    return critic_loss + actor_loss + alpha_loss, parts
+
+  def _sgd_step(self, ts: TrainingState, batch):
+    """One SGD step on this device's share of the batch; gradients averaged over devices."""
+    params = (ts.q_params, ts.policy_params, ts.log_alpha)
+    (_, parts), grads = jax.value_and_grad(self.losses, has_aux=True)(
+        params, ts.target_q_params, ts.normalizer_params, batch)
+    g_q, g_pi, g_alpha = jax.lax.pmean(grads, AXIS)
+    u, q_opt = self.q_optimizer.update(g_q, ts.q_optimizer_state)
+    q_params = optax.apply_updates(ts.q_params, u)
+    u, policy_opt = self.policy_optimizer.update(g_pi, ts.policy_optimizer_state)
+    policy_params = optax.apply_updates(ts.policy_params, u)
+    u, alpha_opt = self.alpha_optimizer.update(g_alpha, ts.alpha_optimizer_state)
+    log_alpha = optax.apply_updates(ts.log_alpha, u)
+    tau = self.config.tau
+    target = jax.tree.map(lambda t, q: t * (1 - tau) + q * tau, ts.target_q_params, q_params)
     ts = ts.replace(policy_params=policy_params, policy_optimizer_state=policy_opt,
                     q_params=q_params, q_optimizer_state=q_opt, target_q_params=target,
                     log_alpha=log_alpha, alpha_optimizer_state=alpha_opt,
                     grad_steps=ts.grad_steps + 1)
-    return (ts, key), dict(critic_loss=critic_loss, actor_loss=actor_loss,
-                           alpha_loss=alpha_loss, alpha=alpha)
+    return ts, dict(jax.lax.pmean(parts, AXIS), alpha=jnp.exp(log_alpha))
+
+  @functools.partial(jax.jit, static_argnums=0)
+  def sgd_update(self, ts: TrainingState, batch):
+    """One SGD step on a global ``batch = (transitions, noise)`` split over the mesh (its rows
+    must divide by the device count); -> (TrainingState, losses). On any number of devices
+    this is the same step: the mean of equal shards' mean gradients is the mean gradient."""
+    return self._sharded(self._sgd_step, (P(), P(AXIS)), (P(), P()))(ts, batch)
 
   def train_step(self, ts: TrainingState, env_state, buffer_state):
-    """One iteration: act in every env, insert, then ``grad_updates_per_step`` SGD steps."""
-    key, k_act, k_sgd = jax.random.split(ts.key, 3)
+    """One iteration on this device (inside shard_map): act in its envs, insert, then
+    ``grad_updates_per_step`` SGD steps on batches drawn from its own ring."""
+    key, k_act, k_noise = jax.random.split(ts.key, 3)
     ts = ts.replace(key=key)
     ts, env_state, buffer_state, ep = self._act(ts, env_state, buffer_state, k_act)
     buffer_state, tr = self.replay.sample(buffer_state)
     g = self.config.grad_updates_per_step
     tr = jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), tr)
-    (ts, _), m = jax.lax.scan(self._sgd_step, (ts, k_sgd), tr)
+    noise = jax.random.normal(jax.random.fold_in(k_noise, jax.lax.axis_index(AXIS)),
+                              tr.action.shape[:2] + (2, self.action_size))
+    ts, m = jax.lax.scan(self._sgd_step, ts, (tr, noise))
     metrics = {k: jnp.mean(v) for k, v in m.items()}
     metrics.update(ep)
     return ts, env_state, buffer_state, metrics
 
+  def _scan_on_mesh(self, step, ts, env_state, buffer_state, n):
+    """``n`` calls of ``step(ts, es, bs) -> (ts, es, bs, metrics)`` per device, scanned."""
+    def local(ts, es, bs):
+      def body(carry, _):
+        ts, es, bs, m = step(*carry)
+        return (ts, es, bs), m
+      (ts, es, bs), m = jax.lax.scan(body, (ts, es, _squeeze(bs)), None, length=n)
+      return ts, es, _unsqueeze(bs), _reduce_metrics(m)
+    specs = (P(), P(AXIS), P(AXIS))
+    ts, es, bs, m = self._sharded(local, specs, specs + (P(),))(ts, env_state, buffer_state)
+    # Strong types out: acting leaves weak-typed leaves (the normalizer's std_eps, the wrapper's
+    # info['truncation']); a state restored from a checkpoint has none, so a resumed run
+    # retraced and recompiled train_steps (a full env compile) on its first call.
+    return (*strong_types((ts, es, bs)), m)
+
   @functools.partial(jax.jit, static_argnums=(0, 4), donate_argnums=(2, 3))
   def train_steps(self, ts, env_state, buffer_state, n: int):
     """``n`` train steps in one jitted scan; metrics are summed (episode counts) or averaged."""
-    def body(carry, _):
-      ts, es, bs = carry
-      ts, es, bs, m = self.train_step(ts, es, bs)
-      return (ts, es, bs), m
-    (ts, env_state, buffer_state), m = jax.lax.scan(body, (ts, env_state, buffer_state), None,
-                                                    length=n)
-    # strong types out (see `collect`)
-    return (*strong_types((ts, env_state, buffer_state)), _reduce_metrics(m))
+    return self._scan_on_mesh(self.train_step, ts, env_state, buffer_state, n)
 
   @functools.partial(jax.jit, static_argnums=(0, 4, 5), donate_argnums=(2, 3))
   def collect(self, ts, env_state, buffer_state, n: int, explore: bool):
     """``n`` acting steps without learning (prefill / refill of the replay buffer)."""
-    def body(carry, _):
-      ts, es, bs = carry
+    def step(ts, es, bs):
       key, k = jax.random.split(ts.key)
-      ts, es, bs, m = self._act(ts.replace(key=key), es, bs, k, explore=explore)
-      return (ts, es, bs), m
-    (ts, env_state, buffer_state), m = jax.lax.scan(body, (ts, env_state, buffer_state), None,
-                                                    length=n)
-    # Strong types out: acting leaves weak-typed leaves (the normalizer's std_eps, the wrapper's
-    # info['truncation']); a state restored from a checkpoint has none, so a resumed run
-    # retraced and recompiled train_steps (a full env compile) on its first call.
-    return (*strong_types((ts, env_state, buffer_state)), _reduce_metrics(m))
+      return self._act(ts.replace(key=key), es, bs, k, explore=explore)
+    return self._scan_on_mesh(step, ts, env_state, buffer_state, n)
+
+
+def relayout_replay(buffer_state, devices: int) -> replay_buffers.ReplayBufferState:
+  """A replay state saved on one device count, re-split over ``devices`` (numpy, host side).
+
+  The valid rows of every saved ring are taken oldest first, interleaved by age across the rings,
+  and dealt out in turn to the new rings, so each new ring holds an equal share of every age.
+  The total capacity is unchanged, so no row is dropped.
+  """
+  data = np.asarray(buffer_state.data)
+  n_old, cap_old, dim = data.shape
+  total = n_old * cap_old
+  if total % devices:
+    raise ValueError(f"a replay of {total} rows does not split over {devices} devices")
+  cap = total // devices
+  size = np.asarray(buffer_state.sample_position, np.int64)
+  ins = np.asarray(buffer_state.insert_position, np.int64)
+  shard_rows, ages = [], []
+  for s in range(n_old):
+    order = (np.arange(size[s]) if size[s] < cap_old
+             else (ins[s] + np.arange(cap_old)) % cap_old)  # oldest first
+    shard_rows.append(data[s, order])
+    ages.append(np.stack([np.arange(len(order)), np.full(len(order), s)], axis=1))
+  rows = np.concatenate(shard_rows)
+  age = np.concatenate(ages)
+  rows = rows[np.lexsort((age[:, 1], age[:, 0]))]  # by age rank, then by old ring
+  new = np.zeros((devices, cap, dim), data.dtype)
+  counts = np.zeros((devices,), np.int32)
+  for t in range(devices):
+    mine = rows[t::devices]
+    new[t, :len(mine)] = mine
+    counts[t] = len(mine)
+  keys = np.asarray(buffer_state.key)
+  if devices <= n_old:
+    new_keys = keys[:devices]
+  else:
+    new_keys = np.asarray(jax.random.split(jnp.asarray(keys[0]), devices))
+  return replay_buffers.ReplayBufferState(
+      data=new, insert_position=(counts % cap).astype(np.int32),
+      sample_position=counts, key=new_keys.astype(keys.dtype))
 
 
 def _episode_metrics(env_state) -> dict[str, jax.Array]:
-  """Sums over the batch of what ended this step (the loop turns sums into means)."""
+  """Sums over the whole batch (every device) of what ended this step (the loop turns sums into
+  means), and batch means of the reward terms."""
   done = env_state.done
   out = {"episodes": jnp.sum(done),
          "episode_return_sum": jnp.sum(done * env_state.info["episode_return"]),
          "episode_length_sum": jnp.sum(done * env_state.info["episode_length"]),
          "episode_success_sum": jnp.sum(done * env_state.info["episode_success"]),
          "nonfinite": jnp.sum(env_state.metrics["nonfinite"])}
-  for k, v in env_state.metrics.items():
-    if k.startswith("reward/"):
-      out[k] = jnp.mean(v)
+  out = jax.lax.psum(out, AXIS)
+  out.update(jax.lax.pmean({k: jnp.mean(v) for k, v in env_state.metrics.items()
+                            if k.startswith("reward/")}, AXIS))
   return out
 
 

@@ -19,7 +19,7 @@ import json
 import os
 import shutil
 import warnings
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import numpy as np
@@ -56,7 +56,22 @@ def complete_steps(root: str) -> list[int]:
 
 
 def _to_numpy(tree):
-  return jax.tree.map(lambda x: np.asarray(jax.device_get(x)), tree)
+  def one(x):
+    if isinstance(x, jax.Array) and not x.is_fully_addressable:
+      if x.is_fully_replicated:  # replicated over hosts: this host's copy is the value
+        return np.asarray(x.addressable_data(0))
+      raise CheckpointError("an array split over several hosts cannot be saved from one host "
+                            "(checkpoint.save_replay is single-host only)")
+    return np.asarray(jax.device_get(x))
+  return jax.tree.map(one, tree)
+
+
+def _abstract(target):
+  """Shapes and dtypes orbax restores into (arrays or ShapeDtypeStructs; zero-size -> (1,))."""
+  def one(x):
+    shape, dtype = np.shape(x), np.dtype(x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
+    return jax.ShapeDtypeStruct((1,) if int(np.prod(shape)) == 0 else shape, dtype)
+  return jax.tree.map(one, target)
 
 
 # Orbax refuses zero-size arrays ("Cannot save arrays with zero size"), and an MJX env state is
@@ -71,8 +86,12 @@ def _unplaceholder(restored, target):
   # numpy out, every leaf: orbax hands some leaves back as committed jax arrays (those whose
   # target was a python scalar, like the normalizer's UInt64 count); committed inputs lower to
   # another program, so a resumed run recompiled train_steps on its first call.
-  return jax.tree.map(lambda r, t: np.zeros(t.shape, t.dtype) if t.size == 0 else np.asarray(r),
-                      restored, _to_numpy(target))
+  def one(r, t):
+    shape = np.shape(t)
+    if int(np.prod(shape)) == 0:
+      return np.zeros(shape, t.dtype if hasattr(t, "dtype") else np.asarray(t).dtype)
+    return np.asarray(r)
+  return jax.tree.map(one, restored, target)
 
 
 def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], keep: int) -> str:
@@ -101,7 +120,7 @@ def read_meta(root: str, step: int) -> dict[str, Any]:
 def restore(root: str, step: int, target: dict[str, Any]) -> dict[str, Any]:
   """Restores checkpoint ``step`` into the structure (and dtypes/shapes) of ``target``."""
   path = os.path.abspath(os.path.join(_step_dir(root, step), "state"))
-  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(target))
+  abstract = _abstract(target)
   try:
     out = ocp.StandardCheckpointer().restore(path, abstract)
   except Exception as e:  # orbax raises many kinds; all mean "this checkpoint is unusable"
@@ -110,12 +129,18 @@ def restore(root: str, step: int, target: dict[str, Any]) -> dict[str, Any]:
   return _unplaceholder(out, target)
 
 
-def restore_latest(root: str, target: dict[str, Any]) -> tuple[int, dict[str, Any]] | None:
-  """The newest complete checkpoint that restores, or None when there is none."""
+def restore_latest(root: str, target: dict[str, Any] | Callable[[dict[str, Any]], dict[str, Any]]
+                   ) -> tuple[int, dict[str, Any]] | None:
+  """The newest complete checkpoint that restores, or None when there is none.
+
+  ``target``: the structure to restore into, or a function of a checkpoint's marker metadata
+  returning it (when shapes depend on how the checkpoint was written, e.g. its device count).
+  """
   steps = complete_steps(root)
   for step in reversed(steps):
     try:
-      return step, restore(root, step, target)
+      t = target(read_meta(root, step)) if callable(target) else target
+      return step, restore(root, step, t)
     except CheckpointError as e:
       warnings.warn(f"{e}; trying an older checkpoint", stacklevel=2)
   if steps:
@@ -149,7 +174,7 @@ def load_policy(path: str, target: Any) -> tuple[Any, dict[str, Any]]:
     raise CheckpointError(f"{path} is not a complete policy checkpoint (no {MARKER})")
   with open(marker, encoding="utf-8") as f:
     meta = json.load(f)
-  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _storable(target))
+  abstract = _abstract(target)
   try:
     params = ocp.StandardCheckpointer().restore(os.path.join(os.path.abspath(path), "params"),
                                                 abstract)

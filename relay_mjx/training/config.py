@@ -45,6 +45,9 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           keep=3,  # complete checkpoints kept
           save_replay=False,  # include env states and the replay buffer (large)
       )),
+      parallel=ml_collections.ConfigDict(dict(
+          devices=0,  # devices of the data-parallel mesh (0: all visible, over every host)
+      )),
       curriculum=ml_collections.ConfigDict(dict(
           lessons=(),  # e.g. (1, 2, 3): run these lessons in one process
           advance_at=0.9,  # eval success that moves to the next lesson

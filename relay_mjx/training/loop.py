@@ -29,7 +29,7 @@ import ml_collections
 import numpy as np
 
 from relay_mjx import provenance
-from relay_mjx.agents.sac import SAC
+from relay_mjx.agents.sac import SAC, make_mesh, relayout_replay
 from relay_mjx.envs import make_env
 from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.training import checkpoint as ckpt
@@ -51,7 +51,9 @@ def build(cfg: ml_collections.ConfigDict, lesson: int | None = None):
     env_cfg = default_config("corridor", lesson)
   env = make_env(cfg.env_kind, config=env_cfg)
   tenv = TrainingEnv(env, env_cfg.episode_length)
-  return env, tenv, SAC(tenv, cfg.sac)
+  # configs written before data parallelism (published policies) have no 'parallel' group
+  devices = int(cfg.get("parallel", {}).get("devices", 0))
+  return env, tenv, SAC(tenv, cfg.sac, mesh=make_mesh(devices))
 
 
 def policy_payload(ts) -> dict[str, Any]:
@@ -118,7 +120,10 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   if resume and os.path.exists(cfg_path):
     with open(cfg_path, encoding="utf-8") as f:
       saved = json.load(f)
-    if saved != json.loads(cfg.to_json_best_effort()):
+    now = json.loads(cfg.to_json_best_effort())
+    # the device layout may change between the processes of one run; nothing else may
+    if {k: v for k, v in saved.items() if k != "parallel"} != {
+        k: v for k, v in now.items() if k != "parallel"}:
       raise ValueError(f"--resume: {cfg_path} differs from this run's config; resume with the "
                        "same config and overrides, or use a fresh --workdir")
   with open(cfg_path, "w", encoding="utf-8") as f:
@@ -132,7 +137,9 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   ts, env_state, buffer_state = agent.init(key)
   lesson_idx, restored_from, need_fill, train_time0 = 0, None, True, 0.0
   if resume:
-    target = _payload(ts, env_state, buffer_state, cfg)
+    # a checkpoint's replay has the layout of the device count that wrote it (its marker says)
+    target = lambda meta: _payload(ts, env_state, agent.replay_shapes(
+        int(meta.get("devices", agent.num_devices))), cfg)
     got = ckpt.restore_latest(ckpt_dir, target)
     if got is not None:
       step, payload = got
@@ -146,7 +153,12 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
       ts = jax.tree.map(jnp.asarray, payload["ts"])
       if "buffer" in payload:
         env_state = jax.tree.map(jnp.asarray, payload["env"])
-        buffer_state = jax.tree.map(jnp.asarray, payload["buffer"])
+        buffer_state = payload["buffer"]
+        if buffer_state.data.shape[0] != agent.num_devices:
+          print(f"[resume] replay of {buffer_state.data.shape[0]} device(s) re-split over "
+                f"{agent.num_devices}", flush=True)
+          buffer_state = relayout_replay(buffer_state, agent.num_devices)
+        buffer_state = jax.tree.map(jnp.asarray, buffer_state)
         need_fill = False
       else:  # fresh env starts from the saved key; the buffer refills with the current policy
         env_state = agent.reset_envs(jax.random.fold_in(ts.key, 1))
@@ -156,6 +168,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
     ts = ts.replace(policy_params=params["policy_params"], q_params=params["q_params"],
                     target_q_params=params["q_params"],
                     normalizer_params=params["normalizer_params"])
+  ts, env_state, buffer_state = agent.shard(ts, env_state, buffer_state)
   prov = provenance.provenance(command)
   history: list[dict[str, Any]] = []
   train_time = train_time0
@@ -260,7 +273,7 @@ def _payload(ts, env_state, buffer_state, cfg):
 
 def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times):
   meta = dict(env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps), lesson_idx=lesson_idx,
-              wall_time_s=times[0], train_time_s=times[1],
+              wall_time_s=times[0], train_time_s=times[1], devices=buffer_state.data.shape[0],
               commit=prov["commit"], name=cfg.name)
   ckpt.save(ckpt_dir, int(ts.env_steps) * 10 + lesson_idx,
             _payload(ts, env_state, buffer_state, cfg), meta, cfg.checkpoint.keep)
