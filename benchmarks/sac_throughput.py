@@ -144,6 +144,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                       "PointMass task (relay_mjx.envs.toy, no physics: compiles in seconds; "
                       "for smoke tests and for the learners' own overhead)")
   p.add_argument("--no-brax", action="store_true", help="measure ours only")
+  p.add_argument("--breakdown", action=argparse.BooleanOptionalAction, default=None,
+                 help="then time the env step, our SGD steps and Brax's SGD steps apart "
+                      "(default: on a GPU)")
   p.add_argument("--out", default=None,
                  help="output JSON (default: results/sac_throughput_<cpu|gpu>.json; with "
                       "--quick results/sac_throughput_<cpu|gpu>_quick.json)")
@@ -169,6 +172,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
   if a.brax_epochs < 2 + a.warmup:
     p.error("--brax-epochs must be >= 2 + --warmup (the first one compiles, --warmup more "
             "warm up)")
+  if a.breakdown is None:
+    a.breakdown = a.platform != "cpu"
   # a --quick run never overwrites the real figures
   a.out = a.out or os.path.join(
       "results", f"sac_throughput_{a.platform}{'_quick' if a.quick else ''}.json")
@@ -486,6 +491,105 @@ def bench_brax(tenv, cfg, args, epochs: int, res: dict[str, Any], save) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
+# where a train step's time goes
+
+
+def _median_call_s(fn, args, min_time: float, reps: int = 3) -> float:
+  """Median wall time of ``fn(*args)`` after two warm-up calls (compile + weak types)."""
+  jax.block_until_ready(fn(*args))
+  jax.block_until_ready(fn(*args))
+  times = []
+  while len(times) < reps or (sum(times) < min_time and len(times) < 20 * reps):
+    t = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    times.append(time.perf_counter() - t)
+  return statistics.median(times)
+
+
+def bench_breakdown(agent, cfg, args, res: dict[str, Any], ours: dict[str, Any],
+                    brax_res: dict[str, Any], save) -> None:
+  """Per train step: the env step alone (``TrainingEnv.step``, random actions), our
+  ``grad_updates_per_step`` SGD steps alone (`SAC._sgd_step`: one fused backward pass), and
+  Brax's alone (its three `gradient_update_fn` updates in sequence, as ``sac.train`` runs them:
+  the same networks, optimizers and batch), each scanned inside one jit over the same data."""
+  from brax.training import gradients, types
+  from brax.training.agents.sac import losses as brax_losses
+  from jax.sharding import PartitionSpec as P
+  from relay_mjx.agents.sac import AXIS
+  n, g, b = args.steps_per_call, int(cfg.sac.grad_updates_per_step), int(cfg.sac.batch_size)
+  obs_size, act = agent.obs_size, agent.action_size
+  res.update(method=bench_breakdown.__doc__.split("\n\n")[0].replace("\n", " "),
+             steps_per_call=n)
+  ts, es, _ = agent.init(jax.random.PRNGKey(args.seed + 1))
+
+  def env_scan(es, key):
+    def body(es, k):
+      a = jax.random.uniform(k, (es.obs.shape[0], act), minval=-1.0, maxval=1.0)
+      return agent.env.step(es, a), ()
+    return jax.lax.scan(body, es, jax.random.split(key, n))[0]
+
+  res["env_step_s"] = _median_call_s(jax.jit(env_scan), (es, jax.random.PRNGKey(2)),
+                                     args.min_time) / n
+  save()
+  k = jax.random.split(jax.random.PRNGKey(3), 5)
+  tr = types.Transition(
+      observation=jax.random.normal(k[0], (g, b, obs_size)),
+      action=jax.random.uniform(k[1], (g, b, act), minval=-1.0, maxval=1.0),
+      reward=jax.random.normal(k[2], (g, b)), discount=jnp.ones((g, b)),
+      next_observation=jax.random.normal(k[3], (g, b, obs_size)),
+      extras={"state_extras": {"truncation": jnp.zeros((g, b))}, "policy_extras": {}})
+  noise = jax.random.normal(k[4], (g, b, 2, act))
+  ours_sgd = jax.jit(agent._sharded(lambda ts, batch: jax.lax.scan(agent._sgd_step, ts, batch),
+                                    (P(), P(None, AXIS)), (P(), P())))
+  res["ours_sgd_s"] = _median_call_s(ours_sgd, (ts, (tr, noise)), args.min_time)
+  save()
+  s = cfg.sac
+  alpha_loss, critic_loss, actor_loss = brax_losses.make_losses(
+      agent.networks, reward_scaling=s.reward_scaling, discounting=s.discounting,
+      action_size=act)
+  au = gradients.gradient_update_fn(alpha_loss, agent.alpha_optimizer, pmap_axis_name=None)
+  cu = gradients.gradient_update_fn(critic_loss, agent.q_optimizer, pmap_axis_name=None)
+  pu = gradients.gradient_update_fn(actor_loss, agent.policy_optimizer, pmap_axis_name=None)
+
+  def brax_sgd(ts, trs, key):
+    def body(carry, t):  # brax.training.agents.sac.train's sgd_step, on our TrainingState
+      ts, key = carry
+      key, ka, kc, kp = jax.random.split(key, 4)
+      _, log_alpha, a_opt = au(ts.log_alpha, ts.policy_params, ts.normalizer_params, t, ka,
+                               optimizer_state=ts.alpha_optimizer_state)
+      alpha = jnp.exp(log_alpha)
+      _, q, q_opt = cu(ts.q_params, ts.policy_params, ts.normalizer_params, ts.target_q_params,
+                       alpha, t, kc, optimizer_state=ts.q_optimizer_state)
+      _, pol, p_opt = pu(ts.policy_params, ts.normalizer_params, q, alpha, t, kp,
+                         optimizer_state=ts.policy_optimizer_state)
+      target = jax.tree.map(lambda x, y: x * (1 - s.tau) + y * s.tau, ts.target_q_params, q)
+      return (ts.replace(policy_params=pol, policy_optimizer_state=p_opt, q_params=q,
+                         q_optimizer_state=q_opt, target_q_params=target, log_alpha=log_alpha,
+                         alpha_optimizer_state=a_opt), key), ()
+    return jax.lax.scan(body, (ts, key), trs)[0][0]
+
+  ts1 = jax.device_put(ts, jax.devices()[0])
+  res["brax_sgd_s"] = _median_call_s(jax.jit(brax_sgd), (ts1, tr, jax.random.PRNGKey(4)),
+                                     args.min_time)
+  res["sgd_ratio_brax_over_ours"] = res["brax_sgd_s"] / res["ours_sgd_s"]
+  num_envs = int(cfg.sac.num_envs)
+  if ours.get("sps"):
+    it = num_envs / ours["sps"]
+    res["ours_iteration_s"] = it
+    res["ours_env_share"] = res["env_step_s"] / it
+    res["ours_sgd_share"] = res["ours_sgd_s"] / it
+  if brax_res.get("sps"):
+    it = num_envs / brax_res["sps"]
+    res["brax_iteration_s"] = it
+    # what bounds the whole-iteration ratio: Brax's iteration over ours with SGD free
+    res["ratio_bound_if_our_sgd_were_free"] = it / res["env_step_s"]
+  print(f"[breakdown] per train step: env {res['env_step_s'] * 1e3:.2f} ms, our SGD "
+        f"{res['ours_sgd_s'] * 1e3:.2f} ms, Brax SGD {res['brax_sgd_s'] * 1e3:.2f} ms "
+        f"({res['sgd_ratio_brax_over_ours']:.2f}x)", flush=True)
+  save()
+
+
+# ---------------------------------------------------------------------------------------------
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -566,6 +670,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
   if ours_sps and brax_sps:
     payload["sps_ratio_ours_over_brax"] = ours_sps / brax_sps
   save()
+  if args.breakdown and time.perf_counter() < deadline:
+    payload["breakdown"] = {}
+    try:
+      with alarm_at(deadline):
+        bench_breakdown(agent, cfg, args, payload["breakdown"], payload["ours"],
+                        payload["brax"], save)
+    except BudgetExceeded:
+      payload["breakdown"]["stopped"] = f"--max-seconds {args.max_seconds:g} reached"
+    save()
   print(f"wrote {args.out} ({payload['wall_time_s']:.0f} s): ours "
         f"{_fmt(ours_sps)} env steps/s, brax {_fmt(brax_sps)}"
         + (f", ratio ours/brax {payload['sps_ratio_ours_over_brax']:.2f}"

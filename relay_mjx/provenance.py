@@ -35,12 +35,16 @@ def device_name() -> str:
 
 
 def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
-  return dict(
+  out = dict(
       commit=git_commit(), device=device_name(), jax=jax.__version__,
+      num_devices=jax.device_count(),
       command=command if command is not None else " ".join([os.path.basename(sys.executable)]
                                                             + sys.argv),
-      date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-      **extra)
+      date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+  if os.environ.get("XLA_FLAGS"):  # they change what runs, and how fast
+    out["xla_flags"] = os.environ["XLA_FLAGS"]
+  out.update(extra)
+  return out
 
 
 def write_json(path: str, payload: dict[str, Any]) -> str:

@@ -1,4 +1,5 @@
-"""Smoke test of benchmarks/env_throughput.py in --quick mode (room env, batches 1 and 8)."""
+"""Smoke tests of benchmarks/env_throughput.py in --quick mode: the throughput sweep (room env,
+batches 1 and 8), the stage profile (--profile) and the map/robot scaling (--scale)."""
 
 from __future__ import annotations
 
@@ -64,3 +65,134 @@ def test_env_throughput_defaults_follow_platform():
     assert max(a.batches) <= 4096
   b = bench.parse_args(["--envs", "room:1", "--batches", "2,4", "--steps", "3"])
   assert b.env_list == [("room:1", "room", 1)] and b.batches == (2, 4) and b.steps == 3
+
+
+def test_env_throughput_phases_and_defaults():
+  bench = _load("env_throughput")
+  a = bench.parse_args(["--profile"])
+  assert a.phases == ["profile"] and not a.sweep
+  # a run without the sweep must not overwrite the sweep's file
+  assert a.out == os.path.join("results", f"env_throughput_{a.platform}_profile.json")
+  assert a.profile_batches == bench.DEFAULTS.get(a.platform, bench.DEFAULTS["gpu"])[
+      "profile_batches"]
+  if a.platform == "cpu":
+    assert a.profile_batches == (64,) and a.scale_batch == 64
+  b = bench.parse_args(["--profile", "--scale", "--sweep", "--profile-batches", "2,4",
+                        "--scale-batch", "3", "--scale-robots", "2"])
+  assert b.phases == ["sweep", "profile", "scale"]
+  assert b.out == os.path.join("results", f"env_throughput_{b.platform}.json")
+  assert b.profile_batches == (2, 4) and b.scale_batch == 3 and b.scale_robots == (2,)
+  c = bench.parse_args(["--scale", "--quick"])
+  assert c.phases == ["scale"] and c.scale_batch <= 8
+  assert bench.parse_args([]).phases == ["sweep"]
+
+
+def test_profile_shares_are_normalised():
+  bench = _load("env_throughput")
+  s = bench.stage_shares(dict(collision=1.0, constraint=2.0, solve=3.0, step=10.0))
+  assert s == pytest.approx(dict(collision=0.1, constraint=0.2, solve=0.3, rest=0.4))
+  # stages timed apart can add up to more than the whole step: rest is 0, shares still sum to 1
+  s = bench.stage_shares(dict(collision=2.0, constraint=2.0, solve=4.0, step=6.0))
+  assert s["rest"] == 0.0 and sum(s.values()) == pytest.approx(1.0)
+  assert s["solve"] == pytest.approx(0.5)
+
+
+@pytest.mark.timeout(300)  # ~15 s on an idle 2-core CPU: one compile of forward + solve
+def test_profile_stage_inputs_compose_forward():
+  """The profile's stage inputs are what mjx.forward hands each stage: same contacts, same qacc."""
+  import jax
+  import numpy as np
+  from mujoco import mjx
+  from relay_mjx.envs import make_env
+  from relay_mjx.sim.scene import step_physics
+
+  bench = _load("env_throughput")
+  env = make_env("room", lesson=3)
+  m = env.scene.mjx_model
+
+  @jax.jit
+  def f(key):
+    d = env.reset(key).data
+    d = step_physics(m, d, bench.env_ctrl(env, jax.numpy.ones((1, 2)))[0], 1)  # warm start set
+    pos, con, sol = bench.stage_inputs(m, d)
+    fwd = mjx.forward(m, d)
+    return pos, con, mjx.solve(m, sol), fwd
+
+  pos, con, sol, fwd = f(jax.random.PRNGKey(3))
+  np.testing.assert_allclose(pos.geom_xpos, fwd.geom_xpos, atol=1e-6)
+  np.testing.assert_allclose(con._impl.contact.dist, fwd._impl.contact.dist, atol=1e-6)
+  np.testing.assert_allclose(sol.qacc, fwd.qacc, rtol=1e-5, atol=1e-5)
+  assert np.any(sol.qacc != 0)
+
+
+@pytest.mark.timeout(300)  # ~55 s on an idle 2-core CPU: inputs + 4 stage compiles of the room
+def test_env_throughput_profile_quick(tmp_path):
+  bench = _load("env_throughput")
+  out = tmp_path / "profile.json"
+  bench.main(["--quick", "--envs", "room", "--profile", "--out", str(out)])
+  r = json.loads(out.read_text())
+  assert r["settings"]["phases"] == ["profile"] and r["envs"] == {}  # the sweep did not run
+  p = r["profile"]
+  assert "mjx.collision" in p["method"] and "mjx.solve" in p["method"]
+  env = p["envs"]["room"]
+  assert env["num_walls"] > 0 and env["ncon"] > 0 and env["contact_rows"] == env["ncon"]
+  assert env["nefc"] >= env["ncon"]  # each contact has at least its normal row
+  assert [row["batch"] for row in env["rows"]] == [4]
+  for row in env["rows"]:
+    assert "error" not in row, row
+    s, sh = row["s_per_step"], row["shares"]
+    assert set(s) == {"collision", "constraint", "solve", "step"}
+    assert set(sh) == {"collision", "constraint", "solve", "rest"}
+    for k, v in s.items():
+      assert _positive(v), (k, row)
+      assert _positive(row["compile_s"][k]) and row["reps"][k] >= 1
+    for k, v in sh.items():
+      assert math.isfinite(v) and 0.0 <= v <= 1.0, (k, row)
+    assert abs(sum(sh.values()) - 1.0) < 1e-6
+    # the whole step contains every stage: it can't be much faster than the slowest one
+    assert s["step"] >= 0.5 * max(s["collision"], s["constraint"], s["solve"]), row
+    parts = s["collision"] + s["constraint"] + s["solve"]
+    assert sh["rest"] == pytest.approx(max(s["step"] - parts, 0.0) / max(s["step"], parts))
+    assert row["physics_steps_per_s"] == pytest.approx(row["batch"] / s["step"])
+    assert 0 <= row["active_contacts_mean"] <= env["ncon"]
+
+
+@pytest.mark.timeout(300)  # ~60 s on an idle 2-core CPU: 4 compiles (3 maps, maze with 3 robots)
+def test_env_throughput_scale_quick(tmp_path, monkeypatch):
+  from relay_mjx.maps.boxes import wall_boxes
+  from relay_mjx.maps.layout import load_map
+
+  bench = _load("env_throughput")
+  # a case that errors (no corridor lesson 9) must be recorded and not stop the run
+  monkeypatch.setattr(bench, "SCALE_MAPS", bench.SCALE_MAPS[:2] + (("broken", "corridor", 9),)
+                      + bench.SCALE_MAPS[2:])
+  out = tmp_path / "scale.json"
+  bench.main(["--quick", "--scale", "--scale-robots", "1,3", "--out", str(out)])
+  r = json.loads(out.read_text())
+  assert r["settings"]["phases"] == ["scale"] and r["envs"] == {}
+  rows = {row["case"]: row for row in r["scale"]["rows"]}
+  assert list(rows) == ["room", "corridor", "broken", "maze", "maze/robots=1", "maze/robots=3"]
+  assert "lesson" in rows["broken"]["error"] and "physics_steps_per_s" not in rows["broken"]
+  walls = {}
+  for case in ("room", "corridor", "maze"):
+    row = rows[case]
+    assert "error" not in row, row
+    assert row["map"] == case and row["group"] == "walls" and row["num_robots"] == 1
+    walls[case] = len(wall_boxes(load_map(case)))  # what the scene should be built from
+    assert row["num_walls"] == walls[case]
+  assert walls["room"] < walls["corridor"] <= walls["maze"]
+  for n in (1, 3):
+    row = rows[f"maze/robots={n}"]
+    assert "error" not in row, row
+    assert row["group"] == "robots" and row["num_robots"] == n
+    assert row["num_walls"] == walls["maze"]
+  assert rows["maze/robots=1"]["same_as"] == "maze"  # identical scene: not measured twice
+  assert rows["maze/robots=3"]["ncon"] > rows["maze"]["ncon"]  # more movers, more pairs
+  for case, row in rows.items():
+    if case == "broken":
+      continue
+    assert row["batch"] == 4
+    for k in ("physics_steps_per_s", "env_steps_per_s", "compile_s", "wall_s"):
+      assert _positive(row[k]), (k, row)
+    assert row["physics_steps_per_s"] == pytest.approx(row["env_steps_per_s"] * row["substeps"])
+    assert row["nonfinite"] == 0

@@ -70,10 +70,16 @@ def test_sac_throughput_quick_point_mass(tmp_path):
   bench = _load()
   had_shim = hasattr(jax, "device_put_replicated")
   out = tmp_path / "sac_throughput.json"
-  payload = bench.main(["--quick", "--env", "point_mass", "--out", str(out)])
+  payload = bench.main(["--quick", "--env", "point_mass", "--breakdown", "--out", str(out)])
   r = json.loads(out.read_text())
   assert r["ours"]["sps"] == pytest.approx(payload["ours"]["sps"])
   _check(bench, r, "point_mass")
+  bd = r["breakdown"]
+  for k in ("env_step_s", "ours_sgd_s", "brax_sgd_s", "ours_iteration_s", "brax_iteration_s"):
+    assert _positive(bd[k]), (k, bd)
+  assert bd["sgd_ratio_brax_over_ours"] == pytest.approx(bd["brax_sgd_s"] / bd["ours_sgd_s"])
+  # the parts of our iteration, timed apart, fit inside it (loosely: timings on a busy CPU)
+  assert bd["ours_env_share"] + bd["ours_sgd_share"] < 3.0, bd
   assert hasattr(jax, "device_put_replicated") == had_shim  # the shim did not outlive Brax
 
 

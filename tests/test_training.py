@@ -135,7 +135,8 @@ def pm_run(tmp_path_factory):
   payload = dict(ts=ts, env=es, buffer=bs)
   ckpt.save(root, 1, payload, {}, keep=1)
   _, got = ckpt.restore_latest(root, payload)
-  ts, es, bs = (jax.tree.map(jnp.asarray, got[k]) for k in ("ts", "env", "buffer"))
+  # placed on the learner's mesh, as the training loop does after a restore
+  ts, es, bs = agent.shard(*(jax.tree.map(jnp.asarray, got[k]) for k in ("ts", "env", "buffer")))
   ts, es, bs, m = agent.train_steps(ts, es, bs, PM_CALL)
   note(f"train_steps #{PM_CALLS} (restored)")
   out["trained"] = loop._evaluate(eval_env, agent, ts, key, 64)
@@ -514,3 +515,60 @@ def test_resume_without_replay_refills_and_keeps_counting(runs):
   assert int(end["ts"]["grad_steps"]) == ev["grad_steps"]
   # it learned on: the policy moved away from the restored one
   assert differing(saved["ts"]["policy_params"], end["ts"]["policy_params"])
+
+
+# ---------------------------------------------------------------------------------------------
+# checkpoints across device layouts: written on two (forced CPU) devices, resumed on one, and
+# the reverse. Each ring keeps every row here (capacity 1000 > END_STEPS), so what a resumed run
+# holds at the end starts with exactly the re-laid-out rows of the checkpoint.
+
+TWO_DEVICES = "--xla_force_host_platform_device_count=2"
+
+
+@pytest.fixture(scope="module")
+def layouts(runs, work, sub_env):
+  two = dict(sub_env, XLA_FLAGS=(sub_env.get("XLA_FLAGS", "") + " " + TWO_DEVICES).strip(),
+             JAX_PLATFORMS="cpu")
+  a, b = work / "two_to_one", work / "one_to_two"
+  first = train_py(a, SPLIT + REPLAY + ["parallel.devices=2"], two)
+  # 1 -> 2 starts from the one-device split run's checkpoint at K (its config and that alone)
+  src = runs["dirs"]["split"]
+  (b / "checkpoints").mkdir(parents=True)
+  shutil.copyfile(src / "config.json", b / "config.json")
+  shutil.copytree(ckpt_dir(src, K_STEPS), ckpt_dir(b, K_STEPS))
+  b2 = train_py(b, SPLIT + REPLAY + ["parallel.devices=2"], two, resume=True)
+  first.result()
+  a_k = load_ckpt(a, K_STEPS)
+  a2 = train_py(a, SPLIT + REPLAY + ["parallel.devices=1"], sub_env, resume=True)
+  return dict(a=a, b=b, a_k=a_k, b_k=load_ckpt(b, K_STEPS), a2=a2.result(), b2=b2.result())
+
+
+def _ring(d):
+  from brax.training.replay_buffers import ReplayBufferState
+  return ReplayBufferState(**{k: np.asarray(d[k]) for k in
+                              ("data", "insert_position", "sample_position", "key")})
+
+
+@pytest.mark.parametrize("case,before,after", [("a", 2, 1), ("b", 1, 2)])
+def test_checkpoint_resumes_on_another_device_count(layouts, case, before, after):
+  wd, saved = layouts[case], layouts[f"{case}_k"]
+  proc = layouts[f"{case}2"]
+  assert json.loads((ckpt_dir(wd, K_STEPS) / ckpt.MARKER).read_text())["devices"] == before
+  assert saved["buffer"]["data"].shape[:2] == (before, 1000 // before)
+  ev = json.loads((wd / "eval.json").read_text())
+  assert ev["resumed_from_step"] == K_STEPS * 10 and ev["env_steps"] == END_STEPS
+  assert f"replay of {before} device(s) re-split over {after}" in proc.stdout
+  end = load_ckpt(wd, END_STEPS)
+  ring = end["buffer"]
+  assert ring["data"].shape[:2] == (after, 1000 // after)
+  np.testing.assert_array_equal(ring["sample_position"], [END_STEPS // after] * after)
+  moved = sac.relayout_replay(_ring(saved["buffer"]), after)
+  for t in range(after):  # the checkpoint's rows, dealt out, then what the resumed run added
+    k = int(moved.sample_position[t])
+    np.testing.assert_array_equal(ring["data"][t, :k], moved.data[t, :k])
+  # the training state went on from the checkpoint's: same counters, then learning
+  assert int(end["ts"]["env_steps"]) == END_STEPS
+  assert int(end["ts"]["grad_steps"]) == int(saved["ts"]["grad_steps"]) + 2 * 5 * 2
+  assert differing(saved["ts"]["policy_params"], end["ts"]["policy_params"])
+  # env states are global arrays: the checkpoint's, whatever the layout
+  assert end["env"]["obs"].shape == saved["env"]["obs"].shape == (NUM_ENVS, end["env"]["obs"].shape[1])

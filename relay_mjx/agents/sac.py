@@ -191,7 +191,9 @@ class SAC:
                              dummy_data_sample=self._dummy_transition,
                              sample_batch_size=int(c.batch_size * c.grad_updates_per_step) // n)
     self.replicated = NamedSharding(self.mesh, P())
-    self.split = NamedSharding(self.mesh, P(AXIS))
+    # On one device a split is a replication, and jit hands its outputs back as P(): placing
+    # inputs as P('data') there would compile train_steps a second time for the same program.
+    self.split = NamedSharding(self.mesh, P(AXIS)) if n > 1 else self.replicated
 
   def _sharded(self, f, in_specs, out_specs):
     # check_vma off: parameters are kept replicated by averaging gradients explicitly (pmean),
