@@ -511,7 +511,8 @@ def bench_breakdown(agent, cfg, args, res: dict[str, Any], ours: dict[str, Any],
   """Per train step: the env step alone (``TrainingEnv.step``, random actions), our
   ``grad_updates_per_step`` SGD steps alone (`SAC._sgd_step`: one fused backward pass), and
   Brax's alone (its three `gradient_update_fn` updates in sequence, as ``sac.train`` runs them:
-  the same networks, optimizers and batch), each scanned inside one jit over the same data."""
+  the same networks, optimizers and batch), each ``--steps-per-call`` train steps' worth
+  scanned inside one jit (as ``train_steps`` runs them), per train step."""
   from brax.training import gradients, types
   from brax.training.agents.sac import losses as brax_losses
   from jax.sharding import PartitionSpec as P
@@ -539,9 +540,13 @@ def bench_breakdown(agent, cfg, args, res: dict[str, Any], ours: dict[str, Any],
       next_observation=jax.random.normal(k[3], (g, b, obs_size)),
       extras={"state_extras": {"truncation": jnp.zeros((g, b))}, "policy_extras": {}})
   noise = jax.random.normal(k[4], (g, b, 2, act))
-  ours_sgd = jax.jit(agent._sharded(lambda ts, batch: jax.lax.scan(agent._sgd_step, ts, batch),
-                                    (P(), P(None, AXIS)), (P(), P())))
-  res["ours_sgd_s"] = _median_call_s(ours_sgd, (ts, (tr, noise)), args.min_time)
+  def repeat(f):  # n train steps' worth of SGD in one call, as train_steps runs it
+    return lambda ts, *a: jax.lax.scan(lambda c, _: (f(c, *a), ()), ts, None, length=n)[0]
+
+  ours_sgd = jax.jit(agent._sharded(
+      repeat(lambda ts, batch: jax.lax.scan(agent._sgd_step, ts, batch)[0]),
+      (P(), P(None, AXIS)), P()))
+  res["ours_sgd_s"] = _median_call_s(ours_sgd, (ts, (tr, noise)), args.min_time) / n
   save()
   s = cfg.sac
   alpha_loss, critic_loss, actor_loss = brax_losses.make_losses(
@@ -569,8 +574,8 @@ def bench_breakdown(agent, cfg, args, res: dict[str, Any], ours: dict[str, Any],
     return jax.lax.scan(body, (ts, key), trs)[0][0]
 
   ts1 = jax.device_put(ts, jax.devices()[0])
-  res["brax_sgd_s"] = _median_call_s(jax.jit(brax_sgd), (ts1, tr, jax.random.PRNGKey(4)),
-                                     args.min_time)
+  res["brax_sgd_s"] = _median_call_s(jax.jit(repeat(brax_sgd)),
+                                     (ts1, tr, jax.random.PRNGKey(4)), args.min_time) / n
   res["sgd_ratio_brax_over_ours"] = res["brax_sgd_s"] / res["ours_sgd_s"]
   num_envs = int(cfg.sac.num_envs)
   if ours.get("sps"):
