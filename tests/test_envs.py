@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import BATCH, EPISODE_STEPS, EnvKit
+import relay_mjx
 from relay_mjx.agents.heuristic import make_heuristic
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.wrappers import TrainingEnv
@@ -565,3 +566,54 @@ def test_make_env_rejects_unknown_options_by_name():
     relay_mjx.make_env("corridor", scene={"robot_radus": 0.1})
   with pytest.raises(ValueError, match="unknown env kind 'hallway'"):
     relay_mjx.make_env("hallway")
+
+
+def _wall_contact_depths(env, qpos):
+  """Per state: the smallest signed distance of the parcel and of robot 0 to any wall (capped
+  at 5 cm), from MJX's own collision pass on ``env``'s model."""
+  from mujoco import mjx
+  mm = env.scene.mj_model
+  names = [mm.geom(i).name for i in range(mm.ngeom)]
+  wall = jnp.asarray([n.startswith("wall") for n in names])
+  movers = [names.index("parcel"), names.index("robot0")]
+
+  def one(q):
+    c = mjx.forward(env.scene.mjx_model, env._data0.replace(qpos=q))._impl.contact
+    out = []
+    for mv in movers:
+      sel = (((c.geom[:, 0] == mv) & wall[c.geom[:, 1]])
+             | ((c.geom[:, 1] == mv) & wall[c.geom[:, 0]]))
+      out.append(jnp.min(jnp.where(sel, c.dist, 0.05)))
+    return jnp.minimum(jnp.stack(out), 0.05)
+  return np.asarray(jax.jit(jax.vmap(one))(qpos))
+
+
+@pytest.mark.timeout(300)
+def test_geom_pair_cap_keeps_every_wall_contact():
+  """MJX's ``max_geom_pairs`` (nearest N pairs per collision type, by bounding spheres) on short
+  wall boxes drops no contact of the maze: parcel and robot find the same deepest wall contact
+  as without the cap, in states placed near walls at random (robot and parcel each touching
+  walls in many of them)."""
+  kw = dict(lesson=2, scene=dict(wall_max_cells=6))
+  full = relay_mjx.make_env("corridor", **kw)
+  cap = relay_mjx.make_env("corridor", lesson=2, scene=dict(wall_max_cells=6, max_geom_pairs=4))
+  assert full.scene.num_walls == cap.scene.num_walls > 4  # more wall pairs than the cap keeps
+  lay, sc = full.layout, full.scene
+  clr = lay.clearance()
+  rng = np.random.default_rng(0)
+  n = 256
+  q = np.zeros((n, sc.nq), np.float32)
+  # cells where a parcel (half side 0.15) or a robot (radius 0.08) may touch a wall
+  for cols, jitter, lo, hi in ((sc.parcel_qpos[:2], 0.05, 0.05, 0.25),
+                               (sc.robot_qpos[0], 0.02, 0.02, 0.1)):
+    near = np.argwhere((clr > lo) & (clr < hi))
+    cells = near[rng.integers(len(near), size=n)]
+    q[:, cols] = np.array([lay.cell_center(c) for c in cells]) + rng.uniform(-jitter, jitter,
+                                                                              (n, 2))
+  q[:, sc.parcel_qpos[2]] = rng.uniform(-np.pi, np.pi, n)
+  a = _wall_contact_depths(full, jnp.asarray(q))
+  b = _wall_contact_depths(cap, jnp.asarray(q))
+  touching = a < 0
+  assert touching[:, 0].sum() > 20 and touching[:, 1].sum() > 20, touching.sum(0)
+  np.testing.assert_array_equal(touching, b < 0)
+  np.testing.assert_allclose(a, b, atol=1e-5)
