@@ -60,11 +60,33 @@ def main() -> int:
   sac = sorted(glob.glob(os.path.join(RES, "sac_throughput_gpu.json")))
   if sac:
     r, p = _load(os.path.basename(sac[0]))
-    out["sac_vs_brax_sps_ratio"] = dict(value=r.get("sps_ratio_ours_over_brax"),
-                                        ours_sps=r["ours"]["sps"], brax_sps=r["brax"]["sps"],
-                                        **_src(r, p))
+    bd = r.get("breakdown") or {}
+    out["sac_vs_brax_sps_ratio"] = dict(
+        value=r.get("sps_ratio_ours_over_brax"), ours_sps=r["ours"].get("sps"),
+        brax_sps=r["brax"].get("sps"),
+        # what bounds it: the env step both learners share, and the SGD steps alone
+        **{k: bd[k] for k in ("env_step_s", "ours_sgd_s", "brax_sgd_s",
+                              "sgd_ratio_brax_over_ours", "ours_env_share",
+                              "ratio_bound_if_our_sgd_were_free") if k in bd},
+        **_src(r, p))
+    for path in sorted(glob.glob(os.path.join(RES, "sac_throughput_gpu_*.json"))):
+      v, _ = _load(os.path.basename(path))  # the same comparison under other XLA flags
+      out.setdefault("sac_vs_brax_variants", []).append(dict(
+          value=v.get("sps_ratio_ours_over_brax"), ours_sps=v["ours"].get("sps"),
+          brax_sps=v["brax"].get("sps"), xla_flags=v.get("xla_flags"), **_src(v, path)))
   else:
     out["sac_vs_brax_sps_ratio"] = dict(value=None, why="no GPU run of benchmarks/sac_throughput.py yet")
+  prof = [(r.get("date", ""), p, r) for p in glob.glob(os.path.join(RES, "env_throughput_gpu*.json"))
+          for r in [_load(os.path.basename(p))[0]] if r.get("profile")]
+  for _, p, r in sorted(prof):  # the latest profile of each scene setting
+    for env, e in r["profile"].get("envs", {}).items():
+      rows = [row for row in e.get("rows", []) if "shares" in row]
+      if rows:
+        scene = r["profile"].get("scene") or {}
+        tag = env + "".join(f"_{k}{v}" for k, v in sorted(scene.items()))
+        out.setdefault("step_profile", {})[tag] = dict(
+            shares_at_largest_batch=rows[-1]["shares"], batch=rows[-1]["batch"], scene=scene,
+            **_src(r, p))
   for name in ("room_l1", "room_l3"):
     r, p = _load(f"{name}.json")
     key = f"{name}_time_to_success_s"
