@@ -14,7 +14,13 @@ import jax
 
 
 def git_commit(short: bool = False) -> str:
-  """HEAD's commit, with ``+dirty`` when the working tree has uncommitted changes to tracked files."""
+  """HEAD's commit, with ``+dirty`` when the working tree has uncommitted changes to tracked files.
+
+  ``RELAY_MJX_COMMIT``, when set, wins: a copied working tree (the GPU machine's) can carry a
+  stale ``.git`` that names another commit.
+  """
+  if os.environ.get("RELAY_MJX_COMMIT"):
+    return os.environ["RELAY_MJX_COMMIT"]
   here = os.path.dirname(os.path.abspath(__file__))
   try:
     sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
@@ -22,7 +28,7 @@ def git_commit(short: bool = False) -> str:
     dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
                            capture_output=True, text=True, check=True).stdout.strip()
   except (OSError, subprocess.CalledProcessError):
-    return os.environ.get("RELAY_MJX_COMMIT", "unknown")
+    return "unknown"
   sha = sha[:12] if short else sha
   return sha + ("+dirty" if dirty else "")
 
