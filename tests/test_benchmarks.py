@@ -159,6 +159,7 @@ def test_env_throughput_profile_quick(tmp_path):
 
 @pytest.mark.timeout(300)  # ~60 s on an idle 2-core CPU: 4 compiles (3 maps, maze with 3 robots)
 def test_env_throughput_scale_quick(tmp_path, monkeypatch):
+  from relay_mjx.envs import default_config
   from relay_mjx.maps.boxes import wall_boxes
   from relay_mjx.maps.layout import load_map
 
@@ -178,7 +179,10 @@ def test_env_throughput_scale_quick(tmp_path, monkeypatch):
     row = rows[case]
     assert "error" not in row, row
     assert row["map"] == case and row["group"] == "walls" and row["num_robots"] == 1
-    walls[case] = len(wall_boxes(load_map(case)))  # what the scene should be built from
+    # what the scene should be built from: the map's wall boxes, split as its env's config says
+    kind, lesson = {"room": ("room", 3), "corridor": ("corridor", 1), "maze": ("corridor", 2)}[case]
+    cells = default_config(kind, lesson).scene.wall_max_cells
+    walls[case] = len(wall_boxes(load_map(case), max_cells=cells))
     assert row["num_walls"] == walls[case]
   assert walls["room"] < walls["corridor"] <= walls["maze"]
   for n in (1, 3):

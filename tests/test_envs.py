@@ -176,8 +176,16 @@ def test_vmapped_step_equals_single_steps(kit: EnvKit):
     la = jax.tree_util.tree_leaves_with_path(single)
     lb = jax.tree.leaves(host_index(batched, i))
     for (path, x), y in zip(la, lb):
-      np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=VMAP_TOL, atol=VMAP_TOL,
-                                 err_msg=f"env {i} {jax.tree_util.keystr(path)}")
+      key = jax.tree_util.keystr(path)
+      # The state that carries the episode on (qpos, qvel, obs, reward, ...) must agree to
+      # float32 noise. The solver's derived forces and accelerations are looser: a 4-iteration
+      # Newton solve amplifies summation-order noise (batched vs single), to ~1e-3 N with the
+      # corridor's geom-pair cap (its state still agrees to ~3e-6).
+      derived = key.startswith(".data") and not any(
+          f".data.{k}" == key for k in ("qpos", "qvel", "time", "ctrl", "act"))
+      tol = dict(rtol=1e-3, atol=1e-2) if derived else dict(rtol=VMAP_TOL, atol=VMAP_TOL)
+      np.testing.assert_allclose(np.asarray(x), np.asarray(y), **tol,
+                                 err_msg=f"env {i} {key}")
   assert kit.traces["step_one"] <= max(traced, 1), "the single step retraced"
 
 

@@ -43,8 +43,9 @@ class SceneSpec:
   timestep: float = 0.02
   solver_iterations: int = 4
   ls_iterations: int = 6
-  # MJX keeps only the nearest N geom pairs of each collision type (-1: all). Walls dominate the
-  # step cost; a mover touches at most a few walls at once.
+  # MJX keeps only the nearest N geom pairs of each collision type (-1: all), by bounding-sphere
+  # distance. This is N per robot: the MJCF gets N * num_robots (every robot may touch a few
+  # short wall boxes at once, and all robots share the sphere-box pairs).
   max_geom_pairs: int = -1
   # Wall boxes of at most this many cells a side (0: merge freely). Use with max_geom_pairs: its
   # broadphase ranks pairs by bounding-sphere distance, which a long wall box defeats.
@@ -77,7 +78,8 @@ def build_mjcf(layout: Layout, spec: SceneSpec) -> str:
       actuators.append(
           f'    <velocity name="robot{i}_v{ax}" joint="robot{i}_{ax}" kv="{spec.robot_kv}" '
           f'ctrlrange="{-spec.max_speed} {spec.max_speed}" forcerange="-60 60"/>')
-  numeric = (f'  <custom><numeric name="max_geom_pairs" data="{spec.max_geom_pairs}"/></custom>'
+  pairs = spec.max_geom_pairs * spec.num_robots
+  numeric = (f'  <custom><numeric name="max_geom_pairs" data="{pairs}"/></custom>'
              if spec.max_geom_pairs >= 0 else "")
   h = spec.parcel_half
   return f"""<mujoco model="relay_{layout.shape[0]}x{layout.shape[1]}">
