@@ -117,7 +117,27 @@ def run_cases() -> dict:
   r = evaluate_policy(two.env.unwrapped, two.policy_apply, jax.random.PRNGKey(5), 64,
                       params=two.policy_params(ts))
   out["success"] = float(np.mean(r["success"]))
+
+  # 3. the scaling benchmark (weak scaling over 1 and 2 devices; 4 is not there)
+  import importlib.util
+  import tempfile
+  path = os.path.join(os.path.dirname(HERE), "..", "benchmarks", "scaling_gpus.py")
+  spec = importlib.util.spec_from_file_location("scaling_gpus", path)
+  mod = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(mod)
+  with tempfile.TemporaryDirectory() as tmp:
+    dest = os.path.join(tmp, "scaling.json")
+    mod.main(["--env", "point_mass", "--config", "room_l1", "--devices", "1,2,4", "--calls", "2",
+              "--steps-per-call", "5", "--out", dest,
+              *[a for kv in SCALING_SETS for a in ("--set", kv)]])
+    with open(dest, encoding="utf-8") as f:
+      out["scaling"] = json.load(f)
   return out
+
+
+SCALING_SETS = ["sac.num_envs=8", "sac.batch_size=32", "sac.hidden_sizes=(32,32)",
+                "sac.min_replay_size=64", "sac.max_replay_size=1024",
+                "sac.grad_updates_per_step=2"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -159,6 +179,25 @@ def test_two_device_training_splits_envs_and_replay_and_learns(two_device_run):
   assert r["ts_copies_identical"]  # parameters stayed replicated through 400 train steps
   assert r["episodes_last_call"] > 0
   assert r["success"] >= 0.8, r["success"]  # one device: ~1.0 after ~5k env steps
+
+
+@pytest.mark.timeout(600)
+def test_scaling_benchmark_weak_scales_and_skips_missing_devices(two_device_run):
+  r = two_device_run["scaling"]
+  assert r["visible_devices"] == 2 and r["num_devices"] == 2 and r["per_device_envs"] == 8
+  rows = {row["devices"]: row for row in r["rows"]}
+  assert sorted(rows) == [1, 2, 4]
+  assert rows[4]["skipped"] == "only 2 device(s) visible" and "sps" not in rows[4]
+  for n in (1, 2):
+    row = rows[n]
+    assert row["num_envs"] == 8 * n and row["batch_size"] == 32 * n
+    assert row["sps"] > 0 and row["nonfinite"] == 0 and len(row["call_s"]) == 2
+    # prefill of 64 n transitions (8 steps of 8 n envs), then 4 calls of 5 train steps
+    assert row["env_steps_total"] == (8 + 4 * 5) * 8 * n
+    assert row["timed_env_steps"] == 2 * 5 * 8 * n
+  assert "efficiency" not in rows[1]
+  assert rows[2]["efficiency"] == pytest.approx(rows[2]["sps"] / (2 * rows[1]["sps"]))
+  assert "python benchmarks/scaling_gpus.py" in r["command"] and r["commit"]
 
 
 def _buffer(rows_per_shard, cap, dim=3, seed=0):
