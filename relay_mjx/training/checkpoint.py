@@ -66,10 +66,15 @@ def _to_numpy(tree):
   return jax.tree.map(one, tree)
 
 
+def _shape_dtype(x) -> tuple[tuple[int, ...], np.dtype]:
+  """Shape and dtype of a target leaf: an array, a ShapeDtypeStruct or a python scalar."""
+  return np.shape(x), np.dtype(x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
+
+
 def _abstract(target):
   """Shapes and dtypes orbax restores into (arrays or ShapeDtypeStructs; zero-size -> (1,))."""
   def one(x):
-    shape, dtype = np.shape(x), np.dtype(x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
+    shape, dtype = _shape_dtype(x)
     return jax.ShapeDtypeStruct((1,) if int(np.prod(shape)) == 0 else shape, dtype)
   return jax.tree.map(one, target)
 
@@ -87,10 +92,8 @@ def _unplaceholder(restored, target):
   # target was a python scalar, like the normalizer's UInt64 count); committed inputs lower to
   # another program, so a resumed run recompiled train_steps on its first call.
   def one(r, t):
-    shape = np.shape(t)
-    if int(np.prod(shape)) == 0:
-      return np.zeros(shape, t.dtype if hasattr(t, "dtype") else np.asarray(t).dtype)
-    return np.asarray(r)
+    shape, dtype = _shape_dtype(t)
+    return np.zeros(shape, dtype) if int(np.prod(shape)) == 0 else np.asarray(r)
   return jax.tree.map(one, restored, target)
 
 
