@@ -41,7 +41,7 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
   # 6 cells, cuts the contact slots and solver rows about fourfold
   # (results/env_throughput_cpu_profile*.json, results/env_throughput_gpu_shortwalls.json).
   # The cap drops no wall contact (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact);
-  # splitting the walls changes only contacts deeper than ~2 cm, at the seams.
+  # splitting the walls changes contact depths at the seams between boxes.
   c.scene.max_geom_pairs = 4
   c.scene.wall_max_cells = 6
   c.start = ml_collections.ConfigDict(dict(
