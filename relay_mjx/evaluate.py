@@ -1,14 +1,16 @@
 """Evaluate a trained policy: python -m relay_mjx.evaluate --run DIR [--map FILE] [--lesson N]
-[--episodes N] [--json]
+[--episodes N] [--set env.KEY=VALUE ...] [--json]
 
 ``--run`` is a training workdir or a directory under results/policies/. ``--map`` takes any map
 file in the shipped format (held-out maps included); the policy's env kind and settings come from
-the run's saved config.
+the run's saved config. ``--set env.scene.max_geom_pairs=4`` and the like evaluate the policy in a
+changed env (scene fields newer than the run included); only ``env.*`` keys may be set.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -17,10 +19,12 @@ import jax
 
 
 def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = None,
-                 episodes: int = 1000, seed: int = 0) -> dict:
+                 episodes: int = 1000, seed: int = 0, overrides: list[str] = ()) -> dict:
   import ml_collections
 
   from relay_mjx import provenance
+  from relay_mjx.sim.scene import SceneSpec
+  from relay_mjx.training.config import ConfigError, apply_overrides
   from relay_mjx.training import checkpoint as ckpt
   from relay_mjx.training.loop import build, load_policy_dir
   from relay_mjx.training.rollout import evaluate_policy, wilson_ci
@@ -32,6 +36,15 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
   with open(marker, encoding="utf-8") as f:
     meta = json.load(f)
   cfg = ml_collections.ConfigDict(meta["config"])
+  # scene fields added since the run was saved are built at SceneSpec's defaults (what a config
+  # without them builds); written out here so that --set can reach them
+  for f in dataclasses.fields(SceneSpec):
+    if f.name not in cfg.env.scene:
+      cfg.env.scene[f.name] = f.default
+  bad = [o for o in overrides if not o.strip().startswith("env.")]
+  if bad:
+    raise ConfigError(f"only env.* settings can be changed at evaluation, not {bad}")
+  cfg = apply_overrides(cfg, list(overrides))
   if map_file is not None:
     cfg.env.map = map_file
   lesson = int(lesson if lesson is not None else meta.get("lesson", cfg.env.lesson))
@@ -45,6 +58,7 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
                       params=(params["normalizer_params"], params["policy_params"]))
   lo, hi = wilson_ci(float(r["success"].sum()), episodes)
   return dict(run=run, map=cfg.env.map, lesson=lesson, episodes=episodes,
+              overrides=list(overrides),
               success=float(r["success"].mean()), success_ci95=[lo, hi],
               **{"return": float(r["return"].mean())}, length=float(r["length"].mean()),
               nonfinite=int(r["nonfinite"].sum()), **provenance.provenance())
@@ -57,11 +71,14 @@ def main(argv=None) -> int:
   p.add_argument("--lesson", type=int, default=None)
   p.add_argument("--episodes", type=int, default=1000)
   p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE",
+                 help="change an env setting for this evaluation (repeatable)")
   p.add_argument("--json", action="store_true", help="print the result as JSON")
   a = p.parse_args(argv)
+  from relay_mjx.training.config import ConfigError
   try:
-    res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed)
-  except (FileNotFoundError, ValueError) as e:
+    res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
+  except (FileNotFoundError, ValueError, ConfigError) as e:
     print(f"relay_mjx.evaluate: error: {e}", file=sys.stderr)
     return 2
   if a.json:

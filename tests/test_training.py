@@ -14,6 +14,7 @@ Compiling dominates on a 2-core CPU (~20-50 s per jitted MJX program), so:
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -28,6 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 import pytest
+from brax.training import types
+from brax.training.acme import running_statistics
 
 from relay_mjx.agents import sac
 from relay_mjx.agents.sac import SAC, TrainingState
@@ -171,6 +174,68 @@ def test_env_step_traced_at_most_twice(pm_run):
   assert compiled[f"train_steps #{PM_CALLS} (restored)"] == compiled["train_steps #1"], compiled
   # and every evaluation of the run reuses one compiled rollout (new params, same program)
   assert pm_run["eval_traces"] == 1, pm_run["eval_traces"]
+
+
+def _reference_losses(agent, params, target_q_params, normalizer_params, batch):
+  """The SAC losses written plainly with Brax's network applies: two policy passes, three Q
+  passes (what `SAC.losses` packs into one of each)."""
+  q_params, policy_params, log_alpha = params
+  tr, noise = batch
+  c, sg, nets = agent.config, jax.lax.stop_gradient, agent.networks
+  dist, alpha = nets.parametric_action_distribution, jnp.exp(log_alpha)
+
+  def sample(obs, policy, eps):
+    p = nets.policy_network.apply(normalizer_params, policy, obs)
+    d = dist.create_dist(p)
+    raw = d.loc + d.scale * eps
+    return dist.postprocess(raw), dist.log_prob(p, raw)
+
+  q_apply = functools.partial(nets.q_network.apply, normalizer_params)
+  next_a, next_logp = sample(tr.next_observation, sg(policy_params), noise[:, 1])
+  next_v = jnp.min(q_apply(target_q_params, tr.next_observation, next_a), -1) \
+      - sg(alpha) * next_logp
+  target = sg(tr.reward * c.reward_scaling + tr.discount * c.discounting * next_v)
+  critic = 0.5 * jnp.mean(jnp.square(q_apply(q_params, tr.observation, tr.action)
+                                     - target[:, None]))
+  a, logp = sample(tr.observation, policy_params, noise[:, 0])
+  actor = jnp.mean(sg(alpha) * logp - jnp.min(q_apply(sg(q_params), tr.observation, a), -1))
+  alpha_l = jnp.mean(alpha * sg(-logp - agent.target_entropy))
+  return critic + actor + alpha_l, dict(critic_loss=critic, actor_loss=actor, alpha_loss=alpha_l)
+
+
+@pytest.mark.parametrize("layer_norm,normalize", [(True, True), (False, False)])
+def test_packed_losses_equal_the_plain_losses(layer_norm, normalize):
+  c = pm_config()
+  c.layer_norm, c.normalize_observations = layer_norm, normalize
+  tenv = TrainingEnv(PointMass(), PM_EPISODE)
+  agent = SAC(tenv, c)
+  ts, _, _ = agent.init(jax.random.PRNGKey(3))
+  k = jax.random.split(jax.random.PRNGKey(4), 8)
+  b, o, a = 64, agent.obs_size, agent.action_size
+  # perturbed parameters, so that Q, target Q and the normaliser all differ
+  noisy = lambda t, kk: jax.tree.map(
+      lambda x: x + 0.3 * jax.random.normal(kk, x.shape), t)
+  norm = running_statistics.update(ts.normalizer_params,
+                                   2.0 + 3.0 * jax.random.normal(k[0], (256, o)))
+  tr = types.Transition(
+      observation=jax.random.normal(k[1], (b, o)),
+      action=jax.random.uniform(k[2], (b, a), minval=-1, maxval=1),
+      reward=jax.random.normal(k[3], (b,)), discount=(jnp.arange(b) % 5 > 0).astype(jnp.float32),
+      next_observation=jax.random.normal(k[4], (b, o)), extras={})
+  batch = (tr, jax.random.normal(k[5], (b, 2, a)))
+  params = (ts.q_params, noisy(ts.policy_params, k[6]), jnp.float32(-1.3))
+  target_q = noisy(ts.q_params, k[7])
+  (v, parts), g = jax.value_and_grad(agent.losses, has_aux=True)(params, target_q, norm, batch)
+  (v_ref, parts_ref), g_ref = jax.value_and_grad(
+      functools.partial(_reference_losses, agent), has_aux=True)(params, target_q, norm, batch)
+  np.testing.assert_allclose(v, v_ref, rtol=1e-5)
+  for name in parts:
+    np.testing.assert_allclose(parts[name], parts_ref[name], rtol=1e-5, atol=1e-6, err_msg=name)
+  for (path, x), (_, y) in zip(leaves(g), leaves(g_ref)):
+    np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-6, err_msg=path)
+  # each gradient is really there (not a term silently cut off by a stop_gradient)
+  for grad in g:
+    assert max(float(np.max(np.abs(x))) for _, x in leaves(grad)) > 1e-4
 
 
 def test_same_seed_same_bits_other_seed_differs():

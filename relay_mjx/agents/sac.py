@@ -16,9 +16,10 @@ Departures from Brax's SAC, all deliberate:
 - Truncated episodes bootstrap from the true final observation (the training wrapper keeps it in
   ``info['terminal_obs']``) with discount 1, instead of being masked out of the critic loss.
 - The three SAC losses (Haarnoja et al. 2018, eqs. 5, 7, 18, as ``brax.training.agents.sac.
-  losses``) are one function with one backward pass (`SAC.losses`): the actor and temperature
-  terms share one policy forward pass and one sampled action, every term sees the parameters
-  of the start of the SGD step, and ``stop_gradient`` keeps each term to its own parameters.
+  losses``) are one function with one backward pass (`SAC.losses`): one policy forward pass
+  (on current and next observations together) and one batched pass of the Q networks (target,
+  current, frozen) serve all three; the actor and temperature terms share one sampled action,
+  every term sees the parameters of the start of the SGD step, and ``stop_gradient`` keeps each term to its own parameters.
   Brax runs three updates, each with its own forward passes, in sequence.
 - The policy noise is an input (``noise``, standard normal, one row per transition), drawn once
   per train step beside the replay sample. So an SGD step is a pure function of its batch, and
@@ -49,7 +50,7 @@ import jax.numpy as jnp
 import ml_collections
 import numpy as np
 import optax
-from brax.training import acting, replay_buffers, types
+from brax.training import acting, networks, replay_buffers, types
 from brax.training.acme import running_statistics, specs
 from brax.training.agents.sac import networks as sac_networks
 from flax import struct
@@ -178,6 +179,12 @@ class SAC:
         preprocess_observations_fn=normalize, hidden_layer_sizes=tuple(c.hidden_sizes),
         q_network_layer_norm=bool(c.layer_norm))
     self._make_policy = sac_networks.make_inference_fn(self.networks)
+    # one critic of Brax's Q network (make_q_network: relu MLPs MLP_0, MLP_1), for `_q_packed`
+    q_tree = jax.eval_shape(self.networks.q_network.init, jax.random.PRNGKey(0))["params"]
+    self._n_critics = len(q_tree)
+    assert sorted(q_tree) == [f"MLP_{i}" for i in range(self._n_critics)], sorted(q_tree)
+    self._q_mlp = networks.MLP(layer_sizes=list(c.hidden_sizes) + [1],
+                               layer_norm=bool(c.layer_norm))
     self.policy_optimizer = optax.adam(c.learning_rate)
     self.q_optimizer = optax.adam(c.learning_rate)
     self.alpha_optimizer = optax.adam(c.alpha_learning_rate)
@@ -292,34 +299,58 @@ class SAC:
     ``params = (q_params, policy_params, log_alpha)``; -> (sum, parts). Each term reaches only
     its own parameters (``stop_gradient`` elsewhere), so the gradient of the sum is the three
     gradients of Brax's three updates, each at the parameters of the start of the step.
+
+    Packed for a GPU, where these small networks cost kernel launches, not FLOPs: the policy
+    runs once on ``[obs; next_obs]`` (the next-state rows are stopped at its output, so they
+    add nothing to its gradient), and the three Q evaluations (target params at (s', a'),
+    Q at (s, a), frozen Q at (s, a_pi)), each over both critics, are one batched pass
+    (`_q_packed`). Same values and gradients as the unpacked form (tests/test_training.py).
     """
     q_params, policy_params, log_alpha = params
     tr, noise = batch
     c, sg = self.config, jax.lax.stop_gradient
-    pol, qnet = self.networks.policy_network, self.networks.q_network
     dist = self.networks.parametric_action_distribution
     alpha = jnp.exp(log_alpha)
-
-    def sample(obs, policy, eps):  # reparametrised pre-tanh sample and its log-probability
-      p = pol.apply(normalizer_params, policy, obs)
-      d = dist.create_dist(p)
-      raw = d.loc + d.scale * eps
-      return dist.postprocess(raw), dist.log_prob(p, raw)
-
+    b = tr.observation.shape[0]
+    # one policy pass: rows [:b] at s (actor, temperature), rows [b:] at s' (critic target)
+    p = self.networks.policy_network.apply(
+        normalizer_params, policy_params,
+        jnp.concatenate([tr.observation, tr.next_observation]))
+    d = dist.create_dist(p)
+    raw = d.loc + d.scale * jnp.concatenate([noise[:, 0], noise[:, 1]])
+    a_all, logp_all = dist.postprocess(raw), dist.log_prob(p, raw)
+    action, logp = a_all[:b], logp_all[:b]
+    next_action, next_logp = sg(a_all[b:]), sg(logp_all[b:])
+    next_q, q, q_pi = self._q_packed(
+        normalizer_params, (target_q_params, q_params, sg(q_params)),
+        (tr.next_observation, tr.observation, tr.observation),
+        (next_action, tr.action, action))
     # critic (eq. 5): Q(s, a) -> r + gamma d (min_i Q'_i(s', a') - alpha log pi(a'|s'))
-    next_action, next_logp = sample(tr.next_observation, sg(policy_params), noise[:, 1])
-    next_q = qnet.apply(normalizer_params, target_q_params, tr.next_observation, next_action)
     next_v = jnp.min(next_q, axis=-1) - sg(alpha) * next_logp
     target = sg(tr.reward * c.reward_scaling + tr.discount * c.discounting * next_v)
-    q = qnet.apply(normalizer_params, q_params, tr.observation, tr.action)
     critic_loss = 0.5 * jnp.mean(jnp.square(q - target[:, None]))
     # actor (eq. 7) and temperature (eq. 18), on one sampled action
-    action, logp = sample(tr.observation, policy_params, noise[:, 0])
-    q_pi = qnet.apply(normalizer_params, sg(q_params), tr.observation, action)
     actor_loss = jnp.mean(sg(alpha) * logp - jnp.min(q_pi, axis=-1))
     alpha_loss = jnp.mean(alpha * sg(-logp - self.target_entropy))
     parts = dict(critic_loss=critic_loss, actor_loss=actor_loss, alpha_loss=alpha_loss)
     return critic_loss + actor_loss + alpha_loss, parts
+
+  def _q_packed(self, normalizer_params, q_params_list, obs_list, action_list):
+    """Brax's twin-Q network for G (params, obs, action) groups at once -> G arrays (B, critics).
+
+    The critics' MLPs (Brax's ``MLP_i`` subtrees) of every group are stacked and applied with
+    one vmapped `brax.training.networks.MLP`, so each layer is one batched matmul instead of
+    2G. Equal to ``q_network.apply`` per group (tests/test_training.py)."""
+    critics = [[qp["params"][f"MLP_{i}"] for i in range(self._n_critics)] for qp in q_params_list]
+    stacked = jax.tree.map(lambda *x: jnp.stack(x).reshape((len(q_params_list), -1) + x[0].shape),
+                           *[m for group in critics for m in group])
+    norm = (running_statistics.normalize if self.config.normalize_observations
+            else (lambda x, _: x))
+    x = jnp.stack([jnp.concatenate([norm(o, normalizer_params), a], axis=-1)
+                   for o, a in zip(obs_list, action_list)])
+    one = lambda mp, xi: self._q_mlp.apply({"params": mp}, xi)[..., 0]
+    q = jax.vmap(jax.vmap(one, in_axes=(0, None)))(stacked, x)  # (G, critics, B)
+    return tuple(jnp.moveaxis(q, 1, 2))
 
   def _sgd_step(self, ts: TrainingState, batch):
     """One SGD step on this device's share of the batch; gradients averaged over devices."""

@@ -72,10 +72,17 @@ def _shape_dtype(x) -> tuple[tuple[int, ...], np.dtype]:
 
 
 def _abstract(target):
-  """Shapes and dtypes orbax restores into (arrays or ShapeDtypeStructs; zero-size -> (1,))."""
+  """Shapes and dtypes orbax restores into (arrays or ShapeDtypeStructs; zero-size -> (1,)).
+
+  Each leaf is placed on this process's first device. Without a sharding, orbax takes the one
+  saved with the array and fails on another machine ("Topology mismatch": a policy trained on
+  a GPU, evaluated or resumed on a CPU); the caller places the restored tree where it needs it.
+  """
+  here = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
   def one(x):
     shape, dtype = _shape_dtype(x)
-    return jax.ShapeDtypeStruct((1,) if int(np.prod(shape)) == 0 else shape, dtype)
+    return jax.ShapeDtypeStruct((1,) if int(np.prod(shape)) == 0 else shape, dtype,
+                                sharding=here)
   return jax.tree.map(one, target)
 
 
