@@ -597,14 +597,15 @@ def _wall_contact_depths(env, qpos):
 
 
 @pytest.mark.timeout(300)
-def test_geom_pair_cap_keeps_every_wall_contact():
+@pytest.mark.parametrize("kind,lesson", [("corridor", 2), ("room", 3)])
+def test_geom_pair_cap_keeps_every_wall_contact(kind, lesson):
   """MJX's ``max_geom_pairs`` (nearest N pairs per collision type, by bounding spheres) on short
-  wall boxes drops no contact of the maze: parcel and robot find the same deepest wall contact
-  as without the cap, in states placed near walls at random (robot and parcel each touching
-  walls in many of them)."""
-  kw = dict(lesson=2, scene=dict(wall_max_cells=6))
-  full = relay_mjx.make_env("corridor", **kw)
-  cap = relay_mjx.make_env("corridor", lesson=2, scene=dict(wall_max_cells=6, max_geom_pairs=4))
+  wall boxes, as the envs default to, drops no contact of the maze or the room: parcel and
+  robot find the same deepest wall contact as without the cap, in states placed near walls at
+  random (robot and parcel each touching walls in many of them)."""
+  cap = relay_mjx.make_env(kind, lesson=lesson)
+  assert cap.config.scene.max_geom_pairs > 0 and cap.config.scene.wall_max_cells > 0
+  full = relay_mjx.make_env(kind, lesson=lesson, scene=dict(max_geom_pairs=-1))
   assert full.scene.num_walls == cap.scene.num_walls > 4  # more wall pairs than the cap keeps
   lay, sc = full.layout, full.scene
   clr = lay.clearance()

@@ -35,15 +35,9 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
   c.update(LESSONS[lesson])
   c.success_radius = 0.05
   c.num_candidates = 8  # candidate push positions evaluated by the affordance map
-  # The corridor maps are long runs of wall, and the constraint solve over every potential
-  # wall contact dominates the physics step (results/env_throughput_gpu_profile.json). Keeping
-  # MJX's nearest 4 pairs per collision type (per robot), of walls split into boxes of at most
-  # 6 cells, cuts the contact slots and solver rows about fourfold
-  # (results/env_throughput_cpu_profile*.json, results/env_throughput_gpu_shortwalls.json).
-  # The cap drops no wall contact (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact);
-  # splitting the walls changes contact depths at the seams between boxes.
-  c.scene.max_geom_pairs = 4
-  c.scene.wall_max_cells = 6
+  # The geom-pair cap on short wall boxes (the scene default, see push.py) matters most here:
+  # the corridor maps are long runs of wall, and the constraint solve over every potential wall
+  # contact dominated the physics step (results/env_throughput_gpu_profile.json, merged walls).
   c.start = ml_collections.ConfigDict(dict(
       jitter=0.05,  # parcel start: uniform +- this about the start zone's centre (m)
       max_yaw=0.2,

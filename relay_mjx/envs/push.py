@@ -44,13 +44,16 @@ def base_config() -> ml_collections.ConfigDict:
           parcel_half=0.15, parcel_mass=2.0, parcel_damping=4.0, parcel_frictionloss=3.0,
           parcel_yaw_damping=0.2, parcel_yaw_frictionloss=0.3, height=0.1, timestep=0.02,
           solver_iterations=4, ls_iterations=6,
-          # MJX can keep only the nearest N geom pairs per collision type (-1: all; N is per
-          # robot), but it ranks pairs by bounding-sphere distance, and a long merged wall box
-          # has a huge bounding sphere: with N=4 and merged walls the room's obstacles stopped
-          # colliding (heuristic success fell from 0.9 to 0.67). It needs walls split into
-          # short boxes (wall_max_cells). Off here (the room policies were trained without
-          # it); the corridor env turns both on.
-          max_geom_pairs=-1, wall_max_cells=0)),
+          # MJX keeps only the nearest N geom pairs per collision type (-1: all; N is per
+          # robot), ranked by bounding-sphere distance. A long merged wall box has a huge
+          # bounding sphere (with N=4 on merged walls the room's obstacles stopped colliding:
+          # heuristic success fell from 0.9 to 0.67), so the cap goes with walls split into
+          # boxes of at most 6 cells. Together they cut the constraint solve's contact slots
+          # (room: 31 -> 20 contacts, 127 -> 83 rows) and drop no wall contact
+          # (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact). The published
+          # room policies, trained on merged uncapped walls, succeed exactly as often in this
+          # scene (results/scene_transfer.json).
+          max_geom_pairs=4, wall_max_cells=6)),
       reward=ml_collections.ConfigDict(dict(
           scales=ml_collections.ConfigDict(dict(
               progress=10.0,  # per metre the parcel moves down the distance field
