@@ -14,7 +14,8 @@ import jax
 
 
 def git_commit(short: bool = False) -> str:
-  """HEAD's commit, with ``+dirty`` when the working tree has uncommitted changes to tracked files.
+  """HEAD's commit, with ``+dirty`` when the working tree has uncommitted changes to tracked files
+  outside results/ (the program's own outputs there do not change what ran).
 
   ``RELAY_MJX_COMMIT``, when set, wins: a copied working tree (the GPU machine's) can carry a
   stale ``.git`` that names another commit.
@@ -25,7 +26,8 @@ def git_commit(short: bool = False) -> str:
   try:
     sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
                          check=True).stdout.strip()
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                            ":(top)", ":(top,exclude)results"], cwd=here,
                            capture_output=True, text=True, check=True).stdout.strip()
   except (OSError, subprocess.CalledProcessError):
     return "unknown"
