@@ -26,6 +26,17 @@ def _load(name):
     return json.load(f), path
 
 
+# The targets of the performance issue (one H100/H200): (comparison, bound). Constants of the
+# spec, not measurements; `met` below is computed from the measured value.
+TARGETS = {
+    "corridor_physics_steps_per_s": (">=", 2_000_000),
+    "corridor_vs_mujoco_cpu_ratio": (">=", 20.0),
+    "sac_vs_brax_sps_ratio": (">=", 1.5),
+    "room_l1_time_to_success_s": ("<=", 300.0),
+    "room_l3_time_to_success_s": ("<=", 300.0),
+}
+
+
 def _src(r, path):
   return dict(file=os.path.relpath(path, os.path.join(RES, "..")), device=r.get("device"),
               commit=r.get("commit"), command=r.get("command"))
@@ -100,6 +111,24 @@ def main() -> int:
                     compile_s=r.get("compile_s"),
                     **({} if first else {"why": "the run never reached its target"}),
                     **_src(r, p))
+  # SPS of our learner as the env batch grows (benchmarks/sac_throughput.py --no-brax runs with
+  # --set sac.num_envs=N, one file each under results/sac_scaling_gpu/)
+  scal = []
+  for path in glob.glob(os.path.join(RES, "sac_scaling_gpu", "*.json")):
+    with open(path, encoding="utf-8") as f:
+      r = json.load(f)
+    scal.append(dict(num_envs=r["settings"]["num_envs"], sps=r["ours"].get("sps"),
+                     batch_size=r["settings"]["batch_size"],
+                     grad_updates_per_step=r["settings"]["grad_updates_per_step"],
+                     **_src(r, path)))
+  if scal:
+    out["sac_sps_by_num_envs"] = sorted(scal, key=lambda row: row["num_envs"])
+  for key, (op, bound) in TARGETS.items():
+    fig = out.get(key)
+    if fig is not None:
+      v = fig.get("value")
+      fig["target"] = f"{op} {bound:g}"
+      fig["met"] = None if v is None else bool(v >= bound if op == ">=" else v <= bound)
   provenance.write_json(os.path.join(RES, "perf.json"), dict(
       name="perf", figures=out, **provenance.provenance("python benchmarks/perf_summary.py")))
   print(json.dumps(out, indent=1))

@@ -57,6 +57,20 @@ def table() -> str:
                  f"{c.get('one_thread', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"`results/{os.path.basename(path)}` |")
   out = "\n".join(lines)
+  perf_path = os.path.join(res, "perf.json")
+  if os.path.exists(perf_path):  # benchmarks/perf_summary.py: the headline performance figures
+    figs = _load(perf_path)["figures"]
+    perf = ["| figure (`results/perf.json`) | measured | target | met | device | commit | file |",
+            "|---|---|---|---|---|---|---|"]
+    for key, f in figs.items():
+      if not isinstance(f, dict) or "target" not in f:
+        continue
+      v = f.get("value")
+      shown = "-" if v is None else (f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2f}")
+      met = "-" if f.get("met") is None else ("yes" if f["met"] else "no")
+      perf.append(f"| {key} | {shown} | {f['target']} | {met} | {f.get('device', '-')} | "
+                  f"{_commit(f) if f.get('commit') else '-'} | `{f.get('file', '-')}` |")
+    out += "\n\n" + "\n".join(perf)
   if thr:
     out += ("\n\n| env | device | best batch | MJX physics steps/s | C MuJoCo, all threads | "
             "C MuJoCo, one thread | file |\n|---|---|---|---|---|---|---|\n" + "\n".join(thr))

@@ -30,6 +30,21 @@ def test_table_copies_the_result_files(tmp_path, monkeypatch):
   assert "old table" not in text and text.startswith("# title") and text.endswith("tail text\n")
 
 
+def test_perf_table_shows_each_target_and_whether_it_was_met(tmp_path, monkeypatch):
+  readme = _repo(tmp_path, {"perf.json": dict(figures=dict(
+      sac_vs_brax_sps_ratio=dict(value=1.17, target=">= 1.5", met=False, device="H100",
+                                 commit="f" * 40, file="results/sac_throughput_gpu.json"),
+      room_l1_time_to_success_s=dict(value=None, why="no run", target="<= 300", met=None),
+      step_profile={"room": {}}))})  # not a target: no row
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert ("| sac_vs_brax_sps_ratio | 1.17 | >= 1.5 | no | H100 | ffffffffff | "
+          "`results/sac_throughput_gpu.json` |") in text
+  assert "| room_l1_time_to_success_s | - | <= 300 | - | - | - | `-` |" in text
+  assert "step_profile" not in text
+
+
 def test_a_broken_result_file_leaves_readme_intact(tmp_path, monkeypatch):
   readme = _repo(tmp_path, {"bad.json": dict(name="bad", success=0.5)})  # no success_ci95
   before = readme.read_text()
