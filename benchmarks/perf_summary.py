@@ -42,6 +42,31 @@ def _src(r, path):
               commit=r.get("commit"), command=r.get("command"))
 
 
+def _sac_scaling() -> list[dict]:
+  """SPS of our learner as the env batch grows: the runs under results/sac_scaling_gpu/
+  (benchmarks/sac_throughput.py --no-brax --set sac.num_envs=N), and the learner comparisons of
+  the same device without extra XLA flags, one row per (device, num_envs)."""
+  runs = []
+  for path in glob.glob(os.path.join(RES, "sac_scaling_gpu", "*.json")):
+    with open(path, encoding="utf-8") as f:
+      runs.append((path, json.load(f)))
+  devices = {r.get("device") for _, r in runs}
+  for path in sorted(glob.glob(os.path.join(RES, "sac_throughput_gpu*.json"))):
+    r, _ = _load(os.path.basename(path))
+    if r.get("device") in devices and not r.get("xla_flags"):
+      runs.append((path, r))
+  rows, seen = [], set()
+  for path, r in runs:
+    key = (r.get("device"), r["settings"]["num_envs"])
+    if key not in seen:
+      seen.add(key)
+      rows.append(dict(num_envs=r["settings"]["num_envs"], sps=r["ours"].get("sps"),
+                       batch_size=r["settings"]["batch_size"],
+                       grad_updates_per_step=r["settings"]["grad_updates_per_step"],
+                       **_src(r, path)))
+  return sorted(rows, key=lambda row: (str(row["device"]), row["num_envs"]))
+
+
 def main() -> int:
   out = {}
   runs = []
@@ -111,18 +136,9 @@ def main() -> int:
                     compile_s=r.get("compile_s"),
                     **({} if first else {"why": "the run never reached its target"}),
                     **_src(r, p))
-  # SPS of our learner as the env batch grows (benchmarks/sac_throughput.py --no-brax runs with
-  # --set sac.num_envs=N, one file each under results/sac_scaling_gpu/)
-  scal = []
-  for path in glob.glob(os.path.join(RES, "sac_scaling_gpu", "*.json")):
-    with open(path, encoding="utf-8") as f:
-      r = json.load(f)
-    scal.append(dict(num_envs=r["settings"]["num_envs"], sps=r["ours"].get("sps"),
-                     batch_size=r["settings"]["batch_size"],
-                     grad_updates_per_step=r["settings"]["grad_updates_per_step"],
-                     **_src(r, path)))
+  scal = _sac_scaling()
   if scal:
-    out["sac_sps_by_num_envs"] = sorted(scal, key=lambda row: row["num_envs"])
+    out["sac_sps_by_num_envs"] = scal
   for key, (op, bound) in TARGETS.items():
     fig = out.get(key)
     if fig is not None:
