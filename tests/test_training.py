@@ -534,6 +534,23 @@ def test_evaluate_cli_on_run_and_held_out_map(runs):
   assert np.isfinite(res["return"]) and res["nonfinite"] == 0
 
 
+def test_published_gpu_policy_evaluates_here_in_a_changed_scene():
+  """results/policies/room_l1 was written on a GPU: it restores on this CPU (orbax failed with a
+  'Topology mismatch' before restores were placed on the local device), and --set changes its
+  env for the evaluation (here back to merged, uncapped walls) while it still succeeds."""
+  from relay_mjx.evaluate import evaluate_run
+  from relay_mjx.training.config import ConfigError
+  run = os.path.join(REPO, "results", "policies", "room_l1")
+  with pytest.raises(ConfigError, match="only env"):
+    evaluate_run(run, episodes=8, overrides=["sac.batch_size=4"])
+  with pytest.raises(ConfigError, match="unknown config key"):
+    evaluate_run(run, episodes=8, overrides=["env.scene.wall_cells=3"])
+  sets = ["env.scene.max_geom_pairs=-1", "env.scene.wall_max_cells=0"]
+  r = evaluate_run(run, episodes=8, overrides=sets)
+  assert r["overrides"] == sets and r["nonfinite"] == 0
+  assert r["success"] >= 0.75, r  # 0.993 over 1024 episodes in its own scene
+
+
 def test_resume_with_replay_is_bitwise_equal_to_one_run(runs):
   one, split = runs["dirs"]["one"], runs["dirs"]["split"]
   first = runs["split1_eval"]
