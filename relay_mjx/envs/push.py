@@ -50,9 +50,9 @@ def base_config() -> ml_collections.ConfigDict:
           # heuristic success fell from 0.9 to 0.67), so the cap goes with walls split into
           # boxes of at most 6 cells. Together they cut the constraint solve's contact slots
           # (room: 31 -> 20 contacts, 127 -> 83 rows) and drop no wall contact
-          # (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact). The published
-          # room policies, trained on merged uncapped walls, succeed exactly as often in this
-          # scene (results/scene_transfer.json).
+          # (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact). Room policies
+          # trained on merged uncapped walls succeed exactly as often in this scene, and those
+          # trained in it on merged walls (results/scene_transfer.json).
           max_geom_pairs=4, wall_max_cells=6)),
       reward=ml_collections.ConfigDict(dict(
           scales=ml_collections.ConfigDict(dict(
