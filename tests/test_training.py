@@ -368,7 +368,8 @@ TINY = [
 ONE_RUN = ["train.stop_at_target=False"]
 # the same config, split over two processes: an eval that reaches target 0 stops the first one
 # at K_STEPS (after its checkpoint); --resume with the same config goes on to END_STEPS
-SPLIT = ["train.stop_at_target=True", "train.target_success=0.0"]
+SPLIT = ["train.stop_at_target=True", "train.target_success=0.0",
+         "train.confirm_at_target=False"]
 REPLAY = ["checkpoint.save_replay=True"]
 NO_REPLAY = ["checkpoint.save_replay=False"]
 EVAL_JSON_FIELDS = ["name", "success", "success_ci95", "episodes", "env_steps", "wall_time_s",
@@ -532,6 +533,36 @@ def test_evaluate_cli_on_run_and_held_out_map(runs):
   assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8
   assert res["map"] == str(runs["map_file"])
   assert np.isfinite(res["return"]) and res["nonfinite"] == 0
+
+
+def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatch):
+  """At the target, a run confirms it on the final eval's episodes before stopping: a failed
+  confirmation trains on, a passed one ends the run and is the final eval (not run again), and
+  the time to success is the confirmation's. Evaluations are faked (every regular eval at 1.0;
+  the first confirmation at 0.0, later ones at 1.0); training is real."""
+  from relay_mjx.training.config import apply_overrides, load
+  cfg = load("room_l1")
+  cfg.unlock()
+  apply_overrides(cfg, TINY + ["train.stop_at_target=True", "train.target_success=0.5",
+                               "train.final_eval_episodes=16",
+                               f"train.num_timesteps={END_STEPS + 4 * PER_CALL}"])
+  calls = []
+
+  def fake(env, agent, ts, key, episodes):
+    calls.append((int(ts.env_steps), episodes))
+    confirmations = sum(e == 16 for _, e in calls)
+    s = 1.0 if episodes == 8 else float(confirmations > 1)
+    return dict(success=s, success_ci95=[s, s], episodes=episodes, length=1.0, nonfinite=0,
+                **{"return": 0.0})
+  monkeypatch.setattr(loop, "_evaluate", fake)
+  final = loop.train(cfg, str(tmp_path / "run"))
+  assert calls == [(K_STEPS, 8), (K_STEPS, 16), (END_STEPS, 8), (END_STEPS, 16)]
+  assert final["success"] == 1.0 and final["episodes"] == 16 and final["env_steps"] == END_STEPS
+  first = final["first_success_at_target"]
+  assert first["env_steps"] == END_STEPS and first["episodes"] == 16
+  rows = read_csv(tmp_path / "run" / "metrics.csv")
+  assert [(int(r["env_steps"]), int(r["confirm"]), float(r["success"])) for r in rows] == [
+      (K_STEPS, 0, 1.0), (K_STEPS, 1, 0.0), (END_STEPS, 0, 1.0), (END_STEPS, 1, 1.0)]
 
 
 def test_published_gpu_policy_evaluates_here_in_a_changed_scene():

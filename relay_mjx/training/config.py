@@ -38,6 +38,10 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           final_eval_episodes=1024,
           target_success=0.9,  # stop early once an eval reaches it (when stop_at_target)
           stop_at_target=True,
+          # before stopping (or advancing a curriculum) at the target, confirm it on a fresh
+          # eval of final_eval_episodes (the final eval's episodes, reused as the final eval):
+          # a lucky eval_episodes eval does not end the run
+          confirm_at_target=True,
           publish=False,  # write results/NAME.json, curves and results/policies/NAME/
           progress_bar=True,
       )),

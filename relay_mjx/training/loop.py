@@ -38,7 +38,7 @@ from relay_mjx.training.rollout import evaluate_policy, wilson_ci
 
 CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s", "success",
               "success_ci95_low", "success_ci95_high", "return", "length", "episodes",
-              "nonfinite"]
+              "nonfinite", "confirm"]  # confirm: 1 on the eval that checks a reached target
 
 
 def build(cfg: ml_collections.ConfigDict, lesson: int | None = None):
@@ -174,6 +174,8 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   train_time = train_time0
   compile_s = None
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
+  final_key = jax.random.PRNGKey(20_000 + cfg.seed)  # the final eval's (and confirmations')
+  final_ev = None
   while lesson_idx < len(lessons):
     lesson = lessons[lesson_idx]
     t_lesson = time.time()
@@ -210,23 +212,30 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
       if steps >= next_eval or out_of_time or steps >= cfg.train.num_timesteps:
         next_eval += cfg.train.eval_every
         ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes)
-        row = dict(lesson=lesson, env_steps=steps, grad_steps=int(ts.grad_steps),
-                   wall_time_s=time.time() - t_start, train_time_s=train_time,
-                   success_ci95_low=ev["success_ci95"][0], success_ci95_high=ev["success_ci95"][1],
-                   **ev)
+        row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
         history.append(row)
         log.eval_row(row)
         log.scalars("eval", {k: row[k] for k in ("success", "return", "length")}, steps)
         _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
               (time.time() - t_start, train_time))
         _save_policy(workdir, ts, cfg, lesson, prov)
-        msg = (f"[eval] lesson {lesson} env_steps {steps:,} success {ev['success']:.3f} "
-               f"return {ev['return']:.1f} length {ev['length']:.0f} sps {per_call / dt:,.0f} "
-               f"wall {row['wall_time_s']:.0f}s")
-        (bar.write if bar is not None else functools.partial(print, flush=True))(msg)
-        reached = ev["success"] >= (cfg.curriculum.advance_at if len(lessons) > 1
-                                    else cfg.train.target_success)
-        if (reached and (cfg.train.stop_at_target or len(lessons) > 1)) or out_of_time:
+        say = bar.write if bar is not None else functools.partial(print, flush=True)
+        say(f"[eval] lesson {lesson} env_steps {steps:,} success {ev['success']:.3f} "
+            f"return {ev['return']:.1f} length {ev['length']:.0f} sps {per_call / dt:,.0f} "
+            f"wall {row['wall_time_s']:.0f}s")
+        goal = cfg.curriculum.advance_at if len(lessons) > 1 else cfg.train.target_success
+        stop = ev["success"] >= goal and (cfg.train.stop_at_target or len(lessons) > 1)
+        if stop and cfg.train.confirm_at_target:
+          fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes)
+          row = _eval_row(lesson, ts, fin, t_start, train_time, confirm=1)
+          history.append(row)
+          log.eval_row(row)
+          stop = fin["success"] >= goal
+          say(f"[confirm] lesson {lesson} success {fin['success']:.3f} over {fin['episodes']} "
+              f"episodes: {'target confirmed' if stop else 'below the target, training on'}")
+          if stop and lesson_idx == len(lessons) - 1:
+            final_ev = fin  # the final eval: same episodes, same parameters
+        if stop or out_of_time:
           break
     if bar is not None:
       bar.close()
@@ -236,13 +245,14 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
       env_state = agent.reset_envs(jax.random.fold_in(ts.key, lesson_idx))
       _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
               (time.time() - t_start, train_time))
-  ev = _evaluate(env, agent, ts, jax.random.PRNGKey(20_000 + cfg.seed),
-                 cfg.train.final_eval_episodes)
+  ev = final_ev if final_ev is not None else _evaluate(env, agent, ts, final_key,
+                                                       cfg.train.final_eval_episodes)
   wall = time.time() - t_start
   final = dict(
       name=cfg.name, **ev, env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps),
       wall_time_s=wall, train_time_s=train_time, compile_s=compile_s,
-      first_success_at_target=_first_at_target(history, cfg.train.target_success),
+      first_success_at_target=_first_at_target(history, cfg.train.target_success,
+                                               bool(cfg.train.confirm_at_target)),
       lesson=lessons[-1], seeds=[int(cfg.seed)], resumed_from_step=restored_from,
       config=json.loads(cfg.to_json_best_effort()), **prov)
   provenance.write_json(os.path.join(workdir, "eval.json"), final)
@@ -253,10 +263,19 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   return final
 
 
-def _first_at_target(history, target):
+def _eval_row(lesson, ts, ev, t_start, train_time, confirm):
+  return dict(lesson=lesson, env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps),
+              wall_time_s=time.time() - t_start, train_time_s=train_time,
+              success_ci95_low=ev["success_ci95"][0], success_ci95_high=ev["success_ci95"][1],
+              confirm=confirm, **ev)
+
+
+def _first_at_target(history, target, confirmed):
+  """The first eval at ``target`` (with ``confirmed``: the first confirmation at it)."""
   for row in history:
-    if row["success"] >= target:
-      return dict(env_steps=row["env_steps"], wall_time_s=row["wall_time_s"])
+    if row["success"] >= target and (row["confirm"] or not confirmed):
+      return dict(env_steps=row["env_steps"], wall_time_s=row["wall_time_s"],
+                  episodes=row["episodes"])
   return None
 
 
