@@ -19,8 +19,9 @@ Departures from Brax's SAC, all deliberate:
   losses``) are one function with one backward pass (`SAC.losses`): one policy forward pass
   (on current and next observations together) and one batched pass of the Q networks (target,
   current, frozen) serve all three; the actor and temperature terms share one sampled action,
-  every term sees the parameters of the start of the SGD step, and ``stop_gradient`` keeps each term to its own parameters.
-  Brax runs three updates, each with its own forward passes, in sequence.
+  every term sees the parameters of the start of the SGD step, and ``stop_gradient`` keeps each
+  term to its own parameters. Brax runs three updates, each with its own forward passes, in
+  sequence.
 - The policy noise is an input (``noise``, standard normal, one row per transition), drawn once
   per train step beside the replay sample. So an SGD step is a pure function of its batch, and
   the data-parallel step is exactly the single-device step on the same batch.
