@@ -48,8 +48,8 @@ def _sac_scaling() -> list[dict]:
   the same device without extra XLA flags, one row per (device, num_envs)."""
   runs = []
   for path in glob.glob(os.path.join(RES, "sac_scaling_gpu", "*.json")):
-    with open(path, encoding="utf-8") as f:
-      runs.append((path, json.load(f)))
+    r, _ = _load(os.path.relpath(path, RES))
+    runs.append((path, r))
   devices = {r.get("device") for _, r in runs}
   for path in sorted(glob.glob(os.path.join(RES, "sac_throughput_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
@@ -131,7 +131,7 @@ def main() -> int:
       continue
     first = r.get("first_success_at_target")
     out[key] = dict(value=None if first is None else first["wall_time_s"],
-                    target=r["config"]["train"]["target_success"],
+                    target_success=r["config"]["train"]["target_success"],
                     init_from=r["config"].get("init_from") or None,
                     compile_s=r.get("compile_s"),
                     **({} if first else {"why": "the run never reached its target"}),

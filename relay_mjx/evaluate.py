@@ -75,10 +75,9 @@ def main(argv=None) -> int:
                  help="change an env setting for this evaluation (repeatable)")
   p.add_argument("--json", action="store_true", help="print the result as JSON")
   a = p.parse_args(argv)
-  from relay_mjx.training.config import ConfigError
   try:
     res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
-  except (FileNotFoundError, ValueError, ConfigError) as e:
+  except (FileNotFoundError, ValueError) as e:  # ConfigError (a bad --set) is a ValueError
     print(f"relay_mjx.evaluate: error: {e}", file=sys.stderr)
     return 2
   if a.json:

@@ -49,10 +49,11 @@ def base_config() -> ml_collections.ConfigDict:
           # bounding sphere (with N=4 on merged walls the room's obstacles stopped colliding:
           # heuristic success fell from 0.9 to 0.67), so the cap goes with walls split into
           # boxes of at most 6 cells. Together they cut the constraint solve's contact slots
-          # (room: 31 -> 20 contacts, 127 -> 83 rows) and drop no wall contact
-          # (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact). Room policies
-          # trained on merged uncapped walls succeed exactly as often in this scene, and those
-          # trained in it on merged walls (results/scene_transfer.json).
+          # (room: 31 -> 20 contacts, 127 -> 83 rows, results/env_throughput_cpu_profile_room
+          # *.json) and drop no wall contact
+          # (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact). The published
+          # room policies succeed exactly as often on merged uncapped walls as in this scene,
+          # whichever of the two they were trained in (results/scene_transfer.json).
           max_geom_pairs=4, wall_max_cells=6)),
       reward=ml_collections.ConfigDict(dict(
           scales=ml_collections.ConfigDict(dict(
