@@ -1,11 +1,7 @@
-"""Corridor Helper Pushing, lesson 1 (the straight corridor of maps/corridor.txt), plain SAC.
+"""Corridor Helper Pushing, lesson 1 (the straight 3 m corridor of maps/corridor.txt), guided by the Affordance Net (harvest, pre-train, joint training)."""
 
-This is the baseline without affordance guidance; the affordance-guided learner joins it later.
-"""
-
-from relay_mjx.training.config import train_config
+from relay_mjx.training.config import corridor_config
 
 
 def get_config():
-  c = train_config("corridor_l1", "corridor", lesson=1)
-  return c
+  return corridor_config("corridor_l1", lesson=1, affordance=True)

@@ -1,11 +1,7 @@
-"""Corridor Helper Pushing, lesson 2 (the long corridor of maps/maze.txt that turns twice), plain SAC.
+"""Corridor Helper Pushing, lesson 2 (the maze's long corridor that turns twice, maps/maze.txt, curriculum 1 -> 2), guided by the Affordance Net (harvest, pre-train, joint training)."""
 
-This is the baseline without affordance guidance; the affordance-guided learner joins it later.
-"""
-
-from relay_mjx.training.config import train_config
+from relay_mjx.training.config import corridor_config
 
 
 def get_config():
-  c = train_config("corridor_l2", "corridor", lesson=2)
-  return c
+  return corridor_config("corridor_l2", lesson=2, affordance=True)

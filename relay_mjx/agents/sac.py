@@ -39,6 +39,22 @@ replicated, gradients and the normaliser's statistics are averaged over devices 
 leading device axis; `relayout_replay` moves a saved buffer onto another device count.
 
 Everything that must survive a restart lives in one `TrainingState`.
+
+The extension point (``aux``): an auxiliary module (the affordance net, `relay_mjx.agents.
+affordance.Affordance`, is the first) joins the learner by bringing
+
+- ``init(key) -> params`` and ``optimizer`` (its state rides in ``TrainingState.aux_*``);
+- ``features(params, obs) -> (..., extra_size)``: appended to every network input. `SAC.inputs`
+  is the one function that builds the networks' input from (obs, aux params); acting, the
+  losses, the packed Q pass and evaluation all go through it, and the observation normaliser
+  runs on its output;
+- ``loss(params, window) -> (loss, metrics)``, when ``trainable``: added to the SAC losses in
+  the same backward pass (its gradients averaged across devices like the rest), on ``window``,
+  a batch of ``aux.window`` consecutive transitions of one env from the replay (`_windows`);
+- ``replay_extras(done, truncation) -> dict``: kept in the replay beside each transition.
+
+The replay stores raw observations; the aux features are recomputed with the current aux params
+wherever they are used, and never carry the SAC gradients into the aux params.
 """
 
 from __future__ import annotations
@@ -144,6 +160,15 @@ def make_mesh(devices: int = 0) -> Mesh:
   return Mesh(np.asarray(avail[:n]), (AXIS,))
 
 
+def network_inputs(aux, aux_params, obs):
+  """What every network of a learner with auxiliary module ``aux`` (or None) sees at ``obs``:
+  the observation, then the aux module's features. Acting, the losses and evaluation (and
+  `relay_mjx.agents.policy`, which loads a policy without a learner) all call this."""
+  if aux is None:
+    return obs
+  return jnp.concatenate([obs, aux.features(aux_params, obs)], -1)
+
+
 def _squeeze(tree):  # a device's block of a leading-device-axis tree -> that device's own tree
   return jax.tree.map(lambda x: x[0], tree)
 
@@ -160,8 +185,10 @@ class SAC:
   ``'data'`` along its env axis, the replay state along its leading device axis.
   """
 
-  def __init__(self, env, config: ml_collections.ConfigDict, mesh: Mesh | None = None):
+  def __init__(self, env, config: ml_collections.ConfigDict, mesh: Mesh | None = None,
+               aux=None):
     self.env = env
+    self.aux = aux
     self.config = c = config
     self.mesh = make_mesh() if mesh is None else mesh
     self.num_devices = n = int(self.mesh.devices.size)
@@ -171,12 +198,18 @@ class SAC:
                          "(set parallel.devices, or make it a multiple)")
     if c.max_replay_size < c.num_envs:
       raise ValueError(f"max_replay_size {c.max_replay_size} < num_envs {c.num_envs}")
-    self.obs_size = env.observation_size
+    self.obs_size = env.observation_size  # what the env observes (and the replay stores)
+    # what the networks see: the observation and the aux module's features (`inputs`)
+    self.input_size = self.obs_size + (int(aux.extra_size) if aux is not None else 0)
+    self.window = int(getattr(aux, "window", 0)) if aux is not None else 0
+    if self.window and (int(c.max_replay_size) // n) % (int(c.num_envs) // n):
+      raise ValueError(f"sac.max_replay_size={c.max_replay_size} must be a multiple of "
+                       f"sac.num_envs={c.num_envs} for {aux.name}'s replay windows")
     self.action_size = env.action_size
     self.target_entropy = -0.5 * self.action_size  # as Brax's SAC
     normalize = running_statistics.normalize if c.normalize_observations else (lambda x, y: x)
     self.networks = sac_networks.make_sac_networks(
-        observation_size=self.obs_size, action_size=self.action_size,
+        observation_size=self.input_size, action_size=self.action_size,
         preprocess_observations_fn=normalize, hidden_layer_sizes=tuple(c.hidden_sizes),
         q_network_layer_norm=bool(c.layer_norm))
     self._make_policy = sac_networks.make_inference_fn(self.networks)
@@ -193,7 +226,7 @@ class SAC:
     self._dummy_transition = types.Transition(
         observation=dummy_obs, action=jnp.zeros((self.action_size,)), reward=jnp.float32(0),
         discount=jnp.float32(0), next_observation=dummy_obs,
-        extras={"state_extras": {"truncation": jnp.float32(0)}, "policy_extras": {}})
+        extras=self._extras(jnp.float32(0), jnp.float32(0)))
     # one ring per device, sampled for its share of every SGD batch
     self.replay = RingReplay(max_replay_size=int(c.max_replay_size) // n,
                              dummy_data_sample=self._dummy_transition,
@@ -202,6 +235,18 @@ class SAC:
     # On one device a split is a replication, and jit hands its outputs back as P(): placing
     # inputs as P('data') there would compile train_steps a second time for the same program.
     self.split = NamedSharding(self.mesh, P(AXIS)) if n > 1 else self.replicated
+
+  def _extras(self, done, truncation):
+    """What the replay keeps beside a transition (truncation is always stored as 0: truncated
+    episodes bootstrap through ``discount``)."""
+    ex = {"state_extras": {"truncation": jnp.zeros_like(truncation)}, "policy_extras": {}}
+    if self.window:
+      ex["aux"] = self.aux.replay_extras(done, truncation)
+    return ex
+
+  def inputs(self, aux_params, obs):
+    """The networks' input at ``obs`` (..., obs_size): the observation and the aux features."""
+    return network_inputs(self.aux, aux_params, obs)
 
   def _sharded(self, f, in_specs, out_specs):
     # check_vma off: parameters are kept replicated by averaging gradients explicitly (pmean),
@@ -217,6 +262,10 @@ class SAC:
     policy_params = self.networks.policy_network.init(k_pol)
     q_params = self.networks.q_network.init(k_q)
     log_alpha = jnp.asarray(self.config.init_log_alpha, jnp.float32)
+    aux_params, aux_opt = {}, {}
+    if self.aux is not None:  # its own key, so the other parameters are as without it
+      aux_params = self.aux.init(jax.random.fold_in(key, 0xA0))
+      aux_opt = self.aux.optimizer.init(aux_params) if self.aux.trainable else {}
     ts = TrainingState(
         policy_params=policy_params,
         policy_optimizer_state=self.policy_optimizer.init(policy_params),
@@ -224,8 +273,9 @@ class SAC:
         target_q_params=q_params, log_alpha=log_alpha,
         alpha_optimizer_state=self.alpha_optimizer.init(log_alpha),
         normalizer_params=running_statistics.init_state(
-            specs.Array((self.obs_size,), jnp.dtype("float32"))),
-        env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32), key=k_run)
+            specs.Array((self.input_size,), jnp.dtype("float32"))),
+        env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32), key=k_run,
+        aux_params=aux_params, aux_optimizer_state=aux_opt)
     buffer_state = jax.vmap(self.replay.init)(jax.random.split(k_buf, self.num_devices))
     # strong types: init_state leaves python scalars (std_eps); as weak-typed leaves they made
     # the first call of every jitted function on this state (an eval too) trace a second time
@@ -257,23 +307,29 @@ class SAC:
 
   # ---- policies ----
   def policy_params(self, ts: TrainingState):
-    return (ts.normalizer_params, ts.policy_params)
+    """What acting needs: (normaliser, policy params, aux params)."""
+    return (ts.normalizer_params, ts.policy_params, ts.aux_params)
+
+  def _acting_policy(self, params, deterministic: bool):
+    normalizer, policy, aux = params if len(params) == 3 else (*params, {})
+    pol = self._make_policy((normalizer, policy), deterministic=deterministic)
+    return lambda obs, key: pol(self.inputs(aux, obs), key)
 
   def make_policy(self, params, deterministic: bool = True) -> Callable:
     """-> ``policy(obs) -> action`` (deterministic: the tanh of the mean; else a sample)."""
-    pol = self._make_policy(params, deterministic=deterministic)
+    pol = self._acting_policy(params, deterministic)
     return lambda obs, key=jax.random.PRNGKey(0): pol(obs, key)[0]
 
   def policy_apply(self, params, obs):
     """Deterministic action of ``params`` (`policy_params`) at ``obs``. A bound method is one
     stable function, so a jitted rollout taking ``params`` as an argument compiles once."""
-    return self._make_policy(params, deterministic=True)(obs, jax.random.PRNGKey(0))[0]
+    return self._acting_policy(params, True)(obs, jax.random.PRNGKey(0))[0]
 
   # ---- acting (runs per device, inside shard_map) ----
   def _act(self, ts: TrainingState, env_state, buffer_state, key, explore: bool = True):
     key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))  # each device its own actions
     if explore:
-      policy = self._make_policy(self.policy_params(ts), deterministic=False)
+      policy = self._acting_policy(self.policy_params(ts), deterministic=False)
     else:  # uniform random actions (prefill before the policy is worth anything)
       policy = lambda obs, k: (jax.random.uniform(k, (obs.shape[0], self.action_size),
                                                   minval=-1.0, maxval=1.0), {})
@@ -284,17 +340,18 @@ class SAC:
     tr = tr._replace(
         next_observation=tr.extras["state_extras"]["terminal_obs"],
         discount=tr.discount + trunc,  # = 1 - termination, termination = done - truncation
-        extras={"state_extras": {"truncation": jnp.zeros_like(trunc)}, "policy_extras": {}})
+        extras=self._extras(1.0 - tr.discount, trunc))
     normalizer = ts.normalizer_params
-    if self.config.normalize_observations:  # statistics of every device's observations
-      normalizer = running_statistics.update(normalizer, tr.observation, pmap_axis_name=AXIS)
+    if self.config.normalize_observations:  # statistics of every device's network inputs
+      normalizer = running_statistics.update(
+          normalizer, self.inputs(ts.aux_params, tr.observation), pmap_axis_name=AXIS)
     buffer_state = self.replay.insert(buffer_state, tr)
     ts = ts.replace(normalizer_params=normalizer,
                     env_steps=ts.env_steps + int(self.config.num_envs))
     return ts, env_state, buffer_state, _episode_metrics(env_state)
 
   # ---- learning ----
-  def losses(self, params, target_q_params, normalizer_params, batch):
+  def losses(self, params, target_q_params, normalizer_params, batch, aux_params=None):
     """The SAC losses on ``batch = (transitions, noise)``, ``noise``: (B, 2, action_size).
 
     ``params = (q_params, policy_params, log_alpha)``; -> (sum, parts). Each term reaches only
@@ -306,17 +363,20 @@ class SAC:
     add nothing to its gradient), and the three Q evaluations (target params at (s', a'),
     Q at (s, a), frozen Q at (s, a_pi)), each over both critics, are one batched pass
     (`_q_packed`). Same values and gradients as the unpacked form (tests/test_training.py).
+
+    The networks see `inputs` (with ``aux_params``, stopped: the SAC terms train no aux params).
     """
     q_params, policy_params, log_alpha = params
     tr, noise = batch
     c, sg = self.config, jax.lax.stop_gradient
+    aux_params = sg(aux_params) if aux_params is not None else {}
+    obs, next_obs = (self.inputs(aux_params, o) for o in (tr.observation, tr.next_observation))
     dist = self.networks.parametric_action_distribution
     alpha = jnp.exp(log_alpha)
-    b = tr.observation.shape[0]
+    b = obs.shape[0]
     # one policy pass: rows [:b] at s (actor, temperature), rows [b:] at s' (critic target)
     p = self.networks.policy_network.apply(
-        normalizer_params, policy_params,
-        jnp.concatenate([tr.observation, tr.next_observation]))
+        normalizer_params, policy_params, jnp.concatenate([obs, next_obs]))
     d = dist.create_dist(p)
     raw = d.loc + d.scale * jnp.concatenate([noise[:, 0], noise[:, 1]])
     a_all, logp_all = dist.postprocess(raw), dist.log_prob(p, raw)
@@ -324,7 +384,7 @@ class SAC:
     next_action, next_logp = sg(a_all[b:]), sg(logp_all[b:])
     next_q, q, q_pi = self._q_packed(
         normalizer_params, (target_q_params, q_params, sg(q_params)),
-        (tr.next_observation, tr.observation, tr.observation),
+        (next_obs, obs, obs),
         (next_action, tr.action, action))
     # critic (eq. 5): Q(s, a) -> r + gamma d (min_i Q'_i(s', a') - alpha log pi(a'|s'))
     next_v = jnp.min(next_q, axis=-1) - sg(alpha) * next_logp
@@ -353,12 +413,32 @@ class SAC:
     q = jax.vmap(jax.vmap(one, in_axes=(0, None)))(stacked, x)  # (G, critics, B)
     return tuple(jnp.moveaxis(q, 1, 2))
 
+  def _joint_losses(self, params, target_q_params, normalizer_params, batch):
+    """The SAC losses plus the aux module's term: one function, one backward pass.
+    ``params = (q, policy, log_alpha, aux)``, ``batch = (transitions, noise, window)``."""
+    *sac_params, aux_params = params
+    tr, noise, window = batch
+    v, parts = self.losses(tuple(sac_params), target_q_params, normalizer_params, (tr, noise),
+                           aux_params=aux_params)
+    aux_loss, aux_parts = self.aux.loss(aux_params, window)
+    return v + aux_loss, dict(parts, **aux_parts)
+
   def _sgd_step(self, ts: TrainingState, batch):
     """One SGD step on this device's share of the batch; gradients averaged over devices."""
-    params = (ts.q_params, ts.policy_params, ts.log_alpha)
-    (_, parts), grads = jax.value_and_grad(self.losses, has_aux=True)(
-        params, ts.target_q_params, ts.normalizer_params, batch)
-    g_q, g_pi, g_alpha = jax.lax.pmean(grads, AXIS)
+    if self.window and self.aux.trainable:
+      params = (ts.q_params, ts.policy_params, ts.log_alpha, ts.aux_params)
+      (_, parts), grads = jax.value_and_grad(self._joint_losses, has_aux=True)(
+          params, ts.target_q_params, ts.normalizer_params, batch)
+      g_q, g_pi, g_alpha, g_aux = jax.lax.pmean(grads, AXIS)
+      u, aux_opt = self.aux.optimizer.update(g_aux, ts.aux_optimizer_state)
+      ts = ts.replace(aux_params=optax.apply_updates(ts.aux_params, u),
+                      aux_optimizer_state=aux_opt)
+    else:
+      params = (ts.q_params, ts.policy_params, ts.log_alpha)
+      (_, parts), grads = jax.value_and_grad(self.losses, has_aux=True)(
+          params, ts.target_q_params, ts.normalizer_params, batch[:2],
+          aux_params=ts.aux_params)
+      g_q, g_pi, g_alpha = jax.lax.pmean(grads, AXIS)
     u, q_opt = self.q_optimizer.update(g_q, ts.q_optimizer_state)
     q_params = optax.apply_updates(ts.q_params, u)
     u, policy_opt = self.policy_optimizer.update(g_pi, ts.policy_optimizer_state)
@@ -391,10 +471,32 @@ class SAC:
     tr = jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), tr)
     noise = jax.random.normal(jax.random.fold_in(k_noise, jax.lax.axis_index(AXIS)),
                               tr.action.shape[:2] + (2, self.action_size))
-    ts, m = jax.lax.scan(self._sgd_step, ts, (tr, noise))
+    batches = (tr, noise)
+    if self.window and self.aux.trainable:
+      n = g * int(self.aux.batch_size)
+      win = self._windows(buffer_state, jax.random.fold_in(
+          jax.random.fold_in(k_noise, 0xA1), jax.lax.axis_index(AXIS)), n, self.window)
+      batches = (tr, noise, jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), win))
+    ts, m = jax.lax.scan(self._sgd_step, ts, batches)
     metrics = {k: jnp.mean(v) for k, v in m.items()}
     metrics.update(ep)
     return ts, env_state, buffer_state, metrics
+
+  def _windows(self, buffer_state, key, n: int, k: int):
+    """``n`` windows of ``k`` consecutive transitions of one env from this device's ring
+    -> a Transition with leading shape (n, k). Each insert writes one row per local env, so
+    row ``r + j * envs`` is row ``r``'s env ``j`` steps later; only windows whose last row
+    is already written are drawn (episode boundaries inside a window are the aux module's
+    to handle, through its replay extras)."""
+    cap = self.replay._data_shape[0]
+    envs = int(self.config.num_envs) // self.num_devices
+    size, ins = buffer_state.sample_position, buffer_state.insert_position
+    oldest = jnp.where(size >= cap, ins, 0)
+    start = jax.random.randint(key, (n,), 0, jnp.maximum(size - (k - 1) * envs, 1))
+    rows = (oldest + start[:, None] + envs * jnp.arange(k)) % cap
+    flat = jnp.take(buffer_state.data, rows.reshape(-1), axis=0)
+    return jax.tree.map(lambda x: x.reshape((n, k) + x.shape[1:]),
+                        self.replay._unflatten_fn(flat))
 
   def _scan_on_mesh(self, step, ts, env_state, buffer_state, n):
     """``n`` calls of ``step(ts, es, bs) -> (ts, es, bs, metrics)`` per device, scanned."""

@@ -16,6 +16,25 @@ from relay_mjx.maps.layout import Layout, load_map
 
 _KINDS = {"room": (RoomEnv, lambda lesson: _room.default_config()),
           "corridor": (CorridorEnv, lambda lesson: _corridor.default_config(lesson or 1))}
+# What a lesson means, one table per kind: the env fields a lesson sets (beyond ``lesson``).
+LESSONS = {"room": _room.LESSONS, "corridor": _corridor.LESSONS}
+
+
+def lesson_config(kind: str, config: ml_collections.ConfigDict,
+                  lesson: int) -> ml_collections.ConfigDict:
+  """``config`` moved to ``lesson``: a copy with ``lesson`` and the fields that the kind's lesson
+  table gives that lesson (a corridor lesson's map and zones, say). Moving to the lesson it is
+  already at changes nothing, so explicit settings (a map of one's own) are kept."""
+  if kind not in LESSONS:
+    raise ValueError(f"unknown env kind {kind!r}; known: {', '.join(sorted(LESSONS))}")
+  if int(lesson) not in LESSONS[kind]:
+    raise ValueError(f"{kind} lessons are {sorted(LESSONS[kind])}, not {lesson}")
+  cfg = config.copy_and_resolve_references()
+  if int(lesson) != int(cfg.lesson):
+    with cfg.unlocked():
+      cfg.update(LESSONS[kind][int(lesson)])
+  cfg.lesson = int(lesson)
+  return cfg
 
 
 def default_config(kind: str, lesson: int | None = None) -> ml_collections.ConfigDict:
@@ -64,4 +83,5 @@ def _check_keys(kind, cfg, overrides, prefix=""):
       _check_keys(kind, cfg[k], v, prefix + k + ".")
 
 
-__all__ = ["Env", "State", "RoomEnv", "CorridorEnv", "TrainingEnv", "make_env", "default_config"]
+__all__ = ["Env", "State", "RoomEnv", "CorridorEnv", "TrainingEnv", "make_env", "default_config",
+           "lesson_config", "LESSONS"]

@@ -22,6 +22,7 @@ import numpy as np
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.push import PushEnv, base_config
 from relay_mjx.maps import fields as F
+from relay_mjx.maps.layout import load_map
 
 LESSONS = {1: dict(map="corridor", start_zone=0, goal_zone=1, episode_length=300),
            2: dict(map="maze", start_zone=0, goal_zone=3, episode_length=800)}
@@ -35,6 +36,9 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
   c.update(LESSONS[lesson])
   c.success_radius = 0.05
   c.num_candidates = 8  # candidate push positions evaluated by the affordance map
+  # the affordance net's occupancy patch: a polar grid around the parcel, world frame
+  c.aff_angles = 16  # angles (a multiple of num_candidates keeps candidates on grid rows)
+  c.aff_radii = (0.25, 0.35, 0.45, 0.6)  # metres from the parcel centre
   # The geom-pair cap on short wall boxes (the scene default, see push.py) matters most here:
   # the corridor maps are long runs of wall, and the constraint solve over every potential wall
   # contact dominated the physics step (results/env_throughput_gpu_profile.json, merged walls).
@@ -54,8 +58,14 @@ class CorridorEnv(PushEnv):
     return [self.layout.zone_cells(self.config.goal_zone)]
 
   def __init__(self, config, layout=None):
+    layout = layout if layout is not None else load_map(config.map)
+    _check_zones(config, layout)
     super().__init__(config, layout)
     self._start_xy = jnp.asarray(self.layout.zone_center(config.start_zone), jnp.float32)
+    ang = 2 * np.pi * np.arange(config.aff_angles) / config.aff_angles
+    rad = np.asarray(config.aff_radii, np.float64)
+    polar = np.stack([np.cos(ang)[:, None] * rad, np.sin(ang)[:, None] * rad], -1)
+    self._polar = jnp.asarray(polar.reshape(-1, 2), jnp.float32)  # (A * R, 2), angle-major
 
   def _sample_start(self, key):
     st = self.config.start
@@ -72,5 +82,21 @@ class CorridorEnv(PushEnv):
                                      self.spec.robot_radius, self.config.num_candidates,
                                      self.config.push_gap)
     clear = F.lookup(self.fields.clearance, self.fields.cell, cand)
+    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["parcel"] + self._polar)
+    robot_clear = F.lookup(self.fields.clearance, self.fields.cell, g["robot"])
     return dict(candidates=jnp.concatenate(
-        [cand - g["robot"], cand - g["parcel"], clear[:, None]], -1))
+        [cand - g["robot"], cand - g["parcel"], clear[:, None]], -1),
+        aff_patch=occ, robot_clear=robot_clear[None])
+
+
+def _check_zones(config, layout):
+  """Start and goal zones must be two different zones of the map (an error names them)."""
+  lay = layout
+  n = lay.num_zones
+  bad = [f"{k}={config[k]}" for k in ("start_zone", "goal_zone") if not 0 <= config[k] < n]
+  if bad:
+    raise ValueError(f"{lay.source}: corridor env {', '.join(bad)}: the map has {n} handover "
+                     f"zone(s){f' (0-{n - 1})' if n else ''}")
+  if config.start_zone == config.goal_zone:
+    raise ValueError(f"{lay.source}: corridor env start_zone == goal_zone == "
+                     f"{config.start_zone}; the corridor skill pushes from one zone to another")

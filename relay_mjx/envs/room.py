@@ -24,6 +24,9 @@ from relay_mjx.maps import fields as F
 from relay_mjx.maps import layout as L
 
 
+LESSONS = {1: {}, 2: {}, 3: {}}  # the lessons differ only in their start sampler (above)
+
+
 def default_config() -> ml_collections.ConfigDict:
   c = base_config()
   c.map = "room"

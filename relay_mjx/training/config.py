@@ -9,7 +9,7 @@ import os
 
 import ml_collections
 
-from relay_mjx.agents import sac
+from relay_mjx.agents import affordance, sac
 from relay_mjx.envs import default_config as env_default_config
 
 REPO = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
@@ -27,6 +27,7 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
       env_kind=env_kind,
       env=env_default_config(env_kind, lesson),
       sac=sac.default_config(),
+      affordance=affordance.default_config(),  # the Affordance Net (corridor configs)
       seed=0,
       init_from="",  # a run dir or results/policies/NAME: warm start policy, Q and normalizer
       train=ml_collections.ConfigDict(dict(
@@ -137,3 +138,22 @@ def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_
     except (TypeError, ValueError) as e:
       raise ConfigError(f"{key}={text!r}: {e}") from None
   return cfg
+
+
+def corridor_config(name: str, lesson: int, affordance: bool) -> ml_collections.ConfigDict:
+  """A Corridor Helper Pushing config, with or without the Affordance Net.
+
+  A config and its ``_noaff`` twin differ in ``affordance.enabled`` alone: with it, f_psi is
+  harvested, pre-trained and trained jointly with SAC, and the networks see {obs, A_t, p_push};
+  without it they see the observation alone (the same env, the same observation).
+  """
+  c = train_config(name, "corridor", lesson=lesson)
+  c.affordance.enabled = affordance
+  # a multiple of num_envs (the affordance windows index the ring by env)
+  c.sac.max_replay_size = 1 << 20
+  if lesson == 2:
+    # lesson 2 trains as the curriculum 1 -> 2 in one process: from scratch the long maze
+    # corridor gives almost no reward (the heuristic pusher succeeds 0.012 there)
+    c.curriculum.lessons = (1, 2)
+    c.curriculum.budget_s = (200.0, 340.0)
+  return c

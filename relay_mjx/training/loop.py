@@ -11,6 +11,8 @@ A workdir holds::
     checkpoints/           complete TrainingState checkpoints (see training.checkpoint)
     policy/                the newest policy (normalizer, policy, Q params) for evaluation
     eval.json              the final evaluation, in the results format of DESIGN.md
+    affordance/            the pre-trained affordance net (configs with affordance.enabled)
+    affordance.json        its held-out metrics and the harvest's class counts
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import numpy as np
 
 from relay_mjx import provenance
 from relay_mjx.agents.sac import SAC, make_mesh, relayout_replay
-from relay_mjx.envs import make_env
+from relay_mjx.envs import lesson_config, make_env
 from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.training import checkpoint as ckpt
 from relay_mjx.training.config import REPO
@@ -42,18 +44,15 @@ CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s"
 
 
 def build(cfg: ml_collections.ConfigDict, lesson: int | None = None):
-  """-> (env, training env, SAC learner) for ``cfg`` (at ``lesson`` if given)."""
-  env_cfg = cfg.env.copy_and_resolve_references()
-  if lesson is not None:
-    env_cfg.lesson = lesson
-  if cfg.env_kind == "corridor" and lesson is not None and lesson != cfg.env.lesson:
-    from relay_mjx.envs import default_config
-    env_cfg = default_config("corridor", lesson)
+  """-> (env, training env, SAC learner) for ``cfg`` (at ``lesson`` if given: the env's lesson
+  table decides what else that lesson changes, `relay_mjx.envs.lesson_config`)."""
+  from relay_mjx.agents.policy import make_affordance
+  env_cfg = cfg.env if lesson is None else lesson_config(cfg.env_kind, cfg.env, lesson)
   env = make_env(cfg.env_kind, config=env_cfg)
   tenv = TrainingEnv(env, env_cfg.episode_length)
   # configs written before data parallelism (published policies) have no 'parallel' group
   devices = int(cfg.get("parallel", {}).get("devices", 0))
-  return env, tenv, SAC(tenv, cfg.sac, mesh=make_mesh(devices))
+  return env, tenv, SAC(tenv, cfg.sac, mesh=make_mesh(devices), aux=make_affordance(cfg, {}, env))
 
 
 def policy_payload(ts) -> dict[str, Any]:
@@ -168,6 +167,8 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
     ts = ts.replace(policy_params=params["policy_params"], q_params=params["q_params"],
                     target_q_params=params["q_params"],
                     normalizer_params=params["normalizer_params"])
+  if agent.aux is not None and restored_from is None:
+    ts = _prepare_affordance(cfg, env, agent, ts, workdir, jax.random.fold_in(key, 0xAF))
   ts, env_state, buffer_state = agent.shard(ts, env_state, buffer_state)
   prov = provenance.provenance(command)
   history: list[dict[str, Any]] = []
@@ -218,7 +219,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
         log.scalars("eval", {k: row[k] for k in ("success", "return", "length")}, steps)
         _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
               (time.time() - t_start, train_time))
-        _save_policy(workdir, ts, cfg, lesson, prov)
+        _save_policy(workdir, ts, cfg, lesson, prov, env)
         say = bar.write if bar is not None else functools.partial(print, flush=True)
         say(f"[eval] lesson {lesson} env_steps {steps:,} success {ev['success']:.3f} "
             f"return {ev['return']:.1f} length {ev['length']:.0f} sps {per_call / dt:,.0f} "
@@ -256,11 +257,36 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
       lesson=lessons[-1], seeds=[int(cfg.seed)], resumed_from_step=restored_from,
       config=json.loads(cfg.to_json_best_effort()), **prov)
   provenance.write_json(os.path.join(workdir, "eval.json"), final)
-  _save_policy(workdir, ts, cfg, lessons[-1], prov)
+  _save_policy(workdir, ts, cfg, lessons[-1], prov, env)
   if cfg.train.publish:
     publish(workdir, final)
   log.close()
   return final
+
+
+def _prepare_affordance(cfg, env, agent, ts, workdir, key):
+  """f_psi before SAC starts: loaded from ``affordance.init_from``, or harvested and pre-trained
+  here (saved to WORKDIR/affordance/, metrics in WORKDIR/affordance.json)."""
+  from relay_mjx.training import harvest as H
+  aff, ac = agent.aux, cfg.affordance
+  if ac.init_from:
+    params, _ = H.load_net(_resolve(ac.init_from), ts.aux_params)
+    print(f"[affordance] loaded the pre-trained net of {ac.init_from}", flush=True)
+  else:
+    t0 = time.time()
+    data, counts = H.harvest(env, aff, ac, jax.random.fold_in(key, 1), resolve=_resolve,
+                             log=functools.partial(print, flush=True))
+    t_harvest = time.time() - t0
+    params, rep = H.pretrain(aff, jax.device_get(ts.aux_params), data, ac,
+                             jax.random.fold_in(key, 2), log=functools.partial(print, flush=True))
+    rep.update(name=cfg.name, harvest=counts, harvest_s=t_harvest, horizon=int(ac.horizon),
+               margin=float(ac.margin), config=json.loads(cfg.to_json_best_effort()),
+               **provenance.provenance())
+    H.save_net(os.path.join(workdir, "affordance"), params, dict(name=cfg.name))
+    provenance.write_json(os.path.join(workdir, "affordance.json"), rep)
+  params = jax.tree.map(jnp.asarray, params)
+  opt = aff.optimizer.init(params) if aff.trainable else {}
+  return ts.replace(aux_params=params, aux_optimizer_state=opt)
 
 
 def _eval_row(lesson, ts, ev, t_start, train_time, confirm):
@@ -298,9 +324,12 @@ def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times):
             _payload(ts, env_state, buffer_state, cfg), meta, cfg.checkpoint.keep)
 
 
-def _save_policy(workdir, ts, cfg, lesson, prov):
+def _save_policy(workdir, ts, cfg, lesson, prov, env=None):
   meta = dict(name=cfg.name, env_kind=cfg.env_kind, lesson=lesson, env_steps=int(ts.env_steps),
               commit=prov["commit"], config=json.loads(cfg.to_json_best_effort()))
+  if env is not None:  # what `load_policy` needs to rebuild the networks without an env
+    meta.update(obs_size=int(env.observation_size), action_size=int(env.action_size),
+                obs_layout={k: [s.start, s.stop] for k, s in env.obs_layout.items()})
   ckpt.save_policy(os.path.join(workdir, "policy"), policy_payload(ts), meta)
 
 
@@ -322,6 +351,9 @@ def publish(workdir: str, final: dict[str, Any]) -> None:
   if os.path.exists(dst):
     shutil.rmtree(dst)
   shutil.copytree(os.path.join(workdir, "policy"), dst)
+  aff = os.path.join(workdir, "affordance.json")
+  if os.path.exists(aff):  # the pre-trained net's metrics (f_psi itself is in the policy)
+    shutil.copyfile(aff, os.path.join(res, f"{name}_affordance.json"))
   try:
     from relay_mjx.render import plot_curve
     plot_curve(os.path.join(res, f"{name}_curve.csv"), os.path.join(res, f"{name}_curve.png"),

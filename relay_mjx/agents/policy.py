@@ -1,0 +1,135 @@
+"""Trained policies without a learner: ``load_policy(run) -> Policy``.
+
+A policy directory (a run's ``policy/`` or ``results/policies/NAME/``) holds the parameters
+(normaliser, policy, Q, alpha, aux) and a marker with the run's whole config. `load_policy`
+rebuilds the networks from that config alone (no mesh, no replay buffer, no optimizer) and
+restores the parameters onto this process's device, so a policy trained on a GPU runs on a CPU.
+Evaluation, the relay and the notebooks load policies through it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+from brax.training.acme import running_statistics, specs
+from brax.training.agents.sac import networks as sac_networks
+
+from relay_mjx.agents.sac import network_inputs
+from relay_mjx.training import checkpoint as ckpt
+
+
+@dataclasses.dataclass(frozen=True)
+class Policy:
+  """A loaded policy: ``policy(obs) -> action`` (deterministic), batched over leading axes."""
+
+  apply: Callable[[Any, jax.Array], jax.Array]  # apply(params, obs) -> action; one stable fn
+  params: Any  # (normaliser, policy params, aux params)
+  config: ml_collections.ConfigDict  # the run's training config
+  meta: dict[str, Any]  # the policy marker (name, env_kind, lesson, env_steps, commit, ...)
+  affordance: Any = None  # the `Affordance` module when the policy was trained with one
+  q_params: Any = None
+  path: str = ""
+
+  @property
+  def env_kind(self) -> str:
+    return self.config.env_kind
+
+  @property
+  def lesson(self) -> int:
+    return int(self.meta.get("lesson", self.config.env.lesson))
+
+  def __call__(self, obs):
+    return self.apply(self.params, obs)
+
+  def affordance_map(self, obs):
+    """A_t (..., M) and the candidates relative to the robot (..., M, 2) at ``obs``."""
+    if self.affordance is None:
+      raise ValueError(f"{self.path}: this policy was trained without the affordance net")
+    return self.affordance.affordance_map(self.params[2], obs)
+
+
+def policy_dir(run: str) -> str:
+  """The policy directory of ``run`` (a training workdir, or a policy directory itself)."""
+  inner = os.path.join(run, "policy")
+  return inner if os.path.isdir(inner) else run
+
+
+def read_marker(run: str) -> dict[str, Any]:
+  path = policy_dir(run)
+  marker = os.path.join(path, ckpt.MARKER)
+  if not os.path.exists(marker):
+    raise ckpt.CheckpointError(f"{run}: no policy checkpoint ({marker} missing)")
+  try:
+    with open(marker, encoding="utf-8") as f:
+      return json.load(f)
+  except ValueError as e:
+    raise ckpt.CheckpointError(f"{marker} is corrupt: {e}") from None
+
+
+def observation_size(cfg: ml_collections.ConfigDict, meta: dict[str, Any]) -> int:
+  """The env's observation size (recorded in newer markers; else from the env it builds)."""
+  if "obs_size" in meta:
+    return int(meta["obs_size"])
+  from relay_mjx.envs import make_env
+  return make_env(cfg.env_kind, config=cfg.env).observation_size
+
+
+def make_affordance(cfg, meta, env=None):
+  """The run's `Affordance` module, or None (configs before it have no ``affordance`` group)."""
+  aff_cfg = cfg.get("affordance", None)
+  if aff_cfg is None or not aff_cfg.get("enabled", False):
+    return None
+  from relay_mjx.agents.affordance import Affordance, ObsSlices
+  if env is not None:
+    slices = ObsSlices.from_env(env)
+  else:
+    slices = ObsSlices(layout={k: tuple(v) for k, v in meta["obs_layout"].items()},
+                       num_candidates=int(cfg.env.num_candidates),
+                       patch_shape=(int(cfg.env.aff_angles), len(cfg.env.aff_radii)),
+                       push_gap=float(cfg.env.push_gap))
+  return Affordance(slices, aff_cfg)
+
+
+def load_policy(run: str) -> Policy:
+  """Loads the policy of ``run`` (a workdir or a policy directory) onto this device."""
+  path = policy_dir(run)
+  meta = read_marker(run)
+  cfg = ml_collections.ConfigDict(meta["config"])
+  aux = make_affordance(cfg, meta)
+  obs_size = observation_size(cfg, meta)
+  in_size = obs_size + (aux.extra_size if aux is not None else 0)
+  sc = cfg.sac
+  normalize = (running_statistics.normalize if sc.normalize_observations
+               else (lambda x, y: x))
+  nets = sac_networks.make_sac_networks(
+      observation_size=in_size, action_size=int(meta.get("action_size", 2)),
+      preprocess_observations_fn=normalize, hidden_layer_sizes=tuple(sc.hidden_sizes),
+      q_network_layer_norm=bool(sc.layer_norm))
+  k = jax.random.PRNGKey(0)
+
+  def shapes():
+    return dict(normalizer_params=running_statistics.init_state(
+                    specs.Array((in_size,), jnp.dtype("float32"))),
+                policy_params=nets.policy_network.init(k), q_params=nets.q_network.init(k),
+                log_alpha=jnp.zeros((), jnp.float32),
+                aux_params=aux.init(k) if aux is not None else {})
+
+  target = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(shapes))
+  params, _ = ckpt.load_policy(path, target)
+  inference = sac_networks.make_inference_fn(nets)
+
+  def apply(p, obs):
+    normalizer, policy, aux_params = p
+    x = network_inputs(aux, aux_params, obs)
+    return inference((normalizer, policy), deterministic=True)(x, jax.random.PRNGKey(0))[0]
+
+  params = jax.tree.map(jnp.asarray, params)
+  return Policy(apply=apply, params=(params["normalizer_params"], params["policy_params"],
+                                     params["aux_params"]),
+                config=cfg, meta=meta, affordance=aux, q_params=params["q_params"], path=path)
