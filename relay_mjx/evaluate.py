@@ -23,19 +23,14 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
   import ml_collections
 
   from relay_mjx import provenance
+  from relay_mjx.agents.policy import load_policy
+  from relay_mjx.envs import lesson_config, make_env
   from relay_mjx.sim.scene import SceneSpec
   from relay_mjx.training.config import ConfigError, apply_overrides
-  from relay_mjx.training import checkpoint as ckpt
-  from relay_mjx.training.loop import build, load_policy_dir
   from relay_mjx.training.rollout import evaluate_policy, wilson_ci
 
-  policy_dir = os.path.join(run, "policy") if os.path.isdir(os.path.join(run, "policy")) else run
-  marker = os.path.join(policy_dir, ckpt.MARKER)
-  if not os.path.exists(marker):
-    raise FileNotFoundError(f"{run}: no policy checkpoint ({marker} missing)")
-  with open(marker, encoding="utf-8") as f:
-    meta = json.load(f)
-  cfg = ml_collections.ConfigDict(meta["config"])
+  policy = load_policy(run)
+  cfg = ml_collections.ConfigDict(policy.config.to_dict())
   # scene fields added since the run was saved are built at SceneSpec's defaults (what a config
   # without them builds); written out here so that --set can reach them
   for f in dataclasses.fields(SceneSpec):
@@ -44,18 +39,15 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
   bad = [o for o in overrides if not o.strip().startswith("env.")]
   if bad:
     raise ConfigError(f"only env.* settings can be changed at evaluation, not {bad}")
+  # the lesson first (its table may set the map and zones), then what the caller set
+  lesson = int(lesson if lesson is not None else policy.lesson)
+  cfg.env = lesson_config(cfg.env_kind, cfg.env, lesson)
   cfg = apply_overrides(cfg, list(overrides))
   if map_file is not None:
     cfg.env.map = map_file
-  lesson = int(lesson if lesson is not None else meta.get("lesson", cfg.env.lesson))
-  cfg.env.lesson = lesson
-  cfg.curriculum.lessons = ()
-  cfg.sac.min_replay_size = cfg.sac.num_envs
-  cfg.sac.max_replay_size = cfg.sac.num_envs  # no training here: keep the buffer tiny
-  env, _, agent = build(cfg, lesson)
-  params, _ = load_policy_dir(policy_dir, agent)
-  r = evaluate_policy(env, agent.policy_apply, jax.random.PRNGKey(seed), episodes,
-                      params=(params["normalizer_params"], params["policy_params"]))
+  env = make_env(cfg.env_kind, config=cfg.env)
+  r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
+                      params=policy.params)
   lo, hi = wilson_ci(float(r["success"].sum()), episodes)
   return dict(run=run, map=cfg.env.map, lesson=lesson, episodes=episodes,
               overrides=list(overrides),
@@ -77,7 +69,7 @@ def main(argv=None) -> int:
   a = p.parse_args(argv)
   try:
     res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
-  except (FileNotFoundError, ValueError) as e:  # ConfigError (a bad --set) is a ValueError
+  except (FileNotFoundError, ValueError, RuntimeError) as e:  # a bad --set, map or checkpoint
     print(f"relay_mjx.evaluate: error: {e}", file=sys.stderr)
     return 2
   if a.json:
