@@ -190,26 +190,32 @@ def cross_entropy(logits, labels, mask):
 
 # ---- labels from K-step windows -----------------------------------------------------------
 
-def label_windows(touching0, dist0, dists, ends, terms, margin):
+def label_windows(touching0, dist0, dists, ends, terms, margin, valid=None):
   """Labels of samples from their next K steps (one episode's steps only).
 
   ``touching0`` (...,) the robot touches the parcel at t; ``dist0`` (...,) the parcel's field
   value at t; ``dists`` (..., K) its value after steps t .. t+K-1; ``ends`` (..., K) 1 where
   that step ended the episode (termination or truncation); ``terms`` (..., K) 1 where it ended
-  it by termination (the outcome is then known); a step past the data is given ``ends`` = 1,
-  ``terms`` = 0.
+  it by termination (the outcome is then known); ``valid`` (..., K) 0 on steps past the data
+  (default: all there).
   -> (label (...,) int32, mask (...,) bool): EFFECTIVE if touching and the value fell by
-  ``margin`` within the episode's part of the window; REPOSITION if not touching, or if the
+  ``margin`` within the episode's part of the window, or the episode terminated in it (the
+  parcel reached the goal); REPOSITION if not touching, or if the
   whole window lies in the episode (or the episode terminated in it) and the value did not
   fall; masked (unknown) when a truncation or the end of the data cut the window first.
   """
   # step j is in the episode if no earlier step of the window ended it
   before = jnp.concatenate([jnp.zeros_like(ends[..., :1]), ends[..., :-1]], -1)
   inside = jnp.cumsum(before, -1) == 0
-  fell = jnp.any(inside & (dist0[..., None] - dists >= margin), -1)
-  first_end = jnp.argmax(ends > 0, -1)
-  ended = jnp.any(ends > 0, -1)
-  known = ~ended | (jnp.take_along_axis(terms, first_end[..., None], -1)[..., 0] > 0)
+  if valid is not None:
+    inside &= valid > 0
+  # a termination is the parcel reaching the goal (the envs also end a non-finite state, rarely)
+  terminated = jnp.any(inside & (terms > 0), -1)
+  cut = jnp.any(ends[..., :-1] > 0, -1)  # an end before the last step cuts the window short
+  if valid is not None:
+    cut |= jnp.any(valid <= 0, -1)  # and so does the end of the data
+  fell = jnp.any(inside & (dist0[..., None] - dists >= margin), -1) | terminated
+  known = ~cut | terminated
   effective = touching0 & fell
   label = jnp.where(effective, EFFECTIVE, REPOSITION).astype(jnp.int32)
   # known: not pushing now (Reposition whatever follows), a fall seen before any cut, or a

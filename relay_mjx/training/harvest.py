@@ -74,14 +74,15 @@ def label_rollout(aff: A.Affordance, out, horizon: int, margin: float):
   t, b = out["done"].shape
   pad = lambda x, v: jnp.concatenate([x, jnp.full((horizon,) + x.shape[1:], v, x.dtype)])
   dist_next = pad(sl.get(out["next_obs"], "field_dist")[..., 0], 0.0)
-  ends = pad(out["done"], 1.0)  # past the data: a cut (unknown outcome)
+  ends = pad(out["done"], 0.0)
   terms = pad(out["done"] * (1.0 - out["truncation"]), 0.0)
+  valid = pad(jnp.ones_like(out["done"]), 0.0)  # past the data: a cut (unknown outcome)
   idx = jnp.arange(t)[:, None] + jnp.arange(horizon)[None]  # (T, K)
+  win = lambda x: jnp.moveaxis(x[idx], 1, -1)  # (T, B) -> (T, B, K)
   contact = sl.get(out["obs"], "contact")
   label, mask = A.label_windows(
-      contact[..., 0] > 0.5, sl.get(out["obs"], "field_dist")[..., 0],
-      jnp.moveaxis(dist_next[idx], 1, -1), jnp.moveaxis(ends[idx], 1, -1),
-      jnp.moveaxis(terms[idx], 1, -1), margin)
+      contact[..., 0] > 0.5, sl.get(out["obs"], "field_dist")[..., 0], win(dist_next),
+      win(ends), win(terms), margin, win(valid))
   patch, pose = A.own_push(sl, out["obs"])
   env_id = jnp.broadcast_to(jnp.arange(b)[None], (t, b))
   flat = lambda x: x.reshape((t * b,) + x.shape[2:])
