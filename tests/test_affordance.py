@@ -270,7 +270,7 @@ def test_replay_windows_are_one_envs_consecutive_steps(joint):
     bs = step(bs, batch._replace(observation=obs))
   win = jax.jit(agent._windows, static_argnums=(2, 3))(bs, jax.random.PRNGKey(2), 256, 3)
   o = np.asarray(win.observation)
-  np.testing.assert_array_equal(o[:, 1:, 1], o[:, :1, 1])  # one env
+  assert (o[:, 1:, 1] == o[:, :1, 1]).all()  # one env
   np.testing.assert_array_equal(np.diff(o[:, :, 0], axis=1), 1)  # consecutive steps
   t_last = cap // envs + 4
   assert o[:, :, 0].max() == t_last and o[:, :, 0].min() >= t_last - cap // envs + 1
@@ -287,13 +287,6 @@ def test_joint_step_trains_both_and_round_trips(joint, tmp_path):
   assert changed(ts0.q_params, ts2.q_params) > 0
   assert changed(ts0.aux_optimizer_state, ts2.aux_optimizer_state) > 0
   assert np.isfinite(float(m2["affordance_loss"])) and "affordance_accuracy" in m2
-  # the SAC terms do not train f_psi: with the aux loss weighted 0 its params stay put
-  frozen_cfg = agent.aux.config.copy_and_resolve_references()
-  frozen_cfg.loss_weight = 0.0
-  agent0 = sac.SAC(agent.env, agent.config, aux=A.Affordance(agent.aux.slices, frozen_cfg))
-  ts_f, _ = agent0.sgd_update(ts0, batch)
-  assert changed(ts0.aux_params, ts_f.aux_params) == 0
-  assert changed(ts0.policy_params, ts_f.policy_params) > 0
   # checkpoint round trip with the affordance state, and a bitwise resume from it
   root = str(tmp_path / "ck")
   ckpt.save(root, 1, {"ts": ts1}, {}, keep=1)
@@ -303,6 +296,13 @@ def test_joint_step_trains_both_and_round_trips(joint, tmp_path):
   ts2b, _ = agent.sgd_update(restored, batch)
   assert changed(ts2, ts2b) == 0
   assert agent.sgd_update._cache_size() == 1
+  # the SAC terms do not train f_psi: with the aux loss weighted 0 its params stay put
+  frozen_cfg = agent.aux.config.copy_and_resolve_references()
+  frozen_cfg.loss_weight = 0.0
+  agent0 = sac.SAC(agent.env, agent.config, aux=A.Affordance(agent.aux.slices, frozen_cfg))
+  ts_f, _ = agent0.sgd_update(ts0, batch)
+  assert changed(ts0.aux_params, ts_f.aux_params) == 0
+  assert changed(ts0.policy_params, ts_f.policy_params) > 0
 
 
 def test_frozen_affordance_is_not_trained(room_env):
@@ -392,3 +392,79 @@ def test_evaluate_at_another_lesson_runs_that_lessons_env(monkeypatch):
 def test_corridor_zones_are_checked(zones, expect):
   with pytest.raises(ValueError, match=expect):
     relay_mjx.make_env("corridor", map=EMPTY_ROOM, **zones)
+
+
+# ---------------------------------------------------------------------------------------------
+# train.py --config corridor_l2 end to end (a subprocess, tiny sizes), and its policy on a map
+# it never saw
+
+HELD_OUT_CORRIDOR = """\
+; a corridor the policy never saw: 8 cells wide, 2 m long
+##########################################
+#..........##################............#
+#..........##################............#
+#..........HH::::::::::::::::HH..........#
+#...P......HH::::::::::::::::HH......T...#
+#..........HH::::::::::::::::HH..........#
+#..........HH::::::::::::::::HH..........#
+#..........HH::::::::::::::::HH..........#
+#..........HH::::::::::::::::HH..........#
+#..........HH::::::::::::::::HH..........#
+#..........HH::::::::::::::::HH..........#
+#..........##################............#
+#..........##################............#
+##########################################
+"""
+TINY_CORRIDOR = [
+    "sac.num_envs=8", "sac.batch_size=32", "sac.grad_updates_per_step=2",
+    "sac.hidden_sizes=(32,32)", "sac.min_replay_size=16", "sac.max_replay_size=1024",
+    "env.episode_length=30", "train.steps_per_call=5", "train.eval_every=80",
+    "train.num_timesteps=96", "train.eval_episodes=8", "train.final_eval_episodes=8",
+    "train.progress_bar=False", "train.max_wall_time_s=100000.0", "curriculum.lessons=(2,)",
+    "curriculum.budget_s=(100000.0,)", "affordance.harvest.num_envs=8",
+    "affordance.harvest.steps=40", "affordance.harvest.rounds=1",
+    "affordance.harvest.sources=('heuristic',)", "affordance.pretrain.steps=30",
+    "affordance.pretrain.batch_size=64", "affordance.batch_size=8", "affordance.horizon=5",
+    "affordance.channels=(4,)", "affordance.hidden_sizes=(16,)",
+]
+
+
+def test_train_py_corridor_l2_end_to_end(tmp_path):
+  import json
+  import os
+  import subprocess
+  import sys
+  repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  wd = tmp_path / "c2"
+  args = [sys.executable, "train.py", "--config", "corridor_l2", "--workdir", str(wd)]
+  for s in TINY_CORRIDOR:
+    args += ["--set", s]
+  p = subprocess.run(args, cwd=repo, capture_output=True, text=True, timeout=900)
+  assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+  assert "[affordance] pretrain: held-out accuracy" in p.stdout
+  ev = json.loads((wd / "eval.json").read_text())
+  assert ev["lesson"] == 2 and ev["config"]["affordance"]["enabled"] is True
+  rep = json.loads((wd / "affordance.json").read_text())
+  for k in ("accuracy", "balanced_accuracy", "roc_auc"):
+    assert 0.0 <= rep[k] <= 1.0 or math.isnan(rep[k]), (k, rep[k])
+  assert rep["held_out"]["effective"] + rep["held_out"]["reposition"] > 0
+  assert (wd / "affordance" / ckpt.MARKER).exists()
+  # the policy loads without a learner, with its affordance net, trained on past pretraining
+  pol = load_policy(str(wd))
+  assert pol.affordance is not None and pol.lesson == 2
+  pre = ckpt.load_policy(str(wd / "affordance"), {"aux_params": pol.params[2]})[0]["aux_params"]
+  assert changed(pre, pol.params[2]) > 0  # joint training moved f_psi
+  # and runs through the corridor of a map it never saw, between zones named on the command line
+  mp = tmp_path / "held_out.txt"
+  mp.write_text(HELD_OUT_CORRIDOR)
+  e = subprocess.run([sys.executable, "-m", "relay_mjx.evaluate", "--run", str(wd), "--map",
+                      str(mp), "--set", "env.start_zone=1", "--set", "env.goal_zone=0",
+                      "--episodes", "4", "--json"], cwd=repo, capture_output=True, text=True,
+                     timeout=600)
+  assert e.returncode == 0, e.stderr[-3000:]
+  res = json.loads(e.stdout)
+  assert res["map"] == str(mp) and res["episodes"] == 4 and res["lesson"] == 2
+  bad = subprocess.run([sys.executable, "-m", "relay_mjx.evaluate", "--run", str(wd), "--map",
+                        str(mp), "--set", "env.goal_zone=5", "--episodes", "4"], cwd=repo,
+                       capture_output=True, text=True, timeout=600)
+  assert bad.returncode == 2 and "goal_zone=5" in bad.stderr and "Traceback" not in bad.stderr
