@@ -35,6 +35,11 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
   c.lesson = lesson
   c.update(LESSONS[lesson])
   c.success_radius = 0.05
+  # In a 6-cell corridor the default 0.2 m leaves two free cell columns whose Dijkstra lengths
+  # differ round a bend, and the field's push direction flips sideways between them; with
+  # 0.15 m the heuristic pusher gets through the maze corridor (lesson 2). The parcel still
+  # collides with the real walls; the field only guides.
+  c.field_clearance = 0.15
   c.num_candidates = 8  # candidate push positions evaluated by the affordance map
   # the affordance net's occupancy patch: a polar grid around the parcel, world frame
   c.aff_angles = 16  # angles (a multiple of num_candidates keeps candidates on grid rows)
