@@ -64,6 +64,9 @@ DEFAULT_SPEC = dict(
     corridor_length=(20, 80),  # centre-line length mouth to mouth, cells
     bend_pocket=2,  # cells the bend chamber extends beyond the corridor on each side
 )
+# Seeds reserved for held-out evaluation (maps/heldout/ uses 9001-9004): never train or tune on
+# maps of these seeds; a training stream of generated maps must draw its seeds elsewhere.
+HELDOUT_SEEDS = range(9000, 10000)
 _RANGE_KEYS = ("num_rooms", "room_size", "obstacles", "obstacle_size", "corridor_width",
                "corridor_turns", "corridor_length")
 MIN_WIDTH = 6
