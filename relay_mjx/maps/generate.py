@@ -20,7 +20,10 @@ What a map holds (all sizes in cells; the cell is fixed at 0.1 m):
   gets stuck: the robot cannot get past the parcel (0.15 m gaps either side) to push it round the
   corner. In the chamber it can orbit the parcel (parcel radius 0.21 m + robot diameter 0.16 m <
   0.5 m) and push it on down the next leg. (``maps/maze.txt`` has pockets on the bends' outer
-  sides instead; the chamber is the symmetric version of that.)
+  sides instead; the chamber is the symmetric version of that.) The heuristic pusher gets round
+  one, two and three such bends (maps/heldout/README.md), though with the envs' default
+  ``field_clearance=0.2`` it often stalls in a 6-wide leg whose goal lies round a bend (a kink
+  of the distance field there, not the bend; it passes them all at 0.15).
 - Handover zones ``H`` at both mouths of every corridor: the corridor's first/last 3 cells,
   across its whole width, flush with the room (as in ``maps/corridor.txt``). Zone ids are those
   `load_map` gives (8-connected components numbered by their first cell in row-major order); the
@@ -184,7 +187,6 @@ class _Plan:
     self.rooms: list[tuple] = []
     self.pieces: list[tuple] = []  # (rect, corridor index, sequence index)
     self.corridors: list[dict] = []
-    self.obstacles: list[tuple] = []
 
   def fits(self, rect, allow_room=(), check=()):
     """``rect`` is ``_GAP`` cells off every room (but ``allow_room``), every placed corridor
@@ -304,10 +306,6 @@ def _room_clear_ok(room, obstacles, need):
   return n == 1
 
 
-def _inside(rect, room):
-  return rect[0] >= room[0] and rect[1] >= room[1] and rect[2] <= room[2] and rect[3] <= room[3]
-
-
 def _overlap(a, b):
   return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
@@ -392,8 +390,9 @@ def _build(rng, s):
     room = plan.rooms[i]
     m = np.zeros(chars.shape, bool)
     m[room[0] - r_min:room[2] - r_min, room[1] - c_min:room[3] - c_min] = True
-    for a in aprons[i]:
-      m[max(a[0] - r_min, 0):max(a[2] - r_min, 0), max(a[1] - c_min, 0):max(a[3] - c_min, 0)] = False
+    for a in aprons[i]:  # no marks in front of a mouth either
+      r0, c0, r1, c1 = (max(v, 0) for v in (a[0] - r_min, a[1] - c_min, a[2] - r_min, a[3] - c_min))
+      m[r0:r1, c0:c1] = False
     return np.argwhere(m & (chars == ".") & (clear >= need - 1e-9))
 
   marks = {}
