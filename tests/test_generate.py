@@ -152,6 +152,13 @@ def test_many_rooms_and_fixed_length():
   assert r["rooms"] == 6 and all(c["length"] == 40 for c in r["corridors"])
 
 
+def test_small_rooms_wide_corridors():
+  # rooms barely wider than a mouth: marks may then stand in front of one
+  spec = dict(corridor_width=8, corridor_turns=3, room_size=(12, 16), num_rooms=5)
+  for seed in range(10):
+    check_map(G.generate_text(seed, **spec), spec)
+
+
 def test_deterministic_in_seed():
   for seed in (0, 7, 123):
     a, b = G.generate_text(seed), G.generate_text(seed)

@@ -386,23 +386,28 @@ def _build(rng, s):
   bare = parse_map("\n".join("".join(row) for row in chars), check_reachable=False)
   clear = bare.clearance()
 
-  def room_cells(i, need):
+  def room_cells(i, need, aprons_too=False):
     room = plan.rooms[i]
     m = np.zeros(chars.shape, bool)
     m[room[0] - r_min:room[2] - r_min, room[1] - c_min:room[3] - c_min] = True
-    for a in aprons[i]:  # no marks in front of a mouth either
+    for a in ([] if aprons_too else aprons[i]):  # marks stay out of the way of a mouth
       r0, c0, r1, c1 = (max(v, 0) for v in (a[0] - r_min, a[1] - c_min, a[2] - r_min, a[3] - c_min))
       m[r0:r1, c0:c1] = False
     return np.argwhere(m & (chars == ".") & (clear >= need - 1e-9))
 
+  def pick(i, need, away=(), min_dist=0.0):
+    # in front of a mouth only where a small room has no other place
+    rc = _pick(rng, room_cells(i, need), away, min_dist)
+    return rc if rc is not None else _pick(rng, room_cells(i, need, True), away, min_dist)
+
   marks = {}
-  p = _pick(rng, room_cells(0, 0.3))
-  t = _pick(rng, room_cells(nrooms - 1, 0.3))
+  p = pick(0, 0.3)
+  t = pick(nrooms - 1, 0.3)
   if p is None or t is None:
     return None
   marks[p], marks[t] = "P", "T"
   for i in range(nrooms):
-    rc = _pick(rng, room_cells(i, 0.2), away=[p, t], min_dist=5.0)
+    rc = pick(i, 0.2, away=[p, t], min_dist=5.0)
     if rc is None:
       return None
     marks[rc] = str(i)
