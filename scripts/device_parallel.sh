@@ -24,3 +24,4 @@ for p in "${pids[@]}"; do wait "$p"; done
 echo "=== all done after $(( $(date +%s) - start )) s"
 for f in "$OUT"/log_*.txt; do echo "--- $f"; grep -e "\[eval\]" -e "\[confirm\]" -e "\[affordance\]" -e "success" -e "Error" -e "exit" "$f" | tail -n 25; done
 tar czf "$OUT/results.tar.gz" results
+[ -d runs ] && tar czf "$OUT/runs.tar.gz" --exclude=checkpoints runs
