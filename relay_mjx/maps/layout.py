@@ -154,9 +154,9 @@ def load_map(path_or_text: str | os.PathLike, **kw) -> Layout:
 
 
 def shipped_maps_dir() -> str:
-  """The repository's ``maps/`` folder (the package is installed editable, see README)."""
-  here = os.path.dirname(os.path.abspath(__file__))
-  return os.path.normpath(os.path.join(here, os.pardir, os.pardir, "maps"))
+  """The shipped maps' folder: the repository's ``maps/``, or the installed package's copy."""
+  from relay_mjx.shipped import shipped_dir
+  return shipped_dir("maps")
 
 
 def shipped_maps() -> list[str]:
