@@ -65,19 +65,30 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
 
 
 def main(argv=None) -> int:
-  p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-  p.add_argument("--run", required=True)
-  p.add_argument("--map", default=None)
-  p.add_argument("--lesson", type=int, default=None)
-  p.add_argument("--episodes", type=int, default=1000)
-  p.add_argument("--seed", type=int, default=0)
+  p = argparse.ArgumentParser(prog="python -m relay_mjx.evaluate",
+                              description="Evaluate a trained policy: its success rate (95% CI), "
+                                          "return and episode length.")
+  p.add_argument("--run", required=True,
+                 help="a training workdir (runs/NAME) or a published policy "
+                      "(results/policies/NAME); required")
+  p.add_argument("--map", default=None,
+                 help="a shipped map name or a map file (default: the run's own map)")
+  p.add_argument("--lesson", type=int, default=None,
+                 help="the lesson to evaluate (default: the policy's own)")
+  p.add_argument("--episodes", type=int, default=1000, help="episodes to run (default: 1000)")
+  p.add_argument("--seed", type=int, default=0,
+                 help="PRNG seed of the episodes' starts (default: 0)")
   p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE",
-                 help="change an env setting for this evaluation (repeatable)")
-  p.add_argument("--json", action="store_true", help="print the result as JSON")
+                 help="change an env setting for this evaluation, e.g. "
+                      "env.scene.max_geom_pairs=-1 (repeatable; default: none)")
+  p.add_argument("--json", action="store_true",
+                 help="print the result as JSON on stdout (default: one line of text)")
   a = p.parse_args(argv)
+  from relay_mjx.training.checkpoint import CheckpointError, quiet_orbax
   try:
-    res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
-  except (FileNotFoundError, ValueError) as e:  # ConfigError (a bad --set) is a ValueError
+    with quiet_orbax():  # a corrupt policy: one line below, not orbax's tracebacks
+      res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
+  except (FileNotFoundError, ValueError, CheckpointError) as e:  # ValueError: a bad --set too
     print(f"relay_mjx.evaluate: error: {e}", file=sys.stderr)
     return 2
   if a.json:

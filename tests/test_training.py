@@ -14,13 +14,18 @@ Compiling dominates on a 2-core CPU (~20-50 s per jitted MJX program), so:
 
 from __future__ import annotations
 
+import ast
+import concurrent.futures
 import functools
 import json
 import math
 import os
+import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -274,6 +279,18 @@ def test_checkpoint_round_trip_is_exact(pm_run, tmp_path):
   assert_bitwise_equal(pol, params, "policy checkpoint")
 
 
+def corrupt_data(state_dir: Path):
+  """Truncates or overwrites every array data file of an orbax checkpoint."""
+  data = [f for f in state_dir.rglob("*") if f.is_file() and f.parent.name == "d"]
+  assert data, list(state_dir.rglob("*"))
+  for i, f in enumerate(data):
+    if i % 2:
+      f.write_bytes(os.urandom(f.stat().st_size))
+    else:
+      with open(f, "r+b") as fh:
+        fh.truncate(f.stat().st_size // 2)
+
+
 def _small(v):
   return {"ts": {"w": np.full((64,), v, np.float32), "n": np.int32(v)}}
 
@@ -303,20 +320,16 @@ def test_incomplete_and_corrupt_checkpoints(tmp_path):
   assert step == 20 and float(got["ts"]["w"][0]) == 2.0
 
   # marked but corrupt: its array data truncated / overwritten -> falls back to 10, warning
-  data = [f for f in (good / "state").rglob("*") if f.is_file() and f.parent.name == "d"]
-  assert data, list((good / "state").rglob("*"))
-  for i, f in enumerate(data):
-    if i % 2:
-      f.write_bytes(os.urandom(f.stat().st_size))
-    else:
-      with open(f, "r+b") as fh:
-        fh.truncate(f.stat().st_size // 2)
+  corrupt_data(good / "state")
   with warnings.catch_warnings(record=True) as w:
     warnings.simplefilter("always")
     step, got = ckpt.restore_latest(str(root), target)
   assert step == 10 and float(got["ts"]["w"][0]) == 1.0 and int(got["ts"]["n"]) == 1
   msgs = [str(x.message) for x in w]
-  assert any("step_000000000020" in m and "older" in m for m in msgs), msgs
+  # one warning, on one line, naming the checkpoint it fell back from and the one it took
+  assert len(msgs) == 1 and "\n" not in msgs[0], msgs
+  assert "step_000000000020" in msgs[0] and "fell back to the older" in msgs[0], msgs
+  assert msgs[0].rstrip().endswith("step_000000000010"), msgs
   # nothing restorable at all is an error, not a silent fresh start
   shutil.rmtree(root / "step_000000000010" / "state")
   with warnings.catch_warnings():
@@ -336,6 +349,7 @@ def test_train_py_rejects_bad_config_names_and_values(sub_env, tmp_path):
       "key": (["--config", "room_l1", "--set", "sac.num_env=8"], ["sac.num_env", "sac.num_envs"]),
       "int": (["--config", "room_l1", "--set", "sac.num_envs=abc"], ["sac.num_envs", "abc", "int"]),
       "bool": (["--config", "room_l1", "--set", "train.publish=3"], ["train.publish", "bool"]),
+      "range": (["--config", "room_l1", "--set", "sac.num_envs=0"], ["sac.num_envs=0", "> 0"]),
   }
   procs = {name: Proc(["train.py", *args, "--workdir", tmp_path / name], sub_env, tmp_path)
            for name, (args, _) in cases.items()}
@@ -346,6 +360,56 @@ def test_train_py_rejects_bad_config_names_and_values(sub_env, tmp_path):
     for s in expect:
       assert s in p.stderr, (name, s, p.stderr)
     assert not (tmp_path / name).exists(), name  # nothing was started
+    assert len(p.stderr.strip().splitlines()) == 1, (name, p.stderr)
+
+
+# value -> what the one-line error must name; each would have crashed later (a ZeroDivisionError
+# for num_envs=0, a jax slice error for -4, ...) or silently done nothing useful
+BAD_VALUES = {
+    "sac.num_envs=0": "sac.num_envs", "sac.num_envs=-4": "sac.num_envs",
+    "sac.batch_size=0": "sac.batch_size", "sac.grad_updates_per_step=0": "sac.grad_updates_per_step",
+    "sac.max_replay_size=0": "sac.max_replay_size", "sac.min_replay_size=-1": "sac.min_replay_size",
+    "sac.hidden_sizes=(0,64)": "sac.hidden_sizes", "sac.learning_rate=0.0": "sac.learning_rate",
+    "sac.discounting=1.5": "sac.discounting", "sac.tau=-0.1": "sac.tau",
+    "env.episode_length=0": "env.episode_length", "train.num_timesteps=0": "train.num_timesteps",
+    "train.max_wall_time_s=0.0": "train.max_wall_time_s", "train.steps_per_call=0": "train.steps_per_call",
+    "train.eval_every=0": "train.eval_every", "train.eval_episodes=0": "train.eval_episodes",
+    "train.final_eval_episodes=-1": "train.final_eval_episodes",
+    "train.target_success=1.2": "train.target_success", "curriculum.advance_at=-0.5": "curriculum.advance_at",
+    "checkpoint.keep=0": "checkpoint.keep", "checkpoint.every_s=-1.0": "checkpoint.every_s",
+    "parallel.devices=3": "sac.num_envs",  # 512 envs do not split over 3 devices
+    "sac.max_replay_size=256": "sac.max_replay_size",  # fewer rows than one step of 512 envs
+    "curriculum.budget_s=(10.0,20.0)": "curriculum.budget_s",  # two budgets, one lesson
+}
+
+
+@pytest.mark.parametrize("bad", list(BAD_VALUES))
+def test_a_value_out_of_range_is_a_one_line_error_naming_its_key(bad):
+  from relay_mjx.training import config as C
+  cfg = C.load("room_l1")
+  C.validate(cfg, num_devices=1)  # the config as shipped passes
+  C.apply_overrides(cfg, [bad])
+  with pytest.raises(C.ConfigError) as e:
+    C.validate(cfg, num_devices=1)
+  msg = str(e.value)
+  assert BAD_VALUES[bad] in msg and "\n" not in msg, msg
+
+
+def test_resume_may_train_longer_but_names_any_other_change(tmp_path):
+  from relay_mjx.training import config as C
+  cfg = C.load("room_l1")
+  path = tmp_path / "config.json"
+  path.write_text(cfg.to_json_best_effort())
+  C.apply_overrides(cfg, ["train.num_timesteps=123", "train.max_wall_time_s=9.0",
+                          "parallel.devices=1"])
+  loop._check_resume_config(str(path), cfg)  # training longer (or elsewhere) is a resume
+  C.apply_overrides(cfg, ["sac.batch_size=64", "env.scene.max_geom_pairs=2"])
+  with pytest.raises(loop.RunError) as e:
+    loop._check_resume_config(str(path), cfg)
+  msg = str(e.value)
+  assert "sac.batch_size: saved 512, now 64" in msg and "env.scene.max_geom_pairs" in msg, msg
+  assert "train.num_timesteps" in msg  # named as what may change
+  assert "train.num_timesteps:" not in msg and "parallel.devices:" not in msg, msg
 
 
 # ---------------------------------------------------------------------------------------------
@@ -413,6 +477,21 @@ class Proc:
       self.p = subprocess.Popen(self.args, cwd=REPO, env=env, stdout=out, stderr=err)
     Proc.started.append(self)
 
+  def peek(self) -> str:
+    """What it has printed to stdout so far."""
+    return self._out.read_text()
+
+  def wait_for(self, ready, timeout=600):
+    """Polls ``ready()`` until it holds; fails if the process ends first."""
+    t = time.time()
+    while not ready():
+      if self.p.poll() is not None:
+        self.result(ok=False)
+        raise AssertionError(f"{self.args} ended (rc {self.returncode}) before it was ready:\n"
+                             f"{self.stdout[-2000:]}\n{self.stderr[-3000:]}")
+      assert time.time() - t < timeout, f"{self.args}: not ready after {timeout} s"
+      time.sleep(0.05)
+
   def result(self, timeout=600, ok=True):
     """Waits; with ``ok``, asserts exit status 0 (showing the output otherwise)."""
     self.returncode = self.p.wait(timeout=timeout)
@@ -470,6 +549,11 @@ def runs(first_run, work, sub_env):
   w = dict(one=work / "one", split=work / "split", nobuf=work / "nobuf")
   out = dict(dirs=w)
   out["one"] = first_run.result()
+  pool = concurrent.futures.ThreadPoolExecutor(1)
+  out["stops"] = pool.submit(stop_and_resume, work / "stop", sub_env)
+  pool.shutdown(wait=False)
+  # a second fresh run into the same workdir refuses (before it builds anything)
+  out["again"] = train_py(w["one"], ONE_RUN + REPLAY, sub_env)
   split1 = train_py(w["split"], SPLIT + REPLAY, sub_env)
   nobuf1 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env)
   map_file = work / "held_out.txt"
@@ -494,9 +578,118 @@ def runs(first_run, work, sub_env):
   split2 = train_py(w["split"], SPLIT + REPLAY, sub_env, resume=True)
   nobuf1.result()
   out["nobuf1_eval"] = json.loads((w["nobuf"] / "eval.json").read_text())
+  # a newer, marked checkpoint whose data is corrupt: the resume falls back from it, quietly
+  good = ckpt_dir(w["nobuf"], K_STEPS)
+  bad = ckpt_dir(w["nobuf"], K_STEPS + 1)
+  shutil.copytree(good, bad)
+  (bad / ckpt.MARKER).write_text(json.dumps(dict(
+      json.loads((good / ckpt.MARKER).read_text()), step=(K_STEPS + 1) * 10)))
+  corrupt_data(bad / "state")
+  out["nobuf_bad"] = bad
   nobuf2 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env, resume=True)
   out["split2"], out["nobuf2"] = split2.result(), nobuf2.result()
+  out["again"].result(ok=False)
   return out
+
+
+LONG = ["train.num_timesteps=1000000"]  # a run that goes on until it is stopped
+
+
+def stop_and_resume(wd, sub_env):
+  """The same config as the one-process run, stopped three ways: SIGKILL before its first
+  checkpoint, then --resume (nothing to resume) stopped by SIGINT after its first eval, then
+  --resume to END_STEPS (or the step it stopped at, if later)."""
+  out = {}
+  killed = train_py(wd, ONE_RUN + REPLAY + LONG, sub_env)
+  killed.wait_for(lambda: (wd / "metrics.csv").exists())
+  killed.p.kill()
+  killed.result(ok=False)
+  out["killed_csv"] = (wd / "metrics.csv").read_text()
+  out["killed_ckpts"] = ckpt.complete_steps(str(wd / "checkpoints"))
+  fresh = train_py(wd, ONE_RUN + REPLAY + LONG, sub_env, resume=True)
+  fresh.wait_for(lambda: "[eval]" in fresh.peek())
+  fresh.p.send_signal(signal.SIGINT)
+  out["sigint"] = fresh.result(ok=False)
+  m = re.search(r"stopped at env step ([\d,]+)", fresh.stderr)
+  assert m, (fresh.returncode, fresh.stdout[-2000:], fresh.stderr[-3000:])
+  out["stopped_at"] = at = int(m.group(1).replace(",", ""))
+  out["ckpts_after_sigint"] = ckpt.complete_steps(str(wd / "checkpoints"))
+  out["resumed"] = train_py(wd, ONE_RUN + REPLAY + [f"train.num_timesteps={max(at, END_STEPS)}"],
+                            sub_env, resume=True).result()
+  out["eval"] = json.loads((wd / "eval.json").read_text())
+  return out
+
+
+def test_sigint_checkpoints_the_current_step_and_resume_goes_on_from_it(runs):
+  st = runs["stops"].result()
+  # killed before its first checkpoint: metrics.csv has its header all the same
+  assert st["killed_csv"].splitlines() == [",".join(loop.CSV_FIELDS)], st["killed_csv"]
+  assert st["killed_ckpts"] == []
+  # --resume with nothing to resume from says so, and starts fresh
+  p, at = st["sigint"], st["stopped_at"]
+  assert "[resume] no checkpoint under" in p.stdout and "starting fresh" in p.stdout, p.stdout
+  # SIGINT after the first eval: a clean exit with a checkpoint of the step it reached
+  assert p.returncode == 128 + signal.SIGINT, (p.returncode, p.stderr[-3000:])
+  assert "Traceback" not in p.stderr, p.stderr[-3000:]
+  assert "continue with: python train.py" in p.stderr and "--resume" in p.stderr, p.stderr
+  assert at >= K_STEPS and (at - MIN_REPLAY) % PER_CALL == 0, at  # after a completed call
+  assert st["ckpts_after_sigint"][-1] == at * 10, st["ckpts_after_sigint"]
+  # --resume (training to another num_timesteps: an allowed change) goes on from it
+  r, ev = st["resumed"], st["eval"]
+  assert f"[resume] resumed from env step {at:,} (lesson 1" in r.stdout, r.stdout
+  assert ev["resumed_from_step"] == at and ev["env_steps"] == max(at, END_STEPS)
+  rows = read_csv(runs["dirs"]["one"].parent / "stop" / "metrics.csv")
+  assert rows and rows[0]["env_steps"] == str(K_STEPS), rows  # no row of the killed attempt
+  if at <= END_STEPS:  # stopped, resumed, and the same bits as the run never stopped
+    assert_bitwise_equal(load_ckpt(runs["dirs"]["one"], END_STEPS),
+                         load_ckpt(runs["dirs"]["one"].parent / "stop", END_STEPS),
+                         "stopped by SIGINT and resumed vs one run")
+
+
+def test_a_fresh_run_into_a_used_workdir_refuses(runs):
+  p = runs["again"]
+  assert p.returncode == 2, (p.returncode, p.stdout[-2000:], p.stderr[-3000:])
+  lines = p.stderr.strip().splitlines()
+  assert len(lines) == 1 and "is not empty" in lines[0], p.stderr
+  assert "--resume" in lines[0] and "--overwrite" in lines[0], p.stderr
+
+
+def test_resume_falls_back_from_a_corrupt_checkpoint_in_a_few_lines(runs):
+  p, bad = runs["nobuf2"], runs["nobuf_bad"]
+  out = (p.stdout + p.stderr).strip().splitlines()
+  assert len(out) < 20, "\n".join(out)  # orbax's tracebacks went to train.log
+  assert "Traceback" not in p.stderr
+  fell = [ln for ln in out if "fell back" in ln]
+  assert len(fell) == 1, out
+  good = ckpt_dir(runs["dirs"]["nobuf"], K_STEPS)
+  assert str(bad) in fell[0] and fell[0].rstrip().endswith(str(good)), fell
+  assert f"resumed from env step {K_STEPS:,}" in p.stdout
+
+
+def test_cpu_profile_without_an_accelerator_and_set_wins_over_it(runs):
+  from relay_mjx.training.config import CPU_PROFILE
+  assert jax.default_backend() == "cpu"  # the suite runs on a CPU: train.py chose the profile
+  saved = json.loads((runs["dirs"]["one"] / "config.json").read_text())
+  explicit = {s.split("=")[0] for s in TINY + ONE_RUN + REPLAY}
+  mine, kept = 0, 0
+  for item in CPU_PROFILE:
+    key, text = item.split("=", 1)
+    node = saved
+    for k in key.split("."):
+      node = node[k]
+    if key in explicit:  # an explicit --set wins
+      mine += 1
+      want = next(s.split("=", 1)[1] for s in TINY if s.startswith(key + "="))
+      assert str(node).replace(" ", "") != text, (key, node)
+    else:
+      kept += 1
+      want = text
+    got = tuple(node) if isinstance(node, list) else node
+    assert got == ast.literal_eval(want), (key, got, want)
+  assert mine and kept, (mine, kept)
+  line = next(ln for ln in runs["one"].stdout.splitlines() if ln.startswith("[profile]"))
+  assert "no accelerator" in line and "--profile full" in line, line
+  assert "sac.num_envs=" not in line  # what --set overrode is not claimed as the profile's
 
 
 def test_train_py_end_to_end_outputs(runs):
@@ -582,6 +775,18 @@ def test_published_gpu_policy_evaluates_here_in_a_changed_scene():
   assert r["success"] >= 0.75, r  # 0.993 over 1024 episodes in its own scene
 
 
+def test_evaluate_reports_a_corrupt_policy_in_one_line(tmp_path, capfd):
+  from relay_mjx import evaluate
+  pol = tmp_path / "room_l1"
+  shutil.copytree(REPO / "results" / "policies" / "room_l1", pol)
+  corrupt_data(pol / "params")
+  assert evaluate.main(["--run", str(pol), "--episodes", "8"]) == 2
+  out, err = capfd.readouterr()
+  assert out == "", out
+  lines = err.strip().splitlines()
+  assert len(lines) == 1 and "corrupt" in lines[0] and str(pol) in lines[0], err[-3000:]
+
+
 def test_resume_with_replay_is_bitwise_equal_to_one_run(runs):
   one, split = runs["dirs"]["one"], runs["dirs"]["split"]
   first = runs["split1_eval"]
@@ -589,8 +794,9 @@ def test_resume_with_replay_is_bitwise_equal_to_one_run(runs):
   ev = json.loads((split / "eval.json").read_text())
   # the planted directories were ignored (not tried and failed): it resumed from the real
   # checkpoint at K, without a fallback warning
-  assert ev["resumed_from_step"] == K_STEPS * 10, ev["resumed_from_step"]
-  assert "trying an older checkpoint" not in runs["split2"].stderr, runs["split2"].stderr[-3000:]
+  assert ev["resumed_from_step"] == K_STEPS, ev["resumed_from_step"]  # the env step
+  assert "fell back" not in runs["split2"].stderr, runs["split2"].stderr[-3000:]
+  assert f"[resume] resumed from env step {K_STEPS:,} (lesson 1" in runs["split2"].stdout
   assert ev["env_steps"] == END_STEPS
   # the first half is the same computation in both workdirs ...
   assert_bitwise_equal(load_ckpt(one, K_STEPS), load_ckpt(split, K_STEPS), "checkpoint at K")
@@ -615,7 +821,7 @@ def test_resume_without_replay_refills_and_keeps_counting(runs):
   assert set(saved) == {"ts"}  # no env states, no buffer
   assert int(saved["ts"]["env_steps"]) == K_STEPS
   ev = json.loads((wd / "eval.json").read_text())
-  assert ev["resumed_from_step"] == K_STEPS * 10
+  assert ev["resumed_from_step"] == K_STEPS
   # the step count goes on from the checkpoint (never back to 0): + a refill of min_replay_size
   # transitions with the restored policy, + two calls of training to the next eval
   refill_end = K_STEPS + MIN_REPLAY
@@ -669,7 +875,7 @@ def test_checkpoint_resumes_on_another_device_count(layouts, case, before, after
   assert json.loads((ckpt_dir(wd, K_STEPS) / ckpt.MARKER).read_text())["devices"] == before
   assert saved["buffer"]["data"].shape[:2] == (before, 1000 // before)
   ev = json.loads((wd / "eval.json").read_text())
-  assert ev["resumed_from_step"] == K_STEPS * 10 and ev["env_steps"] == END_STEPS
+  assert ev["resumed_from_step"] == K_STEPS and ev["env_steps"] == END_STEPS
   assert f"replay of {before} device(s) re-split over {after}" in proc.stdout
   end = load_ckpt(wd, END_STEPS)
   ring = end["buffer"]

@@ -10,14 +10,20 @@ Layout of a run's ``checkpoints/`` folder::
 A checkpoint counts only when its marker exists and names it, so a directory left by a process
 killed mid-write (the GPU machine cuts calls at 10 minutes) is never loaded. Restoring a marked
 checkpoint that turns out to be corrupt raises `CheckpointError` naming it, and `restore_latest`
-then falls back to the next older one, saying so.
+then falls back to the next older one, saying in one warning which it fell back from and to.
+What orbax logs meanwhile (hundreds of lines of asyncio tracebacks for one corrupt checkpoint)
+is kept out of the terminal by `quiet_orbax`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import os
 import shutil
+import sys
+import threading
 import warnings
 from typing import Any, Callable
 
@@ -32,8 +38,58 @@ class CheckpointError(RuntimeError):
   pass
 
 
-def _step_dir(root: str, step: int) -> str:
+def step_dir(root: str, step: int) -> str:
+  """The folder of checkpoint ``step`` under ``root``."""
   return os.path.join(root, f"step_{int(step):012d}")
+
+
+# the loggers orbax's restore and save talk through (absl's is where orbax's own logging goes)
+NOISY_LOGGERS = ("absl", "orbax", "asyncio", "etils", "tensorstore")
+_log = logging.getLogger("relay_mjx.checkpoint")
+
+
+def _short(e: BaseException, n: int = 160) -> str:
+  """``Type: first line of the message``, at most ``n`` characters, cut at a word."""
+  text = (str(e).strip().splitlines() or [""])[0]
+  if len(text) > n:
+    text = text[:n].rsplit(" ", 1)[0] + " ..."
+  return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
+@contextlib.contextmanager
+def quiet_orbax(log_file: str | None = None):
+  """Sends what orbax, absl and asyncio log, and the exceptions their threads and dropped
+  coroutines report, to ``log_file`` (appended; None: nowhere) instead of the terminal."""
+  handler = (logging.FileHandler(log_file, encoding="utf-8") if log_file
+             else logging.NullHandler())
+  handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+  saved = []
+  for name in NOISY_LOGGERS + ("relay_mjx",):
+    lg = logging.getLogger(name)
+    saved.append((lg, lg.propagate, lg.level))
+    lg.addHandler(handler)
+    lg.propagate = False
+    if name == "relay_mjx":
+      lg.setLevel(logging.DEBUG)
+  old_unraisable, old_thread = sys.unraisablehook, threading.excepthook
+
+  def unraisable(u):
+    logging.getLogger("asyncio").error("unraisable in %r: %s", u.object, u.exc_value,
+                                       exc_info=(u.exc_type, u.exc_value, u.exc_traceback))
+
+  def thread_exc(a):
+    logging.getLogger("asyncio").error("exception in thread %s", getattr(a.thread, "name", "?"),
+                                       exc_info=(a.exc_type, a.exc_value, a.exc_traceback))
+  sys.unraisablehook, threading.excepthook = unraisable, thread_exc
+  try:
+    yield
+  finally:
+    sys.unraisablehook, threading.excepthook = old_unraisable, old_thread
+    for lg, propagate, level in saved:
+      lg.removeHandler(handler)
+      lg.propagate = propagate
+      lg.setLevel(level)
+    handler.close()
 
 
 def complete_steps(root: str) -> list[int]:
@@ -107,7 +163,7 @@ def _unplaceholder(restored, target):
 def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], keep: int) -> str:
   """Saves ``payload`` (a dict of pytrees) as checkpoint ``step``; keeps the newest ``keep``."""
   os.makedirs(root, exist_ok=True)
-  path = _step_dir(root, step)
+  path = step_dir(root, step)
   if os.path.exists(path):  # an unmarked leftover of a killed run at the same step
     shutil.rmtree(path)
   ckptr = ocp.StandardCheckpointer()
@@ -118,24 +174,25 @@ def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], ke
     json.dump(dict(meta, step=int(step), keys=sorted(payload)), f, indent=2, default=str)
   os.replace(tmp, os.path.join(path, MARKER))
   for old in complete_steps(root)[:-keep] if keep > 0 else []:
-    shutil.rmtree(_step_dir(root, old), ignore_errors=True)
+    shutil.rmtree(step_dir(root, old), ignore_errors=True)
   return path
 
 
 def read_meta(root: str, step: int) -> dict[str, Any]:
-  with open(os.path.join(_step_dir(root, step), MARKER), encoding="utf-8") as f:
+  with open(os.path.join(step_dir(root, step), MARKER), encoding="utf-8") as f:
     return json.load(f)
 
 
 def restore(root: str, step: int, target: dict[str, Any]) -> dict[str, Any]:
   """Restores checkpoint ``step`` into the structure (and dtypes/shapes) of ``target``."""
-  path = os.path.abspath(os.path.join(_step_dir(root, step), "state"))
+  path = os.path.abspath(os.path.join(step_dir(root, step), "state"))
   abstract = _abstract(target)
   try:
     out = ocp.StandardCheckpointer().restore(path, abstract)
   except Exception as e:  # orbax raises many kinds; all mean "this checkpoint is unusable"
-    raise CheckpointError(f"checkpoint {path} is corrupt or does not match this run's "
-                          f"config: {type(e).__name__}: {str(e)[:400]}") from e
+    _log.debug("restoring %s failed", path, exc_info=True)
+    raise CheckpointError(f"checkpoint {step_dir(root, step)} is corrupt or does not match "
+                          f"this run's config ({_short(e)})") from e
   return _unplaceholder(out, target)
 
 
@@ -147,14 +204,22 @@ def restore_latest(root: str, target: dict[str, Any] | Callable[[dict[str, Any]]
   returning it (when shapes depend on how the checkpoint was written, e.g. its device count).
   """
   steps = complete_steps(root)
+  failed: list[CheckpointError] = []
   for step in reversed(steps):
     try:
       t = target(read_meta(root, step)) if callable(target) else target
-      return step, restore(root, step, t)
+      got = step, restore(root, step, t)
     except CheckpointError as e:
-      warnings.warn(f"{e}; trying an older checkpoint", stacklevel=2)
+      failed.append(e)
+      continue
+    if failed:  # one line: what failed first, and what it fell back to
+      warnings.warn(f"{failed[0]}; fell back to the older {step_dir(root, step)}"
+                    + (f" ({len(failed) - 1} more failed in between)" if len(failed) > 1 else ""),
+                    stacklevel=2)
+    return got
   if steps:
-    raise CheckpointError(f"no checkpoint under {root} could be restored (tried {steps})")
+    raise CheckpointError(f"no checkpoint under {root} could be restored (tried "
+                          f"{len(steps)}, newest first: {failed[0]})")
   return None
 
 
@@ -190,6 +255,7 @@ def load_policy(path: str, target: Any) -> tuple[Any, dict[str, Any]]:
                                                 abstract)
     params = _unplaceholder(params, target)
   except Exception as e:
-    raise CheckpointError(f"policy checkpoint {path} is corrupt or does not match: "
-                          f"{type(e).__name__}: {str(e)[:400]}") from e
+    _log.debug("loading the policy %s failed", path, exc_info=True)
+    raise CheckpointError(f"policy checkpoint {path} is corrupt or does not match "
+                          f"({_short(e)})") from e
   return params, meta

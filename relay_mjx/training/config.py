@@ -11,9 +11,9 @@ import ml_collections
 
 from relay_mjx.agents import sac
 from relay_mjx.envs import default_config as env_default_config
+from relay_mjx.shipped import REPO, shipped_dir
 
-REPO = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
-CONFIG_DIR = os.path.join(REPO, "configs")
+CONFIG_DIR = shipped_dir("configs")  # the repository's configs/, or the installed copy
 
 
 class ConfigError(ValueError):
@@ -47,6 +47,7 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
       )),
       checkpoint=ml_collections.ConfigDict(dict(
           keep=3,  # complete checkpoints kept
+          every_s=300.0,  # also checkpoint when this much wall time passed since the last (0: off)
           save_replay=False,  # include env states and the replay buffer (large)
       )),
       parallel=ml_collections.ConfigDict(dict(
@@ -137,3 +138,109 @@ def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_
     except (TypeError, ValueError) as e:
       raise ConfigError(f"{key}={text!r}: {e}") from None
   return cfg
+
+
+# ---- the CPU profile --------------------------------------------------------------------------
+
+# What `train.py` applies with no accelerator (before any --set, so an explicit --set wins): a
+# learner sized for a 2-core CPU, where SGD, not the env, costs the time. Found by measurement
+# (results/cpu_profile_room_l1.json, from benchmarks/cpu_profile.py).
+CPU_PROFILE = (
+    "sac.num_envs=16",
+    "sac.batch_size=256",
+    "sac.grad_updates_per_step=8",
+    "sac.hidden_sizes=(128,128)",
+    "sac.learning_rate=0.001",
+    "sac.alpha_learning_rate=0.001",
+    "sac.min_replay_size=4096",
+    "sac.max_replay_size=200000",
+    "train.eval_every=20000",
+    "train.eval_episodes=64",
+    "train.final_eval_episodes=256",
+    "train.steps_per_call=50",
+)
+
+
+def apply_cpu_profile(cfg: ml_collections.ConfigDict) -> list[str]:
+  """Applies `CPU_PROFILE` to ``cfg`` (in place); -> the overrides applied."""
+  apply_overrides(cfg, list(CPU_PROFILE))
+  return list(CPU_PROFILE)
+
+
+# ---- range checks -----------------------------------------------------------------------------
+
+# key -> (check, what it must be); checked before anything is built, so that a bad value is a
+# one-line error naming its key instead of a crash deep inside jax later
+_POSITIVE = "an integer > 0"
+_CHECKS = {
+    "sac.num_envs": (lambda v: v > 0, _POSITIVE),
+    "sac.batch_size": (lambda v: v > 0, _POSITIVE),
+    "sac.grad_updates_per_step": (lambda v: v > 0, _POSITIVE),
+    "sac.max_replay_size": (lambda v: v > 0, _POSITIVE),
+    "sac.min_replay_size": (lambda v: v >= 0, "an integer >= 0"),
+    "sac.hidden_sizes": (lambda v: len(v) > 0 and all(int(h) > 0 for h in v),
+                         "a non-empty tuple of layer sizes > 0"),
+    "sac.learning_rate": (lambda v: v > 0, "> 0"),
+    "sac.alpha_learning_rate": (lambda v: v > 0, "> 0"),
+    "sac.discounting": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "sac.tau": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "sac.reward_scaling": (lambda v: v > 0, "> 0"),
+    "env.episode_length": (lambda v: v > 0, _POSITIVE),
+    "train.num_timesteps": (lambda v: v > 0, _POSITIVE),
+    "train.max_wall_time_s": (lambda v: v > 0, "> 0 (seconds)"),
+    "train.steps_per_call": (lambda v: v > 0, _POSITIVE),
+    "train.eval_every": (lambda v: v > 0, _POSITIVE),
+    "train.eval_episodes": (lambda v: v > 0, _POSITIVE),
+    "train.final_eval_episodes": (lambda v: v > 0, _POSITIVE),
+    "train.target_success": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "curriculum.advance_at": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "checkpoint.keep": (lambda v: v > 0, _POSITIVE),
+    "checkpoint.every_s": (lambda v: v >= 0, ">= 0 (seconds; 0: off)"),
+    "parallel.devices": (lambda v: v >= 0, "an integer >= 0 (0: all visible devices)"),
+}
+_SPLIT_OVER_DEVICES = ("sac.num_envs", "sac.batch_size", "sac.max_replay_size")
+
+
+def _get(cfg, key):
+  node = cfg
+  for k in key.split("."):
+    if k not in node:
+      return None
+    node = node[k]
+  return node
+
+
+def validate(cfg: ml_collections.ConfigDict, num_devices: int | None = None) -> None:
+  """Range checks; the first bad value raises a one-line `ConfigError` naming its key.
+
+  ``num_devices``: the devices visible (for ``parallel.devices=0``); without it the split over
+  devices is checked only where ``parallel.devices`` names a count.
+  """
+  for key, (ok, what) in _CHECKS.items():
+    v = _get(cfg, key)
+    if v is not None and not ok(v):
+      raise ConfigError(f"{key}={v!r}: must be {what}")
+  n = int(_get(cfg, "parallel.devices") or 0) or num_devices
+  if n:
+    for key in _SPLIT_OVER_DEVICES:
+      v = int(_get(cfg, key))
+      if v % n:
+        raise ConfigError(f"{key}={v} does not split evenly over {n} devices (make it a "
+                          f"multiple of {n}, or set parallel.devices)")
+  if cfg.sac.max_replay_size < cfg.sac.num_envs:
+    raise ConfigError(f"sac.max_replay_size={cfg.sac.max_replay_size} must be at least "
+                      f"sac.num_envs={cfg.sac.num_envs} (one step of every env)")
+  lessons = tuple(cfg.curriculum.lessons) or (cfg.env.lesson,)  # as the training loop reads it
+  budgets = tuple(cfg.curriculum.budget_s)
+  if budgets and len(budgets) != len(lessons):
+    raise ConfigError(f"curriculum.budget_s={budgets!r}: one budget per lesson of "
+                      f"curriculum.lessons={lessons!r}")
+  if any(b <= 0 for b in budgets):
+    raise ConfigError(f"curriculum.budget_s={budgets!r}: every budget must be > 0 (seconds)")
+
+
+def describe(name: str) -> str:
+  """The first line of ``configs/NAME.py``'s docstring (read without running the file)."""
+  with open(os.path.join(CONFIG_DIR, name + ".py"), encoding="utf-8") as f:
+    doc = ast.get_docstring(ast.parse(f.read())) or ""
+  return (doc.strip().splitlines() or [""])[0]

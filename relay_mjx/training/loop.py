@@ -10,16 +10,24 @@ A workdir holds::
     events.out.tfevents.*  TensorBoard scalars (training and eval)
     checkpoints/           complete TrainingState checkpoints (see training.checkpoint)
     policy/                the newest policy (normalizer, policy, Q params) for evaluation
-    eval.json              the final evaluation, in the results format of DESIGN.md
+    eval.json              the final evaluation, in the results format of docs/results.md
+    train.log              what orbax and asyncio log (kept out of the terminal)
+
+A fresh run refuses a workdir that holds anything (``overwrite`` deletes an earlier run's
+files first); ``resume`` continues from the newest checkpoint that restores, or says that there
+is none and starts fresh. SIGINT / SIGTERM checkpoint the current step and raise `Interrupted`
+(a second one exits at once); checkpoints are also written every ``checkpoint.every_s``.
 """
 
 from __future__ import annotations
 
 import csv
-import functools
 import json
 import os
 import shutil
+import signal
+import sys
+import threading
 import time
 from typing import Any
 
@@ -33,8 +41,17 @@ from relay_mjx.agents.sac import SAC, make_mesh, relayout_replay
 from relay_mjx.envs import make_env
 from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.training import checkpoint as ckpt
+from relay_mjx.training import config as C
 from relay_mjx.training.config import REPO
 from relay_mjx.training.rollout import evaluate_policy, wilson_ci
+
+# what a run writes in its workdir (``overwrite`` deletes these, and nothing else)
+RUN_FILES = ("config.json", "metrics.csv", "eval.json", "train.log", "checkpoints", "policy",
+             "policy.tmp", "policy.old")
+TB_PREFIX = "events.out.tfevents."
+# config keys a resume may change: how long to train, and how the run is done (not what)
+RESUMABLE = ("train.num_timesteps", "train.max_wall_time_s", "train.progress_bar",
+             "checkpoint.keep", "checkpoint.every_s", "parallel.devices")
 
 CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s", "success",
               "success_ci95_low", "success_ci95_high", "return", "length", "episodes",
@@ -70,14 +87,37 @@ def load_policy_dir(run: str, agent: SAC) -> tuple[dict[str, Any], dict[str, Any
   return ckpt.load_policy(path, target)
 
 
+class RunError(ValueError):
+  """A run that cannot start as asked (a non-empty workdir, a resume with another config)."""
+
+
+class Interrupted(Exception):
+  """Training stopped by a signal, after checkpointing the current step."""
+
+  def __init__(self, signum: int, env_steps: int, lesson: int, checkpoint: str):
+    self.signum, self.env_steps, self.lesson, self.checkpoint = signum, env_steps, lesson, checkpoint
+    super().__init__(f"{signal.Signals(signum).name}: stopped at env step {env_steps:,} "
+                     f"(lesson {lesson}), checkpoint {checkpoint}")
+
+
 class _Logger:
-  def __init__(self, workdir: str):
+  """metrics.csv (header written and flushed on creation) and TensorBoard.
+
+  ``upto``: a resumed run keeps only the rows up to the env step it resumed from (rows a killed
+  process wrote after its last checkpoint would be trained again); a missing header, as an
+  older killed run left, is written back.
+  """
+
+  def __init__(self, workdir: str, upto: int | None = None):
     self.csv_path = os.path.join(workdir, "metrics.csv")
-    new = not os.path.exists(self.csv_path)
-    self._csv = open(self.csv_path, "a", newline="", encoding="utf-8")
+    rows = _read_rows(self.csv_path) if upto is not None else []
+    rows = [r for r in rows if _int(r.get("env_steps")) is not None
+            and _int(r["env_steps"]) <= upto]
+    self._csv = open(self.csv_path, "w", newline="", encoding="utf-8")
     self._writer = csv.DictWriter(self._csv, fieldnames=CSV_FIELDS)
-    if new:
-      self._writer.writeheader()
+    self._writer.writeheader()
+    self._writer.writerows({k: r.get(k) for k in CSV_FIELDS} for r in rows)
+    self._csv.flush()
     try:
       from tensorboardX import SummaryWriter
       self.tb = SummaryWriter(workdir)
@@ -99,6 +139,26 @@ class _Logger:
       self.tb.close()
 
 
+def _int(v):
+  try:
+    return int(float(v))
+  except (TypeError, ValueError):
+    return None
+
+
+def _read_rows(path: str) -> list[dict[str, str]]:
+  """The rows of a metrics.csv, with or without its header line (a killed run's may lack it)."""
+  if not os.path.exists(path):
+    return []
+  with open(path, encoding="utf-8", newline="") as f:
+    lines = f.read().splitlines()
+  if not lines:
+    return []
+  has_header = lines[0].split(",")[:2] == CSV_FIELDS[:2]
+  return list(csv.DictReader(lines[1:] if has_header else lines,
+                             fieldnames=lines[0].split(",") if has_header else CSV_FIELDS))
+
+
 def _evaluate(env, agent, ts, key, episodes) -> dict[str, Any]:
   # params as an argument: every eval of the run reuses one compiled rollout (a policy closing
   # over its params recompiled the env rollout at each eval)
@@ -111,31 +171,35 @@ def _evaluate(env, agent, ts, key, episodes) -> dict[str, Any]:
 
 
 def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
-          command: str | None = None) -> dict[str, Any]:
-  """Trains ``cfg`` in ``workdir``; returns the final evaluation record."""
+          command: str | None = None, overwrite: bool = False) -> dict[str, Any]:
+  """Trains ``cfg`` in ``workdir``; returns the final evaluation record.
+
+  Raises `RunError` (the workdir or the resume refused, before anything is built),
+  `Interrupted` (a signal stopped the run, after checkpointing it), ``config.ConfigError`` (a
+  value out of range) and ``checkpoint.CheckpointError`` (no checkpoint of a resume restores).
+  """
+  C.validate(cfg, num_devices=jax.device_count())
+  found = _prepare_workdir(workdir, resume, overwrite)
+  if found:
+    _check_resume_config(os.path.join(workdir, "config.json"), cfg)
+  # orbax's and asyncio's logs go to train.log, not the terminal
+  with ckpt.quiet_orbax(os.path.join(workdir, "train.log")), _StopRequest() as stop:
+    return _train(cfg, workdir, found, command, stop)
+
+
+def _train(cfg, workdir, resume, command, stop):
   t_start = time.time()
-  os.makedirs(workdir, exist_ok=True)
   ckpt_dir = os.path.join(workdir, "checkpoints")
   cfg_path = os.path.join(workdir, "config.json")
-  if resume and os.path.exists(cfg_path):
-    with open(cfg_path, encoding="utf-8") as f:
-      saved = json.load(f)
-    now = json.loads(cfg.to_json_best_effort())
-    # the device layout may change between the processes of one run; nothing else may
-    if {k: v for k, v in saved.items() if k != "parallel"} != {
-        k: v for k, v in now.items() if k != "parallel"}:
-      raise ValueError(f"--resume: {cfg_path} differs from this run's config; resume with the "
-                       "same config and overrides, or use a fresh --workdir")
   with open(cfg_path, "w", encoding="utf-8") as f:
     f.write(cfg.to_json_best_effort(indent=2))
   lessons = tuple(cfg.curriculum.lessons) or (cfg.env.lesson,)
   budgets = tuple(cfg.curriculum.budget_s) or tuple(
       cfg.train.max_wall_time_s / len(lessons) for _ in lessons)
-  log = _Logger(workdir)
   key = jax.random.PRNGKey(cfg.seed)
   env, tenv, agent = build(cfg, lessons[0])
   ts, env_state, buffer_state = agent.init(key)
-  lesson_idx, restored_from, need_fill, train_time0 = 0, None, True, 0.0
+  lesson_idx, restored_from, need_fill, train_time0, lesson_wall0 = 0, None, True, 0.0, 0.0
   if resume:
     # a checkpoint's replay has the layout of the device count that wrote it (its marker says)
     target = lambda meta: _payload(ts, env_state, agent.replay_shapes(
@@ -145,9 +209,11 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
       step, payload = got
       meta = ckpt.read_meta(ckpt_dir, step)
       lesson_idx = int(meta.get("lesson_idx", 0))
-      # wall time and train time accumulate over the processes of one run
+      # wall time, train time and the lesson's use of its budget accumulate over the
+      # processes of one run
       t_start -= float(meta.get("wall_time_s", 0.0))
       train_time0 = float(meta.get("train_time_s", 0.0))
+      lesson_wall0 = float(meta.get("lesson_wall_s", 0.0))
       if lesson_idx != 0:
         env, tenv, agent = build(cfg, lessons[lesson_idx])
       ts = jax.tree.map(jnp.asarray, payload["ts"])
@@ -162,13 +228,19 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
         need_fill = False
       else:  # fresh env starts from the saved key; the buffer refills with the current policy
         env_state = agent.reset_envs(jax.random.fold_in(ts.key, 1))
-      restored_from = step
+      restored_from = int(meta.get("env_steps", ts.env_steps))
+      print(f"[resume] resumed from env step {restored_from:,} (lesson {lessons[lesson_idx]}, "
+            f"{int(ts.grad_steps):,} grad steps, {float(meta.get('wall_time_s', 0.0)):.0f} s of "
+            f"wall time) of {ckpt.step_dir(ckpt_dir, step)}"
+            + ("" if not need_fill else "; the replay buffer was not saved: refilling it"),
+            flush=True)
   elif cfg.init_from:
     params, _ = load_policy_dir(_resolve(cfg.init_from), agent)
     ts = ts.replace(policy_params=params["policy_params"], q_params=params["q_params"],
                     target_q_params=params["q_params"],
                     normalizer_params=params["normalizer_params"])
   ts, env_state, buffer_state = agent.shard(ts, env_state, buffer_state)
+  log = _Logger(workdir, upto=restored_from)
   prov = provenance.provenance(command)
   history: list[dict[str, Any]] = []
   train_time = train_time0
@@ -176,9 +248,21 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
   final_key = jax.random.PRNGKey(20_000 + cfg.seed)  # the final eval's (and confirmations')
   final_ev = None
+  stopped_by = None
+  last_save = t_lesson = time.time()
+
+  def save(policy=False):  # the current step's checkpoint (and policy)
+    nonlocal last_save
+    path = _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
+                 (time.time() - t_start, train_time, time.time() - t_lesson))
+    if policy:
+      _save_policy(workdir, ts, cfg, lessons[lesson_idx], prov)
+    last_save = time.time()
+    return path
+
   while lesson_idx < len(lessons):
     lesson = lessons[lesson_idx]
-    t_lesson = time.time()
+    t_lesson, lesson_wall0 = time.time() - lesson_wall0, 0.0
     n_call = int(cfg.train.steps_per_call)
     per_call = n_call * cfg.sac.num_envs
     if need_fill:
@@ -188,8 +272,15 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
                                                      or bool(cfg.init_from))
     need_fill = False
     next_eval = (int(ts.env_steps) // cfg.train.eval_every + 1) * cfg.train.eval_every
-    bar = _progress(cfg, int(ts.env_steps))
+    bar = _Progress(cfg, int(ts.env_steps), budgets[lesson_idx], t_lesson)
+    say = bar.write
+    stopped_by = "num_timesteps"
     while int(ts.env_steps) < cfg.train.num_timesteps:
+      if stop.signum is not None:  # after the last completed call (or eval, or refill)
+        path = save(policy=True)
+        bar.close()
+        log.close()
+        raise Interrupted(stop.signum, int(ts.env_steps), lesson, path)
       t0 = time.time()
       ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call)
       m = jax.device_get(m)
@@ -204,10 +295,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
                      episode_success=float(m["episode_success_sum"]) / eps,
                      episode_length=float(m["episode_length_sum"]) / eps)
       log.scalars("train", train_m, steps)
-      if bar is not None:
-        bar.update(steps - bar.n)
-        bar.set_postfix(sps=f"{per_call / dt:,.0f}", succ=f"{train_m['episode_success']:.2f}",
-                        lesson=lesson)
+      bar.update(steps, per_call / dt, train_m["episode_success"], lesson)
       out_of_time = time.time() - t_lesson > budgets[lesson_idx]
       if steps >= next_eval or out_of_time or steps >= cfg.train.num_timesteps:
         next_eval += cfg.train.eval_every
@@ -216,35 +304,38 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
         history.append(row)
         log.eval_row(row)
         log.scalars("eval", {k: row[k] for k in ("success", "return", "length")}, steps)
-        _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
-              (time.time() - t_start, train_time))
-        _save_policy(workdir, ts, cfg, lesson, prov)
-        say = bar.write if bar is not None else functools.partial(print, flush=True)
+        save(policy=True)
         say(f"[eval] lesson {lesson} env_steps {steps:,} success {ev['success']:.3f} "
             f"return {ev['return']:.1f} length {ev['length']:.0f} sps {per_call / dt:,.0f} "
             f"wall {row['wall_time_s']:.0f}s")
         goal = cfg.curriculum.advance_at if len(lessons) > 1 else cfg.train.target_success
-        stop = ev["success"] >= goal and (cfg.train.stop_at_target or len(lessons) > 1)
-        if stop and cfg.train.confirm_at_target:
+        stop_here = ev["success"] >= goal and (cfg.train.stop_at_target or len(lessons) > 1)
+        if stop_here and cfg.train.confirm_at_target:
           fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes)
           row = _eval_row(lesson, ts, fin, t_start, train_time, confirm=1)
           history.append(row)
           log.eval_row(row)
-          stop = fin["success"] >= goal
+          stop_here = fin["success"] >= goal
           say(f"[confirm] lesson {lesson} success {fin['success']:.3f} over {fin['episodes']} "
-              f"episodes: {'target confirmed' if stop else 'below the target, training on'}")
-          if stop and lesson_idx == len(lessons) - 1:
+              f"episodes: {'target confirmed' if stop_here else 'below the target, training on'}")
+          if stop_here and lesson_idx == len(lessons) - 1:
             final_ev = fin  # the final eval: same episodes, same parameters
-        if stop or out_of_time:
+        if stop_here:
+          stopped_by = "target"
           break
-    if bar is not None:
-      bar.close()
+        if out_of_time:
+          stopped_by = "wall_time"
+          say(_budget_note(cfg, lesson, steps, budgets[lesson_idx], len(lessons)))
+          break
+      elif cfg.checkpoint.every_s and time.time() - last_save >= cfg.checkpoint.every_s:
+        save()
+    bar.close()
     lesson_idx += 1
     if lesson_idx < len(lessons):
       env, tenv, agent = build(cfg, lessons[lesson_idx])
       env_state = agent.reset_envs(jax.random.fold_in(ts.key, lesson_idx))
-      _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
-              (time.time() - t_start, train_time))
+      t_lesson = time.time()
+      save()
   ev = final_ev if final_ev is not None else _evaluate(env, agent, ts, final_key,
                                                        cfg.train.final_eval_episodes)
   wall = time.time() - t_start
@@ -254,7 +345,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
       first_success_at_target=_first_at_target(history, cfg.train.target_success,
                                                bool(cfg.train.confirm_at_target)),
       lesson=lessons[-1], seeds=[int(cfg.seed)], resumed_from_step=restored_from,
-      config=json.loads(cfg.to_json_best_effort()), **prov)
+      stopped_by=stopped_by, config=json.loads(cfg.to_json_best_effort()), **prov)
   provenance.write_json(os.path.join(workdir, "eval.json"), final)
   _save_policy(workdir, ts, cfg, lessons[-1], prov)
   if cfg.train.publish:
@@ -291,11 +382,12 @@ def _payload(ts, env_state, buffer_state, cfg):
 
 
 def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times):
+  """Checkpoints the current step; ``times``: (run wall time, train time, lesson wall time)."""
   meta = dict(env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps), lesson_idx=lesson_idx,
-              wall_time_s=times[0], train_time_s=times[1], devices=buffer_state.data.shape[0],
-              commit=prov["commit"], name=cfg.name)
-  ckpt.save(ckpt_dir, int(ts.env_steps) * 10 + lesson_idx,
-            _payload(ts, env_state, buffer_state, cfg), meta, cfg.checkpoint.keep)
+              wall_time_s=times[0], train_time_s=times[1], lesson_wall_s=times[2],
+              devices=buffer_state.data.shape[0], commit=prov["commit"], name=cfg.name)
+  return ckpt.save(ckpt_dir, int(ts.env_steps) * 10 + lesson_idx,
+                   _payload(ts, env_state, buffer_state, cfg), meta, cfg.checkpoint.keep)
 
 
 def _save_policy(workdir, ts, cfg, lesson, prov):
@@ -304,12 +396,161 @@ def _save_policy(workdir, ts, cfg, lesson, prov):
   ckpt.save_policy(os.path.join(workdir, "policy"), policy_payload(ts), meta)
 
 
-def _progress(cfg, start):
-  if not cfg.train.progress_bar:
-    return None
-  from tqdm.auto import tqdm
-  return tqdm(total=int(cfg.train.num_timesteps), initial=start, unit="step", unit_scale=True,
-              dynamic_ncols=True, desc=cfg.name)
+def _fmt_s(s: float) -> str:
+  s = max(int(s), 0)
+  return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+class _Progress:
+  """The progress bar (or, with ``train.progress_bar`` off, plain printed lines).
+
+  Its ETA is the sooner of the end of ``train.num_timesteps`` at the rate measured since the
+  first (compiling) call and the end of the lesson's wall-time budget, saying which it is.
+  """
+
+  def __init__(self, cfg, start: int, budget_s: float, t_lesson: float):
+    self.total, self.budget_s, self.t_lesson = int(cfg.train.num_timesteps), budget_s, t_lesson
+    self._rate_from = None  # (steps, time) after the first call
+    self.bar = None
+    if cfg.train.progress_bar:
+      from tqdm.auto import tqdm
+      self.bar = tqdm(total=self.total, initial=min(start, self.total), unit="step",
+                      unit_scale=True, dynamic_ncols=True, desc=cfg.name,
+                      bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
+                                 "[{elapsed}{postfix}]")
+
+  def eta(self, steps: int, now: float) -> str:
+    if self._rate_from is None or now <= self._rate_from[1] or steps <= self._rate_from[0]:
+      return "eta ?"
+    rate = (steps - self._rate_from[0]) / (now - self._rate_from[1])
+    to_end = max(self.total - steps, 0) / rate
+    left = self.budget_s - (now - self.t_lesson)
+    if left < to_end:
+      return f"eta {_fmt_s(left)} (wall budget, near {steps + rate * max(left, 0):,.0f} steps)"
+    return f"eta {_fmt_s(to_end)}"
+
+  def update(self, steps: int, sps: float, success: float, lesson: int):
+    now = time.time()
+    if self._rate_from is None:
+      self._rate_from = (steps, now)
+    if self.bar is not None:
+      self.bar.update(min(steps, self.total) - self.bar.n)  # the last call may overshoot
+      self.bar.set_postfix_str(f"{self.eta(steps, now)}, {sps:,.0f} sps, succ {success:.2f}, "
+                               f"lesson {lesson}")
+
+  def write(self, text: str):
+    if self.bar is not None:
+      self.bar.write(text)
+    else:
+      print(text, flush=True)
+
+  def close(self):
+    if self.bar is not None:
+      self.bar.close()
+      self.bar = None
+
+
+def _budget_note(cfg, lesson, steps, budget_s, n_lessons) -> str:
+  key = "curriculum.budget_s" if tuple(cfg.curriculum.budget_s) else "train.max_wall_time_s"
+  share = f" ({key} / {n_lessons} lessons)" if n_lessons > 1 and key.startswith("train") else ""
+  return (f"[budget] lesson {lesson}: its wall-time budget of {budget_s:.0f} s{share} is spent, at "
+          f"env step {steps:,} of {int(cfg.train.num_timesteps):,}; to train on, add --resume "
+          f"--set {key}=SECONDS (more than now)")
+
+
+class _StopRequest:
+  """SIGINT / SIGTERM while training: the first asks the loop to checkpoint the current step and
+  stop; a second exits at once. Handlers are installed in the main thread only (elsewhere a
+  signal does what it did before)."""
+
+  SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+  def __init__(self):
+    self.signum = None
+    self._old = {}
+
+  def __enter__(self):
+    if threading.current_thread() is threading.main_thread():
+      self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+    return self
+
+  def __exit__(self, *exc):
+    for s, h in self._old.items():
+      signal.signal(s, h)
+    self._old = {}
+
+  def _handle(self, signum, frame):
+    name = signal.Signals(signum).name
+    if self.signum is not None:
+      sys.stderr.write(f"\n{name} again: exiting now, without a checkpoint\n")
+      sys.stderr.flush()
+      os._exit(128 + signum)
+    self.signum = signum
+    sys.stderr.write(f"\n{name}: checkpointing the current step, then stopping (press Ctrl-C "
+                     "again to quit at once)\n")
+    sys.stderr.flush()
+
+
+def _run_files(workdir: str) -> list[str]:
+  return sorted(n for n in os.listdir(workdir) if n in RUN_FILES or n.startswith(TB_PREFIX))
+
+
+def _remove(workdir: str, names) -> None:
+  for n in names:
+    p = os.path.join(workdir, n)
+    if os.path.isdir(p) and not os.path.islink(p):
+      shutil.rmtree(p)
+    else:
+      os.remove(p)
+
+
+def _prepare_workdir(workdir: str, resume: bool, overwrite: bool) -> bool:
+  """Creates or checks ``workdir``; -> whether there is a checkpoint to resume from."""
+  os.makedirs(workdir, exist_ok=True)
+  present = sorted(os.listdir(workdir))
+  if resume:
+    if ckpt.complete_steps(os.path.join(workdir, "checkpoints")):
+      return True
+    stale = [n for n in _run_files(workdir) if n != "config.json"]
+    _remove(workdir, stale)  # logs of an attempt that never checkpointed: not this run's
+    print(f"[resume] no checkpoint under {os.path.join(workdir, 'checkpoints')}: starting fresh"
+          + (f" (removed the earlier attempt's {', '.join(stale)})" if stale else ""), flush=True)
+    return False
+  if present and not overwrite:
+    shown = ", ".join(present[:4]) + (", ..." if len(present) > 4 else "")
+    raise RunError(f"{workdir} is not empty ({shown}): continue that run with --resume, start "
+                   "it over with --overwrite (deletes its run files), or give another --workdir")
+  if present:
+    _remove(workdir, _run_files(workdir))
+  return False
+
+
+def _flat(d, prefix=""):
+  out = {}
+  for k, v in d.items():
+    if isinstance(v, dict):
+      out.update(_flat(v, f"{prefix}{k}."))
+    else:
+      out[prefix + k] = v
+  return out
+
+
+def _check_resume_config(cfg_path: str, cfg) -> None:
+  """A resume may train longer (`RESUMABLE` keys); any other change names its keys."""
+  if not os.path.exists(cfg_path):
+    return
+  with open(cfg_path, encoding="utf-8") as f:
+    saved = _flat(json.load(f))
+  now = _flat(json.loads(cfg.to_json_best_effort()))
+  missing = object()
+  diff = [k for k in sorted(set(saved) | set(now))
+          if k not in RESUMABLE and saved.get(k, missing) != now.get(k, missing)]
+  if diff:
+    shown = "; ".join(f"{k}: saved {saved.get(k, '(none)')!r}, now {now.get(k, '(none)')!r}"
+                      for k in diff[:5]) + ("; ..." if len(diff) > 5 else "")
+    raise RunError(f"--resume: the config differs from {cfg_path} in {len(diff)} key(s): {shown}. "
+                   f"A resume may change only {', '.join(RESUMABLE)}; give the run's own --set "
+                   "values, or use a fresh --workdir")
 
 
 def publish(workdir: str, final: dict[str, Any]) -> None:
