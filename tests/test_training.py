@@ -395,6 +395,24 @@ def test_a_value_out_of_range_is_a_one_line_error_naming_its_key(bad):
   assert BAD_VALUES[bad] in msg and "\n" not in msg, msg
 
 
+def test_progress_eta_counts_the_wall_budget_and_the_bar_stops_at_100(monkeypatch):
+  from relay_mjx.training import config as C
+  cfg = C.load("room_l1")
+  C.apply_overrides(cfg, ["train.num_timesteps=1000000", "train.progress_bar=True"])
+  now = [100.0]
+  monkeypatch.setattr(loop.time, "time", lambda: now[0])
+  bar = loop._Progress(cfg, 0, budget_s=60.0, t_lesson=100.0)  # 60 s of budget from t = 100
+  bar.update(1000, 0.0, 0.0, 1)  # the first (compiling) call: no rate yet
+  assert bar.eta(1000, now[0]) == "eta ?"
+  now[0] = 110.0  # 1,000 steps/s: 999,000 steps would take 16 min, the budget ends in 50 s
+  assert bar.eta(11_000, now[0]) == "eta 0:50 (wall budget, near 61,000 steps)"
+  bar.budget_s = 1e9
+  assert bar.eta(11_000, now[0]) == "eta 16:29"
+  bar.update(1_000_040, 0.0, 0.0, 1)  # the last call overshoots num_timesteps
+  assert bar.bar.n == bar.bar.total == 1_000_000
+  bar.close()
+
+
 def test_resume_may_train_longer_but_names_any_other_change(tmp_path):
   from relay_mjx.training import config as C
   cfg = C.load("room_l1")
@@ -678,9 +696,8 @@ def test_cpu_profile_without_an_accelerator_and_set_wins_over_it(runs):
     for k in key.split("."):
       node = node[k]
     if key in explicit:  # an explicit --set wins
-      mine += 1
       want = next(s.split("=", 1)[1] for s in TINY if s.startswith(key + "="))
-      assert str(node).replace(" ", "") != text, (key, node)
+      mine += ast.literal_eval(want) != ast.literal_eval(text)  # a --set the profile differs from
     else:
       kept += 1
       want = text
@@ -689,7 +706,7 @@ def test_cpu_profile_without_an_accelerator_and_set_wins_over_it(runs):
   assert mine and kept, (mine, kept)
   line = next(ln for ln in runs["one"].stdout.splitlines() if ln.startswith("[profile]"))
   assert "no accelerator" in line and "--profile full" in line, line
-  assert "sac.num_envs=" not in line  # what --set overrode is not claimed as the profile's
+  assert "sac.batch_size=" not in line  # what --set overrode is not claimed as the profile's
 
 
 def test_train_py_end_to_end_outputs(runs):

@@ -146,18 +146,18 @@ def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_
 # learner sized for a 2-core CPU, where SGD, not the env, costs the time. Found by measurement
 # (results/cpu_profile_room_l1.json, from benchmarks/cpu_profile.py).
 CPU_PROFILE = (
-    "sac.num_envs=16",
-    "sac.batch_size=256",
-    "sac.grad_updates_per_step=8",
-    "sac.hidden_sizes=(128,128)",
+    "sac.num_envs=8",
+    "sac.batch_size=128",
+    "sac.grad_updates_per_step=4",
+    "sac.hidden_sizes=(64,64)",
     "sac.learning_rate=0.001",
     "sac.alpha_learning_rate=0.001",
-    "sac.min_replay_size=4096",
+    "sac.min_replay_size=2048",
     "sac.max_replay_size=200000",
-    "train.eval_every=20000",
+    "train.steps_per_call=100",
+    "train.eval_every=30000",
     "train.eval_episodes=64",
     "train.final_eval_episodes=256",
-    "train.steps_per_call=50",
 )
 
 

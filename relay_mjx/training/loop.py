@@ -307,7 +307,7 @@ def _train(cfg, workdir, resume, command, stop):
         save(policy=True)
         say(f"[eval] lesson {lesson} env_steps {steps:,} success {ev['success']:.3f} "
             f"return {ev['return']:.1f} length {ev['length']:.0f} sps {per_call / dt:,.0f} "
-            f"wall {row['wall_time_s']:.0f}s")
+            f"wall {row['wall_time_s']:.0f}s {bar.eta(steps, time.time())}")
         goal = cfg.curriculum.advance_at if len(lessons) > 1 else cfg.train.target_success
         stop_here = ev["success"] >= goal and (cfg.train.stop_at_target or len(lessons) > 1)
         if stop_here and cfg.train.confirm_at_target:
@@ -548,9 +548,12 @@ def _check_resume_config(cfg_path: str, cfg) -> None:
   if diff:
     shown = "; ".join(f"{k}: saved {saved.get(k, '(none)')!r}, now {now.get(k, '(none)')!r}"
                       for k in diff[:5]) + ("; ..." if len(diff) > 5 else "")
+    profile = {item.split("=", 1)[0] for item in C.CPU_PROFILE}
+    hint = (" (the CPU profile sets some of these: resume with the run's --profile)"
+            if profile & set(diff) else "")
     raise RunError(f"--resume: the config differs from {cfg_path} in {len(diff)} key(s): {shown}. "
                    f"A resume may change only {', '.join(RESUMABLE)}; give the run's own --set "
-                   "values, or use a fresh --workdir")
+                   f"values{hint}, or use a fresh --workdir")
 
 
 def publish(workdir: str, final: dict[str, Any]) -> None:
