@@ -25,8 +25,36 @@ def _commit(r):
   return c[:10] + ("+dirty" if c.endswith("+dirty") else "")
 
 
+def reproduce(command: str | None) -> str:
+  """The command that reproduces a result file, without publishing over the committed policy
+  (``train.publish`` dropped: the run stays in its workdir)."""
+  if not command:
+    return "-"
+  words = command.split()
+  out, i = [], 0
+  while i < len(words):
+    if words[i] == "--set" and i + 1 < len(words) and words[i + 1].startswith("train.publish="):
+      i += 2
+      continue
+    out.append(words[i])
+    i += 1
+  return " ".join(out)
+
+
+def _reproduce_list(items: list[tuple[str, str | None]]) -> str:
+  """Under a table: one line per row (rows of one file share its line), naming the command."""
+  seen, lines = set(), []
+  for label, command in items:
+    if label in seen:
+      continue
+    seen.add(label)
+    lines.append(f"- {label}: `{reproduce(command)}`")
+  return "Reproduce each row (on the row's device):\n\n" + "\n".join(lines)
+
+
 def table() -> str:
   res = os.path.join(REPO, "results")
+  again: list[tuple[str, str | None]] = []
   lines = ["| result | success (95% CI) | episodes | env steps | wall time | device | commit | file |",
            "|---|---|---|---|---|---|---|---|"]
   for path in sorted(glob.glob(os.path.join(res, "*.json"))):
@@ -35,19 +63,23 @@ def table() -> str:
     if name.startswith("env_throughput"):
       continue
     if "lessons" in r:  # a baseline over several lessons
+      again.append((f"{r['name']} (its {len(r['lessons'])} rows)", r.get("command")))
       for row in r["lessons"]:
         lo, hi = row["success_ci95"]
         lines.append(f"| {r['name']}: {row['name']} | {row['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                      f"{row['episodes']} | - | {row['wall_time_s']:.0f} s | {r['device']} | "
                      f"{_commit(r)} | `results/{name}` |")
     elif "success" in r:
+      again.append((r["name"], r.get("command")))
       lo, hi = r["success_ci95"]
       lines.append(f"| {r['name']} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | {r['episodes']} | "
                    f"{r['env_steps']:,} | {r['wall_time_s']:.0f} s | {r['device']} | "
                    f"{_commit(r)} | `results/{name}` |")
-  thr = []
+  thr, thr_again = [], []
   for path in sorted(glob.glob(os.path.join(res, "env_throughput_*.json"))):
     r = _load(path)
+    if r.get("envs"):
+      thr_again.append((f"`results/{os.path.basename(path)}`", r.get("command")))
     for env_name, e in r.get("envs", {}).items():
       best = e.get("best") or {}
       c = e.get("c_best") or {}  # a run may skip C MuJoCo (--c-max-batch below its batches)
@@ -56,10 +88,11 @@ def table() -> str:
                  f"{c.get('all_threads', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"{c.get('one_thread', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"`results/{os.path.basename(path)}` |")
-  out = "\n".join(lines)
+  out = "\n".join(lines) + "\n\n" + _reproduce_list(again)
   perf_path = os.path.join(res, "perf.json")
   if os.path.exists(perf_path):  # benchmarks/perf_summary.py: the headline performance figures
-    figs = _load(perf_path)["figures"]
+    perf_r = _load(perf_path)
+    figs = perf_r["figures"]
     perf = ["| figure (`results/perf.json`) | measured | target | met | device | commit | file |",
             "|---|---|---|---|---|---|---|"]
     for key, f in figs.items():
@@ -71,9 +104,17 @@ def table() -> str:
       perf.append(f"| {key} | {shown} | {f['target']} | {met} | {f.get('device', '-')} | "
                   f"{_commit(f) if f.get('commit') else '-'} | `{f.get('file', '-')}` |")
     out += "\n\n" + "\n".join(perf)
+    files = sorted({f["file"] for f in figs.values() if isinstance(f, dict) and f.get("file")
+                    and "target" in f})
+    perf_again = [("`results/perf.json`", perf_r.get("command"))]
+    for f in files:
+      path = os.path.join(REPO, f)
+      perf_again.append((f"`{f}`", _load(path).get("command") if os.path.exists(path) else None))
+    out += "\n\n" + _reproduce_list(perf_again)
   if thr:
     out += ("\n\n| env | device | best batch | MJX physics steps/s | C MuJoCo, all threads | "
-            "C MuJoCo, one thread | file |\n|---|---|---|---|---|---|---|\n" + "\n".join(thr))
+            "C MuJoCo, one thread | file |\n|---|---|---|---|---|---|---|\n" + "\n".join(thr)
+            + "\n\n" + _reproduce_list(thr_again))
   return out
 
 
