@@ -47,6 +47,7 @@ def test_a_built_wheel_finds_its_maps_and_configs(tmp_path):
   """Builds a wheel from a copy of the sources, installs it with --target, and runs it from
   elsewhere with only the target on the path (the dependencies come from site-packages)."""
   src = tmp_path / "src"
+  src.mkdir()
   for name in SOURCES:
     (shutil.copytree if (REPO / name).is_dir() else shutil.copy2)(
         REPO / name, src / name, **({"ignore": shutil.ignore_patterns("__pycache__", "_shipped")}
