@@ -104,13 +104,14 @@ def test_harvest_labels_never_read_past_the_data():
   real = A.own_push
   try:  # label_rollout also builds f_psi inputs; they are not under test here
     A.own_push = lambda sl, o: (o[..., :1], o[..., :1])
-    _, _, y, m, _ = jax.device_get(H.label_rollout(aff, out, horizon=3, margin=0.15))
+    _, _, y, m, _, touching = jax.device_get(H.label_rollout(aff, out, horizon=3, margin=0.15))
   finally:
     A.own_push = real
   # steps 0..7 see a 0.18 fall within 2 steps; steps 8 and 9 have less than K=3 steps of data
   # left, and one step (a 0.09 fall) shows too little: unknown
   np.testing.assert_array_equal(y[:8], A.EFFECTIVE)
   assert m[:9].all() and not m[9]  # step 8 saw its 0.18 fall within its two steps
+  assert touching.all()
 
 
 # ---------------------------------------------------------------------------------------------

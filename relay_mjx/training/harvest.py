@@ -69,7 +69,8 @@ def rollout(env, policy, key, num_envs: int, steps: int, episode_length: int, no
 
 
 def label_rollout(aff: A.Affordance, out, horizon: int, margin: float):
-  """Samples of one rollout: (patch (N, A, R), pose (N, 6), label (N,), mask (N,), env (N,))."""
+  """Samples of one rollout: (patch (N, A, R), pose (N, 6), label (N,), mask (N,), env (N,),
+  touching (N,))."""
   sl = aff.slices
   t, b = out["done"].shape
   pad = lambda x, v: jnp.concatenate([x, jnp.full((horizon,) + x.shape[1:], v, x.dtype)])
@@ -79,14 +80,14 @@ def label_rollout(aff: A.Affordance, out, horizon: int, margin: float):
   valid = pad(jnp.ones_like(out["done"]), 0.0)  # past the data: a cut (unknown outcome)
   idx = jnp.arange(t)[:, None] + jnp.arange(horizon)[None]  # (T, K)
   win = lambda x: jnp.moveaxis(x[idx], 1, -1)  # (T, B) -> (T, B, K)
-  contact = sl.get(out["obs"], "contact")
+  touching = sl.get(out["obs"], "contact")[..., 0] > 0.5
   label, mask = A.label_windows(
-      contact[..., 0] > 0.5, sl.get(out["obs"], "field_dist")[..., 0], win(dist_next),
+      touching, sl.get(out["obs"], "field_dist")[..., 0], win(dist_next),
       win(ends), win(terms), margin, win(valid))
   patch, pose = A.own_push(sl, out["obs"])
   env_id = jnp.broadcast_to(jnp.arange(b)[None], (t, b))
   flat = lambda x: x.reshape((t * b,) + x.shape[2:])
-  return tuple(map(flat, (patch, pose, label, mask, env_id)))
+  return tuple(map(flat, (patch, pose, label, mask, env_id, touching)))
 
 
 def harvest(env, aff: A.Affordance, cfg, key, resolve=lambda p: p, log=print):
@@ -99,24 +100,24 @@ def harvest(env, aff: A.Affordance, cfg, key, resolve=lambda p: p, log=print):
       k = jax.random.fold_in(jax.random.fold_in(key, si), r)
       out = rollout(env, policy, k, int(h.num_envs), int(h.steps), int(env.config.episode_length),
                     float(h.noise), float(h.random_prob))
-      p, pose, y, m, e = jax.device_get(label_rollout(aff, out, int(cfg.horizon),
-                                                      float(cfg.margin)))
+      p, pose, y, m, e, touch = jax.device_get(label_rollout(aff, out, int(cfg.horizon),
+                                                             float(cfg.margin)))
       # env ids unique across sources and rounds, for the held-out split by whole rollouts
       e = e + (si * int(h.rounds) + r) * int(h.num_envs)
-      parts.append((p, pose, y, m, e))
+      parts.append((p, pose, y, m, e, touch))
       c = counts.setdefault(source, dict(samples=0, effective=0, reposition=0, successes=0))
       c["samples"] += int(m.sum())
       c["effective"] += int(((y == A.EFFECTIVE) & m).sum())
       c["reposition"] += int(((y == A.REPOSITION) & m).sum())
       c["successes"] += int(np.asarray(out["success"]).sum())
     log(f"[affordance] harvest {source}: {counts[source]}")
-  data = tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
+  data = tuple(np.concatenate([p[i] for p in parts]) for i in range(6))
   return data, counts
 
 
 def pretrain(aff: A.Affordance, params, data, cfg, key, log=print):
   """Fits f_psi (eq. 2) on the training episodes of ``data``; -> (params, held-out metrics)."""
-  patch, pose, y, m, env_id = data
+  patch, pose, y, m, env_id, touching = data
   pc = cfg.pretrain
   rng = np.random.default_rng(int(jax.random.randint(key, (), 0, 2 ** 30)))
   envs = np.unique(env_id)
@@ -148,9 +149,13 @@ def pretrain(aff: A.Affordance, params, data, cfg, key, log=print):
                                                         pose[test][i:i + 65536]))
                            for i in range(0, int(test.sum()), 65536)] or [np.zeros((0, 2))])
   held_metrics = A.metrics(logits, y[test], m[test])
+  # among pushes alone: not touching is Reposition by definition, so the metrics above also
+  # count that f_psi sees the robot's gap; these say whether it tells good pushes from bad
+  held_touching = A.metrics(logits, y[test], m[test] & touching[test])
   train_counts = A.metrics(np.zeros((train_idx.size, 2)), y[train_idx], np.ones(train_idx.size,
                                                                                  bool))
-  rep = dict(held_out=held_metrics, **{k: held_metrics[k] for k in
+  rep = dict(held_out=held_metrics, held_out_touching=held_touching,
+             **{k: held_metrics[k] for k in
                                        ("accuracy", "balanced_accuracy", "roc_auc")},
              train=dict(effective=train_counts["effective"],
                         reposition=train_counts["reposition"]),
@@ -159,7 +164,10 @@ def pretrain(aff: A.Affordance, params, data, cfg, key, log=print):
              fit_s=time.time() - t0)
   log(f"[affordance] pretrain: held-out accuracy {rep['accuracy']:.3f} balanced "
       f"{rep['balanced_accuracy']:.3f} ROC AUC {rep['roc_auc']:.3f} "
-      f"(effective {held_metrics['effective']}, reposition {held_metrics['reposition']})")
+      f"(effective {held_metrics['effective']}, reposition {held_metrics['reposition']}); "
+      f"touching only: balanced {held_touching['balanced_accuracy']:.3f} ROC AUC "
+      f"{held_touching['roc_auc']:.3f} (effective {held_touching['effective']}, reposition "
+      f"{held_touching['reposition']})")
   return params, rep
 
 
