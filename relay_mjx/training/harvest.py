@@ -129,8 +129,10 @@ def pretrain(aff: A.Affordance, params, data, cfg, key, log=print):
   opt = optax.adam(float(cfg.learning_rate))
   dev = jax.device_put((patch[train_idx], pose[train_idx], y[train_idx]))
 
+  # the data is an argument: as a closure constant, XLA folded it at compile time (minutes on a
+  # 2-core CPU for 30k samples)
   @jax.jit
-  def fit(params, opt_state, key):
+  def fit(params, opt_state, key, dev):
     def step(carry, k):
       params, opt_state = carry
       i = jax.random.randint(k, (int(pc.batch_size),), 0, dev[2].shape[0])
@@ -143,7 +145,7 @@ def pretrain(aff: A.Affordance, params, data, cfg, key, log=print):
     return params, losses
 
   t0 = time.time()
-  params, losses = fit(params, opt.init(params), key)
+  params, losses = fit(params, opt.init(params), key, dev)
   losses = np.asarray(losses)
   logits = np.concatenate([np.asarray(jax.jit(aff.apply)(params, patch[test][i:i + 65536],
                                                         pose[test][i:i + 65536]))
