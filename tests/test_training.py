@@ -750,9 +750,11 @@ def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatc
   confirmation trains on, a passed one ends the run and is the final eval (not run again), and
   the time to success is the confirmation's. Evaluations are faked (every regular eval at 1.0;
   the first confirmation at 0.0, later ones at 1.0); training is real."""
-  from relay_mjx.training.config import apply_overrides, load
+  from relay_mjx.training.config import apply_cpu_profile, apply_overrides, load
   cfg = load("room_l1")
   cfg.unlock()
+  # as train.py configures the subprocess runs on this CPU: their compiled train step is reused
+  apply_cpu_profile(cfg)
   apply_overrides(cfg, TINY + ["train.stop_at_target=True", "train.target_success=0.5",
                                "train.final_eval_episodes=16",
                                f"train.num_timesteps={END_STEPS + 4 * PER_CALL}"])

@@ -46,8 +46,8 @@ from relay_mjx.training.config import REPO
 from relay_mjx.training.rollout import evaluate_policy, wilson_ci
 
 # what a run writes in its workdir (``overwrite`` deletes these, and nothing else)
-RUN_FILES = ("config.json", "metrics.csv", "eval.json", "train.log", "checkpoints", "policy",
-             "policy.tmp", "policy.old")
+RUN_FILES = ("config.json", "metrics.csv", "metrics.csv.tmp", "eval.json", "eval.json.tmp",
+             "train.log", "checkpoints", "policy", "policy.tmp", "policy.old")
 TB_PREFIX = "events.out.tfevents."
 # config keys a resume may change: how long to train, and how the run is done (not what)
 RESUMABLE = ("train.num_timesteps", "train.max_wall_time_s", "train.progress_bar",
@@ -101,7 +101,7 @@ class Interrupted(Exception):
 
 
 class _Logger:
-  """metrics.csv (header written and flushed on creation) and TensorBoard.
+  """metrics.csv (never without its header: created whole, then appended to) and TensorBoard.
 
   ``upto``: a resumed run keeps only the rows up to the env step it resumed from (rows a killed
   process wrote after its last checkpoint would be trained again); a missing header, as an
@@ -113,11 +113,15 @@ class _Logger:
     rows = _read_rows(self.csv_path) if upto is not None else []
     rows = [r for r in rows if _int(r.get("env_steps")) is not None
             and _int(r["env_steps"]) <= upto]
-    self._csv = open(self.csv_path, "w", newline="", encoding="utf-8")
+    # written whole and renamed into place: once metrics.csv exists, it has its header
+    tmp = self.csv_path + ".tmp"
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+      w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+      w.writeheader()
+      w.writerows({k: r.get(k) for k in CSV_FIELDS} for r in rows)
+    os.replace(tmp, self.csv_path)
+    self._csv = open(self.csv_path, "a", newline="", encoding="utf-8")
     self._writer = csv.DictWriter(self._csv, fieldnames=CSV_FIELDS)
-    self._writer.writeheader()
-    self._writer.writerows({k: r.get(k) for k in CSV_FIELDS} for r in rows)
-    self._csv.flush()
     try:
       from tensorboardX import SummaryWriter
       self.tb = SummaryWriter(workdir)
