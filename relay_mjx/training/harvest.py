@@ -129,8 +129,7 @@ def pretrain(aff: A.Affordance, params, data, cfg, key, log=print):
   opt = optax.adam(float(cfg.learning_rate))
   dev = jax.device_put((patch[train_idx], pose[train_idx], y[train_idx]))
 
-  # the data is an argument: as a closure constant, XLA folded it at compile time (minutes on a
-  # 2-core CPU for 30k samples)
+  # the data is an argument, not a closure constant (which XLA would embed in the program)
   @jax.jit
   def fit(params, opt_state, key, dev):
     def step(carry, k):
