@@ -66,7 +66,7 @@ def test_a_built_wheel_finds_its_maps_and_configs(tmp_path):
                       str(target), wheels[0]], capture_output=True, text=True, env=_env())
   assert p.returncode == 0, p.stdout + p.stderr
   assert sorted(os.listdir(target / "relay_mjx" / "_shipped" / "maps")) == sorted(
-      os.listdir(REPO / "maps"))
+      p.name for p in (REPO / "maps").glob("*.txt"))  # the shipped maps (not maps/heldout/)
   run_dir = tmp_path / "elsewhere"
   run_dir.mkdir()
   p = subprocess.run([sys.executable, "-c", CHECK, str(target)], capture_output=True, text=True,
