@@ -3,7 +3,11 @@ replay windows, policies without a learner, and corridor input checks."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -86,7 +90,6 @@ def test_labels_of_hand_made_windows():
 
 def test_harvest_labels_never_read_past_the_data():
   """The last K steps of a rollout are masked unless their fall came in time."""
-  from relay_mjx.training.harvest import label_rollout
 
   class Slices:  # the blocks label_rollout reads, in a 6-float observation
     def get(self, obs, name):
@@ -430,19 +433,32 @@ TINY_CORRIDOR = [
 ]
 
 
-def test_train_py_corridor_l2_end_to_end(tmp_path):
-  import json
-  import os
-  import subprocess
-  import sys
-  repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  wd = tmp_path / "c2"
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def corridor_run(tmp_path_factory):
+  """train.py --config corridor_l2 (tiny), started when this module starts: it compiles in its
+  own process beside the in-process tests above, which leave the second core mostly idle."""
+  root = tmp_path_factory.mktemp("corridor_l2")
+  wd = root / "run"
   args = [sys.executable, "train.py", "--config", "corridor_l2", "--workdir", str(wd)]
   for s in TINY_CORRIDOR:
     args += ["--set", s]
-  p = subprocess.run(args, cwd=repo, capture_output=True, text=True, timeout=900)
-  assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-  assert "[affordance] pretrain: held-out accuracy" in p.stdout
+  with open(root / "out", "w") as out, open(root / "err", "w") as err:
+    p = subprocess.Popen(args, cwd=REPO, stdout=out, stderr=err)
+  yield p, wd, root
+  if p.poll() is None:
+    p.kill()
+    p.wait()
+
+
+def test_train_py_corridor_l2_end_to_end(corridor_run, tmp_path):
+  p, wd, root = corridor_run
+  rc = p.wait(timeout=900)
+  out, err = (root / "out").read_text(), (root / "err").read_text()
+  assert rc == 0, out[-3000:] + err[-3000:]
+  assert "[affordance] pretrain: held-out accuracy" in out
   ev = json.loads((wd / "eval.json").read_text())
   assert ev["lesson"] == 2 and ev["config"]["affordance"]["enabled"] is True
   rep = json.loads((wd / "affordance.json").read_text())
@@ -460,12 +476,12 @@ def test_train_py_corridor_l2_end_to_end(tmp_path):
   mp.write_text(HELD_OUT_CORRIDOR)
   e = subprocess.run([sys.executable, "-m", "relay_mjx.evaluate", "--run", str(wd), "--map",
                       str(mp), "--set", "env.start_zone=1", "--set", "env.goal_zone=0",
-                      "--episodes", "4", "--json"], cwd=repo, capture_output=True, text=True,
+                      "--episodes", "4", "--json"], cwd=REPO, capture_output=True, text=True,
                      timeout=600)
   assert e.returncode == 0, e.stderr[-3000:]
   res = json.loads(e.stdout)
   assert res["map"] == str(mp) and res["episodes"] == 4 and res["lesson"] == 2
   bad = subprocess.run([sys.executable, "-m", "relay_mjx.evaluate", "--run", str(wd), "--map",
-                        str(mp), "--set", "env.goal_zone=5", "--episodes", "4"], cwd=repo,
+                        str(mp), "--set", "env.goal_zone=5", "--episodes", "4"], cwd=REPO,
                        capture_output=True, text=True, timeout=600)
   assert bad.returncode == 2 and "goal_zone=5" in bad.stderr and "Traceback" not in bad.stderr
