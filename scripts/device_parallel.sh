@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs several training commands AT ONCE on the one GPU of the device tool (each process takes a
 # share of its memory; at batch 512 one SAC process leaves the GPU idle between kernel launches),
-# then packs what they wrote under results/ and runs/ logs into $OUT. Usage, on the device:
+# each packing results/ and runs/ into $OUT/results_N.tar.gz as it ends (with its log_N.txt: at
+# most 4 commands, since the device tool returns 8 files). Usage, on the device:
 #   bash scripts/device_parallel.sh "python train.py --config A ..." "python train.py --config B ..."
 set -uo pipefail
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
@@ -14,14 +15,15 @@ pids=()
 for cmd in "$@"; do
   i=$((i + 1))
   echo "=== [$i] $cmd"
+  # each process packs results/ and runs/ as it ends: a call cut by its time limit keeps what
+  # the processes that finished wrote (one archive at the very end lost it all once)
   (bash -c "$cmd" 2>&1 | grep --line-buffered -v -e "Failed to import warp" \
      -e "Failed to import mujoco_warp" > "$OUT/log_$i.txt"; echo "=== [$i] exit ${PIPESTATUS[0]}" \
-     >> "$OUT/log_$i.txt") &
+     >> "$OUT/log_$i.txt"; tar czf "$OUT/results_$i.tar.gz" --exclude=checkpoints results \
+     $( [ -d runs ] && echo runs )) &
   pids+=($!)
 done
 start=$(date +%s)
 for p in "${pids[@]}"; do wait "$p"; done
 echo "=== all done after $(( $(date +%s) - start )) s"
 for f in "$OUT"/log_*.txt; do echo "--- $f"; grep -e "\[eval\]" -e "\[confirm\]" -e "\[affordance\]" -e "success" -e "Error" -e "exit" "$f" | tail -n 25; done
-tar czf "$OUT/results.tar.gz" results
-[ -d runs ] && tar czf "$OUT/runs.tar.gz" --exclude=checkpoints runs
