@@ -1,4 +1,7 @@
-"""Corridor Helper Pushing, lesson 1 (the straight 3 m corridor of maps/corridor.txt), guided by the Affordance Net (harvest, pre-train, joint training)."""
+"""Corridor Helper Pushing, lesson 1 (the straight corridor of maps/corridor.txt), with affordance.
+
+Guided by the Affordance Net: harvest, pre-train, then joint training with SAC.
+"""
 
 from relay_mjx.training.config import corridor_config
 

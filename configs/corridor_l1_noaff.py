@@ -1,4 +1,4 @@
-"""Corridor Helper Pushing, lesson 1 (the straight 3 m corridor of maps/corridor.txt), plain SAC: the no-affordance baseline of corridor_l1."""
+"""Corridor Helper Pushing, lesson 1 (maps/corridor.txt), plain SAC: corridor_l1's baseline."""
 
 from relay_mjx.training.config import corridor_config
 

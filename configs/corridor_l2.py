@@ -1,4 +1,8 @@
-"""Corridor Helper Pushing, lesson 2 (the maze's long corridor that turns twice, maps/maze.txt, curriculum 1 -> 2), guided by the Affordance Net (harvest, pre-train, joint training)."""
+"""Corridor Helper Pushing, lesson 2 (the maze corridor that turns twice), with affordance.
+
+maps/maze.txt, trained as the curriculum 1 -> 2 in one process, guided by the Affordance Net
+(harvest, pre-train, then joint training with SAC).
+"""
 
 from relay_mjx.training.config import corridor_config
 

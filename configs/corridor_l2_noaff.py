@@ -1,4 +1,4 @@
-"""Corridor Helper Pushing, lesson 2 (the maze's long corridor that turns twice, maps/maze.txt, curriculum 1 -> 2), plain SAC: the no-affordance baseline of corridor_l2."""
+"""Corridor Helper Pushing, lesson 2 (the maze corridor), plain SAC: corridor_l2's baseline."""
 
 from relay_mjx.training.config import corridor_config
 

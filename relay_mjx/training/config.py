@@ -259,8 +259,8 @@ def corridor_config(name: str, lesson: int, affordance: bool) -> ml_collections.
   # a multiple of num_envs (the affordance windows index the ring by env)
   c.sac.max_replay_size = 1 << 20
   if lesson == 2:
-    # lesson 2 trains as the curriculum 1 -> 2 in one process: from scratch the long maze
-    # corridor gives almost no reward (the heuristic pusher succeeds 0.012 there)
+    # lesson 2 trains as the curriculum 1 -> 2 in one process: the straight corridor first
+    # teaches the push, then the long maze corridor with its two bends
     c.curriculum.lessons = (1, 2)
     c.curriculum.budget_s = (200.0, 340.0)
   return c
