@@ -47,7 +47,10 @@ def default_config() -> ml_collections.ConfigDict:
   return ml_collections.ConfigDict(dict(
       enabled=False,  # guide the corridor skill with f_psi (A_t and p_push in the obs)
       horizon=20,  # K: env steps of future a label looks at
-      margin=0.1,  # metres the parcel's field value must fall within K steps
+      # metres the parcel's field value must fall within K steps. At 0.1 m nearly every push
+      # counted as effective (the label was close to "touching"); at 0.3 m about a quarter of
+      # the heuristic's noisy pushes in the maze are Reposition (benchmarks/affordance_labels.py)
+      margin=0.3,
       joint=True,  # train f_psi inside the SAC step on the replay's K-step windows; False freezes
       init_from="",  # a dir with a pre-trained net (affordance/ of a run): skip harvest + pretrain
       loss_weight=1.0,  # weight of the cross-entropy in the joint loss
@@ -56,6 +59,7 @@ def default_config() -> ml_collections.ConfigDict:
       channels=(16, 16),  # conv encoder over the polar patch
       hidden_sizes=(64, 64),
       harvest=ml_collections.ConfigDict(dict(
+          lesson=0,  # the lesson whose training env is harvested (0: the curriculum's last)
           num_envs=256,  # parallel rollouts per source
           steps=400,  # env steps per rollout
           rounds=2,  # rollouts of num_envs x steps per source

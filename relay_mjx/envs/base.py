@@ -51,6 +51,11 @@ class Env(abc.ABC):
   def unwrapped(self) -> "Env":
     return self
 
+  def for_evaluation(self) -> "Env":
+    """The env that evaluations run: the task itself. An env whose training starts differ from
+    the task's (the corridor's spread starts) returns one without them; most return self."""
+    return self
+
 
 def strong_types(tree):
   """Drops weak types from every leaf (a weak-typed leaf makes the second jit call retrace)."""

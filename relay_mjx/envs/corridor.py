@@ -7,6 +7,13 @@ The parcel starts at the start zone's centre (jittered); the robot starts behind
 line, ``start.backoff_min``-``start.backoff_max`` metres off the parcel. Success is the parcel
 centre inside the goal zone (its distance field below ``success_radius``).
 
+Training starts can be spread along the corridor (``start.spread`` > 0): the parcel then starts at
+a uniformly drawn point of the first ``spread`` fraction of the start-to-goal path (the descent of
+the goal's distance field from the start zone), so that every batch of episodes meets the bends
+of a long corridor, not only its first metres; with probability ``start.robot_anywhere`` the
+robot stands off one of the candidate push points instead of behind the parcel (it must then
+reposition). `for_evaluation` gives the env of the task itself: starts at the start zone.
+
 The observation adds, to the room observation, ``num_candidates`` candidate push positions around
 the parcel (relative to the robot and to the parcel, and their wall clearance): the inputs of the
 affordance map, which the affordance-guided learner evaluates on them (see ``obs_layout``).
@@ -52,6 +59,8 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
       max_yaw=0.2,
       backoff_min=0.01,  # robot behind the parcel on the push line, this far off it (m)
       backoff_max=0.3,
+      spread=0.0,  # training starts along this fraction of the start->goal path (0: the zone)
+      robot_anywhere=0.0,  # with spread: probability the robot starts off a random candidate
   ))
   return c
 
@@ -71,15 +80,70 @@ class CorridorEnv(PushEnv):
     rad = np.asarray(config.aff_radii, np.float64)
     polar = np.stack([np.cos(ang)[:, None] * rad, np.sin(ang)[:, None] * rad], -1)
     self._polar = jnp.asarray(polar.reshape(-1, 2), jnp.float32)  # (A * R, 2), angle-major
+    st = config.start
+    if not 0.0 <= st.spread <= 1.0 or not 0.0 <= st.robot_anywhere <= 1.0:
+      raise ValueError(f"corridor env start.spread={st.spread} and start.robot_anywhere="
+                       f"{st.robot_anywhere} must lie in [0, 1]")
+    self._path = jnp.asarray(self.start_path(), jnp.float32)  # (n, 2) start -> goal
+
+  def start_path(self) -> np.ndarray:
+    """(n, 2) cell centres of the descent of the goal's field from the start zone's centre, the
+    goal zone's cells (and the last ``success_radius`` + 0.3 m before them) left out: where
+    spread training starts are drawn."""
+    dist = np.asarray(self.fields.dist[0])
+    h, w = dist.shape
+    rc = tuple(self.layout.xy_to_cell(self._start_xy))
+    path = [rc]
+    for _ in range(h * w):
+      r, c = path[-1]
+      nb = [(r + i, c + j) for i in (-1, 0, 1) for j in (-1, 0, 1)
+            if (i or j) and 0 <= r + i < h and 0 <= c + j < w]
+      best = min(nb, key=lambda q: dist[q])
+      if dist[best] >= dist[r, c]:
+        break
+      path.append(best)
+    keep = [q for q in path if dist[q] > self.config.success_radius + 0.3]
+    if dist[rc] >= 0.5 * F.UNREACHABLE or not keep:
+      raise ValueError(f"{self.layout.source}: no path from zone {self.config.start_zone} to "
+                       f"zone {self.config.goal_zone} at the parcel's clearance")
+    return self.layout.cell_center(np.asarray(keep))
+
+  def for_evaluation(self):
+    """The env of the task itself: the parcel starts at the start zone (no spread)."""
+    if self.config.start.spread == 0.0:
+      return self
+    cfg = self.config.copy_and_resolve_references()
+    cfg.start.spread = 0.0
+    return type(self)(cfg, self.layout)
 
   def _sample_start(self, key):
     st = self.config.start
-    kp, ky, kb = jax.random.split(key, 3)
-    parcel = self._start_xy + jax.random.uniform(kp, (2,), minval=-st.jitter, maxval=st.jitter)
+    kp, ky, kb, ks, ka, kc = jax.random.split(key, 6)
+    centre = self._start_xy
+    if st.spread > 0.0:
+      n = self._path.shape[0]
+      i = jax.random.randint(ks, (), 0, max(1, int(round(st.spread * n))))
+      centre = self._path[i]
+    parcel = centre + jax.random.uniform(kp, (2,), minval=-st.jitter, maxval=st.jitter)
     yaw = jax.random.uniform(ky, (), minval=-st.max_yaw, maxval=st.max_yaw)
+    half, rad = self.spec.parcel_half, self.spec.robot_radius
     u = F.direction(self.fields.dist[0], self.fields.cell, parcel)
-    back = jax.random.uniform(kb, (), minval=st.backoff_min, maxval=st.backoff_max)
-    robot = geo.push_point(parcel, yaw, self.spec.parcel_half, u, self.spec.robot_radius, back)
+    back = jax.random.uniform(kb, (8,), minval=st.backoff_min, maxval=st.backoff_max)
+    behind = jax.vmap(lambda b: geo.push_point(parcel, yaw, half, u, rad, b))(back)  # (8, 2)
+    if st.spread == 0.0:
+      return parcel, yaw, behind[0]
+    # spread starts: the first spot clear of walls among those behind the parcel and those off
+    # random candidate push points (the latter first with probability robot_anywhere), else the
+    # clearest of them (off the field's graph the push direction can point at a wall)
+    ang = jax.random.uniform(kc, (8,), minval=0.0, maxval=2 * jnp.pi)
+    off = jnp.stack([jnp.cos(ang), jnp.sin(ang)], -1)
+    around = jax.vmap(lambda o, b: geo.push_point(parcel, yaw, half, o, rad, b))(-off, back)
+    anywhere = jax.random.uniform(ka, ()) < st.robot_anywhere
+    cand = jnp.where(anywhere, jnp.concatenate([around, behind]),
+                     jnp.concatenate([behind, around]))
+    clear = F.lookup(self.fields.clearance, self.fields.cell, cand)
+    ok = clear >= rad + 0.02
+    robot = cand[jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(clear))]
     return parcel, yaw, robot
 
   def _extra_obs(self, g):

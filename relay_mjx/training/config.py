@@ -258,6 +258,10 @@ def corridor_config(name: str, lesson: int, affordance: bool) -> ml_collections.
   c.affordance.enabled = affordance
   # a multiple of num_envs (the affordance windows index the ring by env)
   c.sac.max_replay_size = 1 << 20
+  # training starts spread along the whole corridor, a quarter of them with the robot off a
+  # random side of the parcel: every batch meets the bends (evaluations start at the zone)
+  c.env.start.spread = 1.0
+  c.env.start.robot_anywhere = 0.25
   if lesson == 2:
     # lesson 2 trains as the curriculum 1 -> 2 in one process: the straight corridor first
     # teaches the push, then the long maze corridor with its two bends

@@ -66,8 +66,9 @@ def build(cfg: ml_collections.ConfigDict, lesson: int | None = None):
   table decides what else that lesson changes, `relay_mjx.envs.lesson_config`)."""
   from relay_mjx.agents.policy import make_affordance
   env_cfg = cfg.env if lesson is None else lesson_config(cfg.env_kind, cfg.env, lesson)
-  env = make_env(cfg.env_kind, config=env_cfg)
-  tenv = TrainingEnv(env, env_cfg.episode_length)
+  train_env = make_env(cfg.env_kind, config=env_cfg)
+  tenv = TrainingEnv(train_env, env_cfg.episode_length)
+  env = train_env.for_evaluation()  # evaluations (and the published policy) face the task
   # configs written before data parallelism (published policies) have no 'parallel' group
   devices = int(cfg.get("parallel", {}).get("devices", 0))
   return env, tenv, SAC(tenv, cfg.sac, mesh=make_mesh(devices), aux=make_affordance(cfg, {}, env))
@@ -244,7 +245,7 @@ def _train(cfg, workdir, resume, command, stop):
                     target_q_params=params["q_params"],
                     normalizer_params=params["normalizer_params"])
   if agent.aux is not None and restored_from is None:
-    ts = _prepare_affordance(cfg, env, agent, ts, workdir, jax.random.fold_in(key, 0xAF))
+    ts = _prepare_affordance(cfg, lessons, agent, ts, workdir, jax.random.fold_in(key, 0xAF))
   ts, env_state, buffer_state = agent.shard(ts, env_state, buffer_state)
   log = _Logger(workdir, upto=restored_from)
   prov = provenance.provenance(command)
@@ -360,9 +361,11 @@ def _train(cfg, workdir, resume, command, stop):
   return final
 
 
-def _prepare_affordance(cfg, env, agent, ts, workdir, key):
+def _prepare_affordance(cfg, lessons, agent, ts, workdir, key):
   """f_psi before SAC starts: loaded from ``affordance.init_from``, or harvested and pre-trained
-  here (saved to WORKDIR/affordance/, metrics in WORKDIR/affordance.json)."""
+  here (saved to WORKDIR/affordance/, metrics in WORKDIR/affordance.json). The harvest runs in
+  the training env of lesson ``affordance.harvest.lesson`` (0: the curriculum's last lesson, whose
+  corridor has the bends that the net must learn), training starts included."""
   from relay_mjx.training import harvest as H
   aff, ac = agent.aux, cfg.affordance
   if ac.init_from:
@@ -370,12 +373,15 @@ def _prepare_affordance(cfg, env, agent, ts, workdir, key):
     print(f"[affordance] loaded the pre-trained net of {ac.init_from}", flush=True)
   else:
     t0 = time.time()
+    lesson = int(ac.harvest.lesson) or lessons[-1]
+    env = make_env(cfg.env_kind, config=lesson_config(cfg.env_kind, cfg.env, lesson))
     data, counts = H.harvest(env, aff, ac, jax.random.fold_in(key, 1), resolve=_resolve,
                              log=functools.partial(print, flush=True))
     t_harvest = time.time() - t0
     params, rep = H.pretrain(aff, jax.device_get(ts.aux_params), data, ac,
                              jax.random.fold_in(key, 2), log=functools.partial(print, flush=True))
-    rep.update(name=cfg.name, harvest=counts, harvest_s=t_harvest, horizon=int(ac.horizon),
+    rep.update(name=cfg.name, harvest=counts, harvest_s=t_harvest, harvest_lesson=lesson,
+               horizon=int(ac.horizon),
                margin=float(ac.margin), config=json.loads(cfg.to_json_best_effort()),
                **provenance.provenance())
     H.save_net(os.path.join(workdir, "affordance"), params, dict(name=cfg.name))
