@@ -2,7 +2,9 @@
 # Runs several training commands AT ONCE on the one GPU of the device tool (each process takes a
 # share of its memory; at batch 512 one SAC process leaves the GPU idle between kernel launches),
 # each packing results/ and runs/ into $OUT/results_N.tar.gz as it ends (with its log_N.txt: at
-# most 4 commands, since the device tool returns 8 files). Usage, on the device:
+# most 4 commands, since the device tool returns 8 files). Checkpoints are left out unless
+# PACK_CHECKPOINTS=1 (for a run to resume in a later call: use checkpoint.keep=1 and no replay,
+# a few MB). Usage, on the device:
 #   bash scripts/device_parallel.sh "python train.py --config A ..." "python train.py --config B ..."
 set -uo pipefail
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
@@ -19,7 +21,7 @@ for cmd in "$@"; do
   # the processes that finished wrote (one archive at the very end lost it all once)
   (bash -c "$cmd" 2>&1 | grep --line-buffered -v -e "Failed to import warp" \
      -e "Failed to import mujoco_warp" > "$OUT/log_$i.txt"; echo "=== [$i] exit ${PIPESTATUS[0]}" \
-     >> "$OUT/log_$i.txt"; tar czf "$OUT/results_$i.tar.gz" --exclude=checkpoints results \
+     >> "$OUT/log_$i.txt"; tar czf "$OUT/results_$i.tar.gz" $( [ "${PACK_CHECKPOINTS:-0}" = 1 ] || echo --exclude=checkpoints ) results \
      $( [ -d runs ] && echo runs )) &
   pids+=($!)
 done
