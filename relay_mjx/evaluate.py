@@ -44,7 +44,7 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
   cfg = apply_overrides(cfg, list(overrides))
   if map_file is not None:
     cfg.env.map = map_file
-  env = make_env(cfg.env_kind, config=cfg.env)
+  env = make_env(cfg.env_kind, config=cfg.env).for_evaluation()  # the task's own starts
   r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
                       params=policy.params)
   lo, hi = wilson_ci(float(r["success"].sum()), episodes)

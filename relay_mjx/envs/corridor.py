@@ -146,15 +146,18 @@ class CorridorEnv(PushEnv):
     robot = cand[jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(clear))]
     return parcel, yaw, robot
 
-  def _extra_obs(self, g):
+  def _extra_obs(self, g, frame):
     cand = geo.candidate_push_points(g["parcel"], g["yaw"], self.spec.parcel_half,
                                      self.spec.robot_radius, self.config.num_candidates,
                                      self.config.push_gap)
     clear = F.lookup(self.fields.clearance, self.fields.cell, cand)
-    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["parcel"] + self._polar)
+    # the polar patch: angle 0 along the frame's x-axis
+    occ = F.lookup(self.fields.occupancy, self.fields.cell,
+                   g["parcel"] + geo.from_frame(frame, self._polar))
     robot_clear = F.lookup(self.fields.clearance, self.fields.cell, g["robot"])
+    to = lambda v: geo.to_frame(frame, v)
     return dict(candidates=jnp.concatenate(
-        [cand - g["robot"], cand - g["parcel"], clear[:, None]], -1),
+        [to(cand - g["robot"]), to(cand - g["parcel"]), clear[:, None]], -1),
         aff_patch=occ, robot_clear=robot_clear[None])
 
 

@@ -17,6 +17,18 @@ def rot(yaw):
   return jnp.stack([jnp.stack([c, -s], -1), jnp.stack([s, c], -1)], -2)
 
 
+def to_frame(x_axis, v):
+  """World vectors ``v`` (..., 2) in the frame whose unit x-axis is ``x_axis`` (2,)."""
+  c, s = x_axis[0], x_axis[1]
+  return jnp.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]], -1)
+
+
+def from_frame(x_axis, v):
+  """Frame vectors ``v`` (..., 2) back in world coordinates (the inverse of `to_frame`)."""
+  c, s = x_axis[0], x_axis[1]
+  return jnp.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], -1)
+
+
 def safe_norm(v, axis=-1, keepdims=False, eps=1e-12):
   n2 = jnp.sum(v * v, axis=axis, keepdims=keepdims)
   ok = n2 > eps

@@ -39,6 +39,10 @@ def base_config() -> ml_collections.ConfigDict:
       effective_cos=0.5,  # contact counts as a push when its normal is within 60 deg of -u
       patch_size=9,  # local occupancy patch around the robot: patch_size x patch_size samples
       patch_spacing=0.1,  # metres between patch samples
+      # the frame of the observation and the action: "world", or "field" (x along the distance
+      # field's direction at the parcel, as observed at the last step): with "field" every push
+      # down a corridor looks alike whichever way the corridor runs
+      obs_frame="world",
       scene=ml_collections.ConfigDict(dict(
           num_robots=1, robot_radius=0.08, robot_mass=3.0, robot_kv=60.0, max_speed=0.5,
           parcel_half=0.15, parcel_mass=2.0, parcel_damping=4.0, parcel_frictionloss=3.0,
@@ -105,7 +109,8 @@ class PushEnv(Env):
   def _success(self, g: dict[str, jax.Array]) -> jax.Array:
     return g["dist"] <= self.config.success_radius
 
-  def _extra_obs(self, g: dict[str, jax.Array]) -> dict[str, jax.Array]:
+  def _extra_obs(self, g: dict[str, jax.Array], frame: jax.Array) -> dict[str, jax.Array]:
+    """Extra observation blocks, vectors in ``frame`` (see `observe`)."""
     return {}
 
   # ---- helpers for start sampling ----
@@ -177,25 +182,39 @@ class PushEnv(Env):
                 robot_vel=data.qvel[sc.robot_qvel[self.active]],
                 goal_xy=self._goal_xy[goal])
 
+  def frame(self, g: dict[str, jax.Array]) -> jax.Array:
+    """(2,) unit x-axis of the observation frame in world coordinates (see ``obs_frame``)."""
+    if self.config.get("obs_frame", "world") == "world":
+      return jnp.asarray([1.0, 0.0], jnp.float32)
+    u = g["u"]
+    return jnp.where(jnp.sum(u * u) > 0.25, u, jnp.asarray([1.0, 0.0], jnp.float32))
+
   def observe(self, g: dict[str, jax.Array], prev_action: jax.Array) -> dict[str, jax.Array]:
-    """Observation blocks (ordered); `obs_layout` names their slices in the flat vector."""
+    """Observation blocks (ordered); `obs_layout` names their slices in the flat vector.
+
+    Vectors are in the frame of `frame` (world axes by default); ``prev_action`` is the action
+    as given (actions are in the same frame)."""
     vmax = self.spec.max_speed
-    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["robot"] + self._patch)
+    f = self.frame(g)
+    to = lambda v: geo.to_frame(f, v)  # world vectors (..., 2) -> frame
+    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["robot"] + geo.from_frame(
+        f, self._patch))
+    rel_yaw = g["yaw"] - jnp.arctan2(f[1], f[0])
     blocks = dict(
-        robot_vel=g["robot_vel"] / vmax,
+        robot_vel=to(g["robot_vel"]) / vmax,
         prev_action=prev_action,
-        parcel_rel=g["parcel"] - g["robot"],
-        parcel_vel=jnp.concatenate([g["parcel_vel"] / vmax, g["parcel_angvel"][None]]),
-        parcel_yaw=jnp.stack([jnp.cos(4 * g["yaw"]), jnp.sin(4 * g["yaw"])]),
-        target_rel=g["goal_xy"] - g["parcel"],
-        field_dir=g["u"],
+        parcel_rel=to(g["parcel"] - g["robot"]),
+        parcel_vel=jnp.concatenate([to(g["parcel_vel"]) / vmax, g["parcel_angvel"][None]]),
+        parcel_yaw=jnp.stack([jnp.cos(4 * rel_yaw), jnp.sin(4 * rel_yaw)]),
+        target_rel=to(g["goal_xy"] - g["parcel"]),
+        field_dir=to(g["u"]),
         field_dist=jnp.minimum(g["dist"], 10.0)[None],
-        push_rel=g["push"] - g["robot"],
-        contact=jnp.concatenate([g["touching"][None].astype(jnp.float32), g["normal"],
+        push_rel=to(g["push"] - g["robot"]),
+        contact=jnp.concatenate([g["touching"][None].astype(jnp.float32), to(g["normal"]),
                                  jnp.clip(g["gap"], -0.1, 1.0)[None]]),
         occupancy=occ,
     )
-    blocks.update(self._extra_obs(g))
+    blocks.update(self._extra_obs(g, f))
     return blocks
 
   @property
@@ -245,14 +264,16 @@ class PushEnv(Env):
     metrics = {f"reward/{k}": zero for k in self.config.reward.scales}
     metrics.update(success=zero, nonfinite=zero, dist_to_goal=g["dist"])
     info = dict(goal=goal, prev_action=prev_action, prev_dist=g["dist"], prev_reach=g["reach"],
-                start_dist=g["dist"])
+                start_dist=g["dist"], frame=self.frame(g))
     return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self.config
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
-    ctrl = ctrl.at[2 * self.active:2 * self.active + 2].set(a * self.spec.max_speed)
+    # the action is in the frame the last observation was in
+    a_world = geo.from_frame(state.info["frame"], a)
+    ctrl = ctrl.at[2 * self.active:2 * self.active + 2].set(a_world * self.spec.max_speed)
     data = step_physics(self.scene.mjx_model, state.data, ctrl, self._substeps)
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     # A non-finite physics state ends the episode with zero reward; the geometry is computed on
@@ -278,5 +299,6 @@ class PushEnv(Env):
     metrics = {f"reward/{k}": v for k, v in terms.items()}
     metrics.update(success=success.astype(jnp.float32), nonfinite=(~finite).astype(jnp.float32),
                    dist_to_goal=g["dist"])
-    info = dict(state.info, prev_action=a, prev_dist=g["dist"], prev_reach=g["reach"])
+    info = dict(state.info, prev_action=a, prev_dist=g["dist"], prev_reach=g["reach"],
+                frame=self.frame(g))
     return state.replace(data=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)

@@ -262,6 +262,10 @@ def corridor_config(name: str, lesson: int, affordance: bool) -> ml_collections.
   # random side of the parcel: every batch meets the bends (evaluations start at the zone)
   c.env.start.spread = 1.0
   c.env.start.robot_anywhere = 0.25
+  # observation and action in the field's frame: a push down any corridor looks like a push
+  # along +x (world-frame corridor policies failed on every corridor they were not trained on:
+  # results/ablations/world_frame/corridor_transfer.json)
+  c.env.obs_frame = "field"
   if lesson == 2:
     # lesson 2 trains as the curriculum 1 -> 2 in one process: the straight corridor first
     # teaches the push, then the long maze corridor with its two bends
