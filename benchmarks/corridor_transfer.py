@@ -73,6 +73,8 @@ def main(argv=None) -> int:
   p.add_argument("--policies", default="corridor_l2,corridor_l2_noaff",
                  help="comma list of names under results/policies/ or policy dirs (the "
                       "heuristic always runs)")
+  p.add_argument("--skip-heuristic", action="store_true",
+                 help="leave the heuristic out (it does not change when the policies do)")
   p.add_argument("--heldout", default=os.path.join(ROOT, "maps", "heldout"))
   p.add_argument("--episodes", type=int, default=1024)
   p.add_argument("--seed", type=int, default=0)
@@ -84,7 +86,7 @@ def main(argv=None) -> int:
   rows, t_all = [], time.time()
   for case in cases(a.heldout):
     row = dict(case)
-    for name in ["heuristic"] + names:
+    for name in ([] if a.skip_heuristic else ["heuristic"]) + names:
       t = time.time()
       res = (run_heuristic(case, a.episodes, a.seed) if name == "heuristic"
              else run_policy(name, case, a.episodes, a.seed))
