@@ -26,23 +26,15 @@ from relay_mjx.agents.policy import load_policy  # noqa: E402
 from relay_mjx.envs import geometry as geo  # noqa: E402
 from relay_mjx.envs import lesson_config, make_env  # noqa: E402
 from relay_mjx.maps import fields as F  # noqa: E402
-from relay_mjx.maps.layout import CORRIDOR  # noqa: E402
 
 
 def poses_along_corridor(env, n: int, seed: int = 0):
-  """``n`` parcel positions in the corridor, evenly spaced in the goal field's value."""
-  lay = env.layout
-  clear = lay.clearance()
-  corridor = lay.region == CORRIDOR
-  free = corridor & (clear >= 0.9 * clear[corridor].max())  # the corridor's centre line
-  cells = np.argwhere(free)
-  xy = lay.cell_center(cells)
-  d = np.asarray(jax.jit(F.lookup)(env.fields.dist[0], env.fields.cell, jnp.asarray(xy,
-                                                                                  jnp.float32)))
-  order = np.argsort(d)
-  pick = order[np.linspace(0, len(order) - 1, n).round().astype(int)]
+  """``n`` parcel positions evenly spaced along the corridor's start-to-goal path (the descent of
+  the goal's field from the start zone, `CorridorEnv.start_path`), random yaws."""
+  path = env.start_path()
+  pick = np.linspace(0, len(path) - 1, n).round().astype(int)
   rng = np.random.default_rng(seed)
-  return xy[pick], rng.uniform(-0.4, 0.4, n)
+  return path[pick], rng.uniform(-0.4, 0.4, n)
 
 
 def main(argv=None) -> int:
@@ -63,13 +55,18 @@ def main(argv=None) -> int:
     u = F.direction(env.fields.dist[0], env.fields.cell, p)
     r = geo.push_point(p, y, spec.parcel_half, u, spec.robot_radius, env.config.push_gap)
     data = env.make_data(p, y, env._park.at[env.active].set(r))
-    return env.flatten(env.observe(env.geometry(data, jnp.int32(0)), jnp.zeros(2)))
+    obs = env.flatten(env.observe(env.geometry(data, jnp.int32(0)), jnp.zeros(2)))
+    # world positions (the observation's vectors are in the env's observation frame); the
+    # candidates in the env's order, which is the affordance map's
+    cand = geo.candidate_push_points(p, y, spec.parcel_half, spec.robot_radius,
+                                     env.config.num_candidates, env.config.push_gap)
+    return obs, r, cand
 
-  obs = jnp.stack([observe(jnp.asarray(q, jnp.float32), jnp.float32(y)) for q, y in zip(xy, yaw)])
-  amap, to_robot = jax.jit(pol.affordance_map)(obs)
-  amap, to_robot = np.asarray(amap), np.asarray(to_robot)
-  robot = xy - np.asarray(obs[:, env.obs_layout["parcel_rel"]])
-  cand = robot[:, None] + to_robot
+  got = [observe(jnp.asarray(q, jnp.float32), jnp.float32(y)) for q, y in zip(xy, yaw)]
+  obs = jnp.stack([g[0] for g in got])
+  robot = np.stack([np.asarray(g[1]) for g in got])
+  cand = np.stack([np.asarray(g[2]) for g in got])
+  amap = np.asarray(jax.jit(pol.affordance_map)(obs)[0])
 
   import matplotlib
   from matplotlib.figure import Figure
