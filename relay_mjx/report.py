@@ -111,11 +111,46 @@ def table() -> str:
       path = os.path.join(REPO, f)
       perf_again.append((f"`{f}`", _load(path).get("command") if os.path.exists(path) else None))
     out += "\n\n" + _reproduce_list(perf_again)
+  summ = os.path.join(res, "corridor_summary.json")
+  if os.path.exists(summ):  # benchmarks/corridor_summary.py: corridor seeds and transfer
+    out += "\n\n" + _corridor_tables(_load(summ))
   if thr:
     out += ("\n\n| env | device | best batch | MJX physics steps/s | C MuJoCo, all threads | "
             "C MuJoCo, one thread | file |\n|---|---|---|---|---|---|---|\n" + "\n".join(thr)
             + "\n\n" + _reproduce_list(thr_again))
   return out
+
+
+def _corridor_tables(r) -> str:
+  seeds = ["| corridor config (`results/corridor_summary.json`) | seed | success (95% CI) | "
+           "env steps | wall time | lesson 2 at 0.9 (env steps, wall) | device | commit |",
+           "|---|---|---|---|---|---|---|---|"]
+  for name, c in r["configs"].items():
+    for s in c["seeds"]:
+      if "success" not in s:
+        seeds.append(f"| {name} | {s['seed']} | - | - | - | - | - | - |")
+        continue
+      lo, hi = s["success_ci95"]
+      t = s.get("lesson2_target")
+      at = f"{t['env_steps']:,}, {t['wall_time_s']:.0f} s" if t else "-"
+      seeds.append(f"| {name} | {s['seed']} | {s['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
+                   f"{s['env_steps']:,} | {s['wall_time_s']:.0f} s | {at} | "
+                   f"{s.get('device') or 'see log'} | "
+                   f"{_commit(s) if s.get('commit') else 'see log'} |")
+  cols = sorted({k for row in r["transfer"] for k, v in row.items() if isinstance(v, dict)},
+                key=lambda k: (k.startswith("world_frame"), k != "heuristic", k))
+  tr = ["| corridor (start -> goal zone) | split | " + " | ".join(cols) + " |",
+        "|---|---|" + "---|" * len(cols)]
+  for row in r["transfer"]:
+    cells = []
+    for k in cols:
+      v = row.get(k)
+      cells.append("-" if v is None else f"{v['success']:.3f} ({v['episodes']})")
+    tr.append(f"| {row['map']} {row['start_zone']}->{row['goal_zone']} | {row['split']} | "
+              + " | ".join(cells) + " |")
+  return ("\n".join(seeds) + "\n\nCorridor transfer: success (episodes) from the start zone, "
+          "files in `results/corridor_transfer_*.json` and "
+          "`results/ablations/world_frame/corridor_transfer.json`\n\n" + "\n".join(tr))
 
 
 def main() -> int:

@@ -48,8 +48,8 @@ def default_config() -> ml_collections.ConfigDict:
       enabled=False,  # guide the corridor skill with f_psi (A_t and p_push in the obs)
       horizon=20,  # K: env steps of future a label looks at
       # metres the parcel's field value must fall within K steps. At 0.1 m nearly every push
-      # counted as effective (the label was close to "touching"); at 0.3 m about a quarter of
-      # the heuristic's noisy pushes in the maze are Reposition (benchmarks/affordance_labels.py)
+      # counted as effective (the label was close to "touching"); at 0.3 m about half of the
+      # held-out pushes are Reposition (held_out_touching in results/affordance.json)
       margin=0.3,
       joint=True,  # train f_psi inside the SAC step on the replay's K-step windows; False freezes
       init_from="",  # a dir with a pre-trained net (affordance/ of a run): skip harvest + pretrain
