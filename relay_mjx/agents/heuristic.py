@@ -61,3 +61,30 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
     return v / jnp.maximum(n, 1.0)
 
   return policy
+
+
+def make_standby_heuristic(env, hold: float = 0.5, clear_gain: float = 3.0,
+                           extra_margin: float = 0.1):
+  """-> ``policy(obs) -> action`` for the standby env: head down the wait zone's field until
+  within ``hold`` of ``radius``, and step sideways off the parcel's route whenever closer to it
+  than ``path_margin`` + ``extra_margin`` (the baseline of the Standby skill)."""
+  lay = env.unwrapped.obs_layout
+  cfg = env.unwrapped.config
+  margin = cfg.path_margin + extra_margin
+
+  def policy(obs):
+    zdir = obs[..., lay["zone_dir"]]
+    dz = obs[..., lay["zone_dist"]]
+    route_rel = obs[..., lay["route_rel"]]  # nearest route point ahead - robot
+    route_dir = obs[..., lay["route_dir"]]
+    go = jnp.where(dz > hold * cfg.radius, zdir, 0.0)
+    # away from the route, perpendicular to it (the side the robot is already on)
+    perp = jnp.stack([-route_dir[..., 1], route_dir[..., 0]], -1)
+    side = jnp.where(jnp.sum(-route_rel * perp, -1, keepdims=True) >= 0, 1.0, -1.0)
+    d = geo.safe_norm(route_rel, keepdims=True)
+    away = jnp.where(d < margin, clear_gain * (margin - d) / margin * side * perp, 0.0)
+    v = jnp.where(d < margin, away + 0.3 * go, go)
+    n = geo.safe_norm(v, keepdims=True)
+    return v / jnp.maximum(n, 1.0)
+
+  return policy

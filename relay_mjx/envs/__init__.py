@@ -9,15 +9,18 @@ import ml_collections
 from relay_mjx.envs.base import Env, State
 from relay_mjx.envs.corridor import CorridorEnv
 from relay_mjx.envs.room import RoomEnv
+from relay_mjx.envs.standby import StandbyEnv
 from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.envs import corridor as _corridor
 from relay_mjx.envs import room as _room
+from relay_mjx.envs import standby as _standby
 from relay_mjx.maps.layout import Layout, load_map
 
 _KINDS = {"room": (RoomEnv, lambda lesson: _room.default_config()),
-          "corridor": (CorridorEnv, lambda lesson: _corridor.default_config(lesson or 1))}
+          "corridor": (CorridorEnv, lambda lesson: _corridor.default_config(lesson or 1)),
+          "standby": (StandbyEnv, lambda lesson: _standby.default_config())}
 # What a lesson means, one table per kind: the env fields a lesson sets (beyond ``lesson``).
-LESSONS = {"room": _room.LESSONS, "corridor": _corridor.LESSONS}
+LESSONS = {"room": _room.LESSONS, "corridor": _corridor.LESSONS, "standby": _standby.LESSONS}
 
 
 def lesson_config(kind: str, config: ml_collections.ConfigDict,
@@ -40,7 +43,7 @@ def lesson_config(kind: str, config: ml_collections.ConfigDict,
 def default_config(kind: str, lesson: int | None = None) -> ml_collections.ConfigDict:
   if kind not in _KINDS:
     raise ValueError(f"unknown env kind {kind!r}; known: {', '.join(sorted(_KINDS))} "
-                     "(standby and relay arrive with their issues)")
+                     "(the relay arrives with its issue)")
   cfg = _KINDS[kind][1](lesson)
   if lesson is not None:
     cfg.lesson = lesson
@@ -49,7 +52,7 @@ def default_config(kind: str, lesson: int | None = None) -> ml_collections.Confi
 
 def make_env(kind: str, map: str | Layout | None = None, lesson: int | None = None,
              config: ml_collections.ConfigDict | None = None, **overrides) -> Env:
-  """Builds an env of ``kind`` ('room' or 'corridor').
+  """Builds an env of ``kind`` ('room', 'corridor' or 'standby').
 
   ``map``: a shipped map name, a file path, map text or a `Layout` (default: the lesson's map).
   ``config``: a full env config (default: the kind's `default_config`); ``overrides`` are merged
@@ -83,5 +86,5 @@ def _check_keys(kind, cfg, overrides, prefix=""):
       _check_keys(kind, cfg[k], v, prefix + k + ".")
 
 
-__all__ = ["Env", "State", "RoomEnv", "CorridorEnv", "TrainingEnv", "make_env", "default_config",
+__all__ = ["Env", "State", "RoomEnv", "CorridorEnv", "StandbyEnv", "TrainingEnv", "make_env", "default_config",
            "lesson_config", "LESSONS"]

@@ -91,22 +91,13 @@ class CorridorEnv(PushEnv):
     goal zone's cells (and the last ``success_radius`` + 0.3 m before them) left out: where
     spread training starts are drawn."""
     dist = np.asarray(self.fields.dist[0])
-    h, w = dist.shape
-    rc = tuple(self.layout.xy_to_cell(self._start_xy))
-    path = [rc]
-    for _ in range(h * w):
-      r, c = path[-1]
-      nb = [(r + i, c + j) for i in (-1, 0, 1) for j in (-1, 0, 1)
-            if (i or j) and 0 <= r + i < h and 0 <= c + j < w]
-      best = min(nb, key=lambda q: dist[q])
-      if dist[best] >= dist[r, c]:
-        break
-      path.append(best)
-    keep = [q for q in path if dist[q] > self.config.success_radius + 0.3]
-    if dist[rc] >= 0.5 * F.UNREACHABLE or not keep:
+    path = descent_path(dist, self.layout, np.asarray(self._start_xy))
+    d = np.asarray([dist[tuple(q)] for q in self.layout.xy_to_cell(path)])
+    keep = path[d > self.config.success_radius + 0.3]
+    if d[0] >= 0.5 * F.UNREACHABLE or not len(keep):
       raise ValueError(f"{self.layout.source}: no path from zone {self.config.start_zone} to "
                        f"zone {self.config.goal_zone} at the parcel's clearance")
-    return self.layout.cell_center(np.asarray(keep))
+    return keep
 
   def for_evaluation(self):
     """The env of the task itself: the parcel starts at the start zone (no spread)."""
@@ -159,6 +150,22 @@ class CorridorEnv(PushEnv):
     return dict(candidates=jnp.concatenate(
         [to(cand - g["robot"]), to(cand - g["parcel"]), clear[:, None]], -1),
         aff_patch=occ, robot_clear=robot_clear[None])
+
+
+def descent_path(dist: np.ndarray, layout, start_xy) -> np.ndarray:
+  """(n, 2) cell centres of the steepest descent of field ``dist`` (H, W) over 8-connected
+  cells from the cell holding ``start_xy``, to where it stops falling (the goal)."""
+  h, w = dist.shape
+  path = [tuple(layout.xy_to_cell(start_xy))]
+  for _ in range(h * w):
+    r, c = path[-1]
+    nb = [(r + i, c + j) for i in (-1, 0, 1) for j in (-1, 0, 1)
+          if (i or j) and 0 <= r + i < h and 0 <= c + j < w]
+    best = min(nb, key=lambda q: dist[q])
+    if dist[best] >= dist[r, c]:
+      break
+    path.append(best)
+  return layout.cell_center(np.asarray(path))
 
 
 def _check_zones(config, layout):

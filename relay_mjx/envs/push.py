@@ -155,13 +155,17 @@ class PushEnv(Env):
     return np.asarray(spots).reshape(r, 2)
 
   # ---- geometry of a physics state ----
-  def geometry(self, data: mjx.Data, goal: jax.Array) -> dict[str, jax.Array]:
+  def geometry(self, data: mjx.Data, goal: jax.Array,
+               robot: int | None = None) -> dict[str, jax.Array]:
+    """The pushing geometry of robot ``robot`` (default: the driven one, ``active``) towards the
+    cells of field ``goal``: the parcel, the push point, contact, collision."""
     sc, cfg = self.scene, self.config
+    me = self.active if robot is None else int(robot)
     q = data.qpos
     p = q[sc.parcel_qpos[:2]]
     yaw = q[sc.parcel_qpos[2]]
     robots = q[sc.robot_qpos]  # (R, 2)
-    r = robots[self.active]
+    r = robots[me]
     field = self.fields.dist[goal]
     dist = F.lookup(field, self.fields.cell, p)
     u = F.direction(field, self.fields.cell, p)
@@ -170,8 +174,8 @@ class PushEnv(Env):
     touching, gap, normal = geo.robot_parcel_contact(r, rad, p, yaw, half, cfg.contact_tol)
     effective = touching & (jnp.dot(normal, -u) >= cfg.effective_cos)
     wall_clear = F.lookup(self.fields.clearance, self.fields.cell, robots)  # (R,)
-    hits_wall = wall_clear[self.active] <= rad + cfg.contact_tol
-    others = jnp.arange(robots.shape[0]) != self.active
+    hits_wall = wall_clear[me] <= rad + cfg.contact_tol
+    others = jnp.arange(robots.shape[0]) != me
     rr = geo.safe_norm(robots - r)
     hits_robot = jnp.any(others & (rr <= 2 * rad + cfg.contact_tol))
     return dict(parcel=p, yaw=yaw, robot=r, robots=robots, dist=dist, u=u, push=push,
@@ -179,7 +183,7 @@ class PushEnv(Env):
                 collision=hits_wall | hits_robot,
                 reach=geo.safe_norm(push - r),
                 parcel_vel=data.qvel[sc.parcel_qvel[:2]], parcel_angvel=data.qvel[sc.parcel_qvel[2]],
-                robot_vel=data.qvel[sc.robot_qvel[self.active]],
+                robot_vel=data.qvel[sc.robot_qvel[me]],
                 goal_xy=self._goal_xy[goal])
 
   def frame(self, g: dict[str, jax.Array]) -> jax.Array:
@@ -220,10 +224,16 @@ class PushEnv(Env):
   @property
   def obs_layout(self) -> dict[str, slice]:
     """Name -> slice of each observation block in the flat observation."""
+    return self.layout_of(lambda: self.observe(self.geometry(self._data0, jnp.int32(0)),
+                                               jnp.zeros(2)))
+
+  @staticmethod
+  def layout_of(blocks_fn) -> dict[str, slice]:
+    """Name -> slice of each block that ``blocks_fn()`` returns, in the flat observation."""
     names = []  # insertion order (a pytree round trip would sort the dict's keys)
 
     def blocks(k):
-      b = self.observe(self.geometry(self._data0, jnp.int32(0)), jnp.zeros(2))
+      b = blocks_fn()
       names.extend(b)
       return b
 

@@ -1,0 +1,227 @@
+"""Standby: wait near a handover zone, out of the way, while another robot brings the parcel.
+
+Two robots and the parcel in one scene. Robot 0, the pusher, runs the heuristic pusher (part of
+the env's dynamics): it pushes the parcel from handover zone ``pusher_zone`` down the field of
+zone ``wait_zone`` (on the shipped ``corridor`` map: through the corridor, zone 0 -> 1). Robot 1,
+the standby robot, is driven by the action. It starts anywhere in the room beyond the wait zone
+and must reach, and hold, a spot that is
+
+- near the zone: its distance to the zone along free space (the zone's distance field at the
+  robot's clearance) at most ``radius``;
+- off the parcel's coming path: farther than ``path_margin`` from every point of the route still
+  ahead of the parcel (the rest of its push to the zone, then the next leg, from the zone down
+  the field of ``next_goal``, which the standby robot will push after the handover);
+- clear of the pusher (``active_margin``) and of walls.
+
+The episode ends when the parcel reaches the wait zone (the handover); it is a success if the
+standby robot is in such a spot at that moment. The reward pays for closing in on the zone and
+for being ready, and charges for distance beyond ``radius``, for standing on the path, near the
+pusher, for collisions and for jerky motion (``reward.scales``).
+"""
+
+from __future__ import annotations
+
+import types
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+from relay_mjx.agents.heuristic import make_heuristic
+from relay_mjx.envs import geometry as geo
+from relay_mjx.envs.base import State
+from relay_mjx.envs.corridor import descent_path
+from relay_mjx.envs.push import PushEnv, base_config
+from relay_mjx.maps import fields as F
+from relay_mjx.sim.scene import step_physics
+
+LESSONS = {1: {}}
+
+
+def default_config() -> ml_collections.ConfigDict:
+  c = base_config()
+  c.map = "corridor"
+  c.episode_length = 400
+  c.success_radius = 0.05  # the parcel inside the wait zone: the handover
+  c.field_clearance = 0.15  # the corridor pusher's (see corridor.py)
+  c.scene.num_robots = 2
+  c.pusher_zone = 0  # the pusher starts the parcel at this zone ...
+  c.wait_zone = 1  # ... and pushes it to this one, where the standby robot takes over
+  c.next_goal = -1  # the next leg, from the wait zone: -1 the target 'T', k >= 0 zone k
+  c.radius = 0.8  # metres (along free space) from the zone within which the robot is near it
+  c.path_margin = 0.45  # metres from the route ahead of the parcel that count as in the way
+  c.active_margin = 0.15  # gap to the pusher (beyond touching) that counts as in its way
+  c.start = ml_collections.ConfigDict(dict(
+      jitter=0.05, max_yaw=0.2, backoff_min=0.01, backoff_max=0.3))
+  c.reward = ml_collections.ConfigDict(dict(
+      scales=ml_collections.ConfigDict(dict(
+          approach=2.0,  # per metre the robot closes in on the zone (its field)
+          proximity=-1.0,  # per step, times metres beyond `radius`
+          interference=-1.0,  # per step within `path_margin` of the route ahead
+          near_active=-1.0,  # per step within `active_margin` of the pusher
+          collision=-0.5,  # per step touching a wall, the pusher or the parcel
+          smooth=-0.05,  # times |a_t - a_{t-1}|^2
+          ready=0.1,  # per step in a good spot
+          success=10.0,  # once, at the handover, if in a good spot
+      )),
+      progress_clip=0.2,
+  ))
+  return c
+
+
+class StandbyEnv(PushEnv):
+  kind = "standby"
+  active = 1  # the standby robot; robot 0 pushes
+
+  def _goal_cells(self):
+    lay, cfg = self.layout, self.config
+    n = lay.num_zones
+    bad = [f"{k}={cfg[k]}" for k in ("pusher_zone", "wait_zone") if not 0 <= cfg[k] < n]
+    if bad or cfg.pusher_zone == cfg.wait_zone:
+      raise ValueError(f"{lay.source}: standby env {', '.join(bad) or 'pusher_zone == wait_zone'}"
+                       f": needs two different handover zones of the map's {n}")
+    if cfg.next_goal < 0:
+      if lay.target is None:
+        raise ValueError(f"{lay.source}: no target 'T' for the next leg (set next_goal=<zone>)")
+      nxt = lay.xy_to_cell(lay.target)[None]
+    else:
+      nxt = lay.zone_cells(cfg.next_goal)
+    return [lay.zone_cells(cfg.wait_zone), nxt]  # field 0: the pusher's goal, 1: the next leg
+
+  def __init__(self, config, layout=None):
+    super().__init__(config, layout)
+    if self.spec.num_robots < 2:
+      raise ValueError("standby env needs scene.num_robots >= 2 (a pusher and a waiting robot)")
+    for k in ("radius", "path_margin", "active_margin"):
+      if not config[k] > 0:
+        raise ValueError(f"standby env {k}={config[k]} must be > 0")
+    lay, rad = self.layout, self.spec.robot_radius
+    zone = lay.zone_cells(config.wait_zone)
+    self._zone_xy = jnp.asarray(lay.cell_center(zone).mean(0), jnp.float32)
+    self._zone_field = jnp.asarray(F.distance_field(lay, zone, rad + 0.01, config.field_slope))
+    self._start_xy = jnp.asarray(lay.zone_center(config.pusher_zone), jnp.float32)
+    dist = [np.asarray(d) for d in self.fields.dist]
+    leg1 = descent_path(dist[0], lay, np.asarray(self._start_xy))
+    leg2 = descent_path(dist[1], lay, np.asarray(self._zone_xy))
+    self._route = jnp.asarray(np.concatenate([leg1, leg2]), jnp.float32)  # (n, 2)
+    # where the standby robot starts: the room beyond the wait zone (the next leg's room)
+    room = self.room_component(leg2[-1])
+    self._robot_cells = self.cells_xy(room, rad + 0.02)
+    self._pusher = make_heuristic(types.SimpleNamespace(
+        unwrapped=types.SimpleNamespace(obs_layout=PushEnv.obs_layout.fget(self),
+                                        spec=self.spec)))
+
+  # ---- the standby robot's view of the state ----
+  def standby_geometry(self, data, parcel_dist: jax.Array | None = None) -> dict[str, jax.Array]:
+    g = self.geometry(data, jnp.int32(0), robot=self.active)
+    cfg, rad = self.config, self.spec.robot_radius
+    r = g["robot"]
+    dz = F.lookup(self._zone_field, self.fields.cell, r)
+    zdir = F.direction(self._zone_field, self.fields.cell, r)
+    # the route still ahead of the parcel: from the route point nearest to it on
+    i_p = jnp.argmin(geo.safe_norm(self._route - g["parcel"]))
+    ahead = jnp.arange(self._route.shape[0]) >= i_p
+    d_route = jnp.where(ahead, geo.safe_norm(self._route - r), jnp.inf)
+    j = jnp.argmin(d_route)
+    nxt = self._route[jnp.minimum(j + 1, self._route.shape[0] - 1)]
+    path_dir = geo.safe_unit(nxt - self._route[j])
+    pusher = g["robots"][0]
+    d_active = geo.safe_norm(pusher - r)
+    # touching the parcel counts as a collision too (the standby robot must not push it)
+    touch_parcel = g["gap"] <= cfg.contact_tol
+    g.update(zone_dist=dz, zone_dir=zdir, route_point=self._route[j], route_dist=d_route[j],
+             route_dir=path_dir, pusher=pusher, pusher_dist=d_active,
+             collision=g["collision"] | touch_parcel)
+    in_way = d_route[j] < cfg.path_margin
+    near_active = d_active < 2 * rad + cfg.active_margin
+    g.update(in_way=in_way, near_active=near_active,
+             ready=(dz <= cfg.radius) & ~in_way & ~near_active & ~g["collision"])
+    return g
+
+  def observe_standby(self, g, prev_action) -> dict[str, jax.Array]:
+    vmax = self.spec.max_speed
+    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["robot"] + self._patch)
+    return dict(
+        robot_vel=g["robot_vel"] / vmax,
+        prev_action=prev_action,
+        zone_dir=g["zone_dir"],
+        zone_dist=jnp.minimum(g["zone_dist"], 10.0)[None],
+        zone_rel=self._zone_xy - g["robot"],
+        parcel_rel=g["parcel"] - g["robot"],
+        parcel_vel=g["parcel_vel"] / vmax,
+        parcel_to_zone=jnp.minimum(g["dist"], 10.0)[None],
+        pusher_rel=g["pusher"] - g["robot"],
+        route_rel=g["route_point"] - g["robot"],
+        route_dir=g["route_dir"],
+        occupancy=occ,
+    )
+
+  @property
+  def obs_layout(self) -> dict[str, slice]:
+    """The standby robot's observation blocks (the pusher's are `PushEnv.obs_layout`)."""
+    return self.layout_of(lambda: self.observe_standby(self.standby_geometry(self._data0),
+                                                       jnp.zeros(2)))
+
+  # ---- the API ----
+  def _sample_start(self, key):
+    st = self.config.start
+    kp, ky, kb, kr = jax.random.split(key, 4)
+    parcel = self._start_xy + jax.random.uniform(kp, (2,), minval=-st.jitter, maxval=st.jitter)
+    yaw = jax.random.uniform(ky, (), minval=-st.max_yaw, maxval=st.max_yaw)
+    u = F.direction(self.fields.dist[0], self.fields.cell, parcel)
+    back = jax.random.uniform(kb, (), minval=st.backoff_min, maxval=st.backoff_max)
+    pusher = geo.push_point(parcel, yaw, self.spec.parcel_half, u, self.spec.robot_radius, back)
+    waiter = self.pick(kr, self._robot_cells, lambda c: jnp.ones(c.shape[0], bool))
+    return parcel, yaw, pusher, waiter
+
+  def reset(self, key: jax.Array) -> State:
+    parcel, yaw, pusher, waiter = self._sample_start(key)
+    robots = self._park.at[0].set(pusher).at[self.active].set(waiter)
+    data = self.make_data(parcel, yaw, robots)
+    g = self.standby_geometry(data)
+    zero2 = jnp.zeros(2, jnp.float32)
+    obs = self.flatten(self.observe_standby(g, zero2))
+    zero = jnp.float32(0.0)
+    metrics = {f"reward/{k}": zero for k in self.config.reward.scales}
+    metrics.update(success=zero, nonfinite=zero, ready=zero, in_way=zero,
+                   dist_to_goal=g["zone_dist"])
+    info = dict(prev_action=zero2, pusher_prev=zero2, prev_zone_dist=g["zone_dist"])
+    return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    cfg = self.config
+    a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+    g0 = self.geometry(state.data, jnp.int32(0), robot=0)
+    a0 = self._pusher(self.flatten(PushEnv.observe(self, g0, state.info["pusher_prev"])))
+    a0 = jnp.clip(a0, -1.0, 1.0)
+    vmax = self.spec.max_speed
+    ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
+    ctrl = ctrl.at[0:2].set(a0 * vmax).at[2 * self.active:2 * self.active + 2].set(a * vmax)
+    data = step_physics(self.scene.mjx_model, state.data, ctrl, self._substeps)
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, state.data)
+    g = self.standby_geometry(data)
+    handover = g["dist"] <= cfg.success_radius
+    success = handover & g["ready"]
+    clip = cfg.reward.progress_clip
+    terms = dict(
+        approach=jnp.clip(state.info["prev_zone_dist"] - g["zone_dist"], -clip, clip),
+        proximity=jnp.maximum(g["zone_dist"] - cfg.radius, 0.0),
+        interference=g["in_way"].astype(jnp.float32),
+        near_active=g["near_active"].astype(jnp.float32),
+        collision=g["collision"].astype(jnp.float32),
+        smooth=jnp.sum(jnp.square(a - state.info["prev_action"])),
+        ready=g["ready"].astype(jnp.float32),
+        success=success.astype(jnp.float32),
+    )
+    scales = cfg.reward.scales
+    reward = jnp.where(finite, sum(terms[k] * scales[k] for k in scales), 0.0)
+    done = (handover | ~finite).astype(jnp.float32)
+    obs = self.flatten(self.observe_standby(g, a))
+    metrics = {f"reward/{k}": v for k, v in terms.items()}
+    metrics.update(success=success.astype(jnp.float32), nonfinite=(~finite).astype(jnp.float32),
+                   ready=terms["ready"], in_way=terms["interference"],
+                   dist_to_goal=g["zone_dist"])
+    info = dict(state.info, prev_action=a, pusher_prev=a0, prev_zone_dist=g["zone_dist"])
+    return state.replace(data=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
