@@ -113,49 +113,11 @@ class StandbyEnv(PushEnv):
                                         spec=self.spec)))
 
   # ---- the standby robot's view of the state ----
-  def standby_geometry(self, data, parcel_dist: jax.Array | None = None) -> dict[str, jax.Array]:
-    g = self.geometry(data, jnp.int32(0), robot=self.active)
-    cfg, rad = self.config, self.spec.robot_radius
-    r = g["robot"]
-    dz = F.lookup(self._zone_field, self.fields.cell, r)
-    zdir = F.direction(self._zone_field, self.fields.cell, r)
-    # the route still ahead of the parcel: from the route point nearest to it on
-    i_p = jnp.argmin(geo.safe_norm(self._route - g["parcel"]))
-    ahead = jnp.arange(self._route.shape[0]) >= i_p
-    d_route = jnp.where(ahead, geo.safe_norm(self._route - r), jnp.inf)
-    j = jnp.argmin(d_route)
-    nxt = self._route[jnp.minimum(j + 1, self._route.shape[0] - 1)]
-    path_dir = geo.safe_unit(nxt - self._route[j])
-    pusher = g["robots"][0]
-    d_active = geo.safe_norm(pusher - r)
-    # touching the parcel counts as a collision too (the standby robot must not push it)
-    touch_parcel = g["gap"] <= cfg.contact_tol
-    g.update(zone_dist=dz, zone_dir=zdir, route_point=self._route[j], route_dist=d_route[j],
-             route_dir=path_dir, pusher=pusher, pusher_dist=d_active,
-             collision=g["collision"] | touch_parcel)
-    in_way = d_route[j] < cfg.path_margin
-    near_active = d_active < 2 * rad + cfg.active_margin
-    g.update(in_way=in_way, near_active=near_active,
-             ready=(dz <= cfg.radius) & ~in_way & ~near_active & ~g["collision"])
-    return g
+  def standby_geometry(self, data) -> dict[str, jax.Array]:
+    return standby_view(self, data, self.active, 0, self._zone_field, self._route)
 
   def observe_standby(self, g, prev_action) -> dict[str, jax.Array]:
-    vmax = self.spec.max_speed
-    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["robot"] + self._patch)
-    return dict(
-        robot_vel=g["robot_vel"] / vmax,
-        prev_action=prev_action,
-        zone_dir=g["zone_dir"],
-        zone_dist=jnp.minimum(g["zone_dist"], 10.0)[None],
-        zone_rel=self._zone_xy - g["robot"],
-        parcel_rel=g["parcel"] - g["robot"],
-        parcel_vel=g["parcel_vel"] / vmax,
-        parcel_to_zone=jnp.minimum(g["dist"], 10.0)[None],
-        pusher_rel=g["pusher"] - g["robot"],
-        route_rel=g["route_point"] - g["robot"],
-        route_dir=g["route_dir"],
-        occupancy=occ,
-    )
+    return standby_blocks(self, g, self._zone_xy, prev_action)
 
   @property
   def obs_layout(self) -> dict[str, slice]:
@@ -225,3 +187,55 @@ class StandbyEnv(PushEnv):
                    dist_to_goal=g["zone_dist"])
     info = dict(state.info, prev_action=a, pusher_prev=a0, prev_zone_dist=g["zone_dist"])
     return state.replace(data=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
+
+
+def standby_view(env: PushEnv, data, robot, pusher, zone_field: jax.Array,
+                 route: jax.Array, limits=None) -> dict[str, jax.Array]:
+  """Robot ``robot``'s standby geometry in ``env``'s scene (``env.config`` holds ``radius``,
+  ``path_margin``, ``active_margin``, unless ``limits`` gives them): its distance to the zone along free space (``zone_field``,
+  at the robot's clearance), the nearest point of ``route`` (n, 2) still ahead of the parcel,
+  the pusher ``pusher`` (an index, traced or not), and readiness. The parcel's field is
+  ``env``'s field 0 (the pusher's goal: the zone). The relay calls this too."""
+  g = env.geometry(data, jnp.int32(0), robot=robot)
+  cfg = limits if limits is not None else env.config
+  rad, tol = env.spec.robot_radius, env.config.contact_tol
+  r = g["robot"]
+  dz = F.lookup(zone_field, env.fields.cell, r)
+  zdir = F.direction(zone_field, env.fields.cell, r)
+  # the route still ahead of the parcel: from the route point nearest to it on
+  i_p = jnp.argmin(geo.safe_norm(route - g["parcel"]))
+  ahead = jnp.arange(route.shape[0]) >= i_p
+  d_route = jnp.where(ahead, geo.safe_norm(route - r), jnp.inf)
+  j = jnp.argmin(d_route)
+  nxt = route[jnp.minimum(j + 1, route.shape[0] - 1)]
+  pusher_xy = g["robots"][pusher]
+  d_active = geo.safe_norm(pusher_xy - r)
+  # touching the parcel counts as a collision too (the standby robot must not push it)
+  collision = g["collision"] | (g["gap"] <= tol)
+  in_way = d_route[j] < cfg.path_margin
+  near_active = d_active < 2 * rad + cfg.active_margin
+  g.update(zone_dist=dz, zone_dir=zdir, route_point=route[j], route_dist=d_route[j],
+           route_dir=geo.safe_unit(nxt - route[j]), pusher=pusher_xy, pusher_dist=d_active,
+           collision=collision, in_way=in_way, near_active=near_active,
+           ready=(dz <= cfg.radius) & ~in_way & ~near_active & ~collision)
+  return g
+
+
+def standby_blocks(env: PushEnv, g, zone_xy, prev_action) -> dict[str, jax.Array]:
+  """The standby skill's observation blocks from `standby_view`'s geometry."""
+  vmax = env.spec.max_speed
+  occ = F.lookup(env.fields.occupancy, env.fields.cell, g["robot"] + env._patch)
+  return dict(
+      robot_vel=g["robot_vel"] / vmax,
+      prev_action=prev_action,
+      zone_dir=g["zone_dir"],
+      zone_dist=jnp.minimum(g["zone_dist"], 10.0)[None],
+      zone_rel=zone_xy - g["robot"],
+      parcel_rel=g["parcel"] - g["robot"],
+      parcel_vel=g["parcel_vel"] / vmax,
+      parcel_to_zone=jnp.minimum(g["dist"], 10.0)[None],
+      pusher_rel=g["pusher"] - g["robot"],
+      route_rel=g["route_point"] - g["robot"],
+      route_dir=g["route_dir"],
+      occupancy=occ,
+  )

@@ -1,0 +1,198 @@
+"""The relay: every robot of a map and the parcel in one scene, each robot running its skill.
+
+`RelayEnv(layout, route, skills)` holds one MJX scene with all the map's robots and, for each leg
+of the route (`relay_mjx.relay.route`), that leg's skill env built on the same map and robot
+count (a `RoomEnv` pushing to the leg's goal, a `CorridorEnv` from zone to zone). The skill envs
+are used for their pure functions alone: geometry of robot i, observation, frame, success. So a
+robot's observation is built exactly as its skill's policy was trained on, from the shared state.
+Waiting robots see the standby skill's observation (`relay_mjx.envs.standby.standby_view`).
+
+The coordinator's rules (`relay_mjx.relay.coordinator`) decide, every step and per robot, who
+pushes (the robot of the current leg), who stands by (a robot with a leg still ahead, at that
+leg's start zone), who holds still (no leg ahead), and when the parcel changes hands.
+
+`step(state, act)` takes ``act(skill, obs) -> action`` for the skills "room", "corridor" and
+"standby" (batched over a leading axis); a policy's action is in its skill env's frame, and the
+env turns it into world velocities.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+from flax import struct
+
+from relay_mjx.envs import geometry as geo
+from relay_mjx.envs.corridor import CorridorEnv
+from relay_mjx.envs.room import RoomEnv
+from relay_mjx.envs.standby import standby_blocks, standby_view
+from relay_mjx.maps import fields as F
+from relay_mjx.maps.layout import Layout
+from relay_mjx.relay import coordinator as C
+from relay_mjx.relay.route import CORRIDOR, ROOM, TARGET, Route
+from relay_mjx.sim.scene import step_physics
+from mujoco import mjx
+
+
+def default_config() -> ml_collections.ConfigDict:
+  return ml_collections.ConfigDict(dict(
+      episode_length=2500,  # steps before an undelivered episode ends
+      max_yaw=0.3,  # the parcel's start yaw, uniform in +-
+      # standby: near a zone within `radius` (along free space), out of the route ahead by
+      # `path_margin`, off the pusher by `active_margin` (the standby env's defaults)
+      radius=0.8, path_margin=0.45, active_margin=0.15,
+      clear_radius=0.7,  # a robot with no leg ahead backs off the parcel to this distance (m)
+  ))
+
+
+@struct.dataclass
+class RelayState:
+  data: mjx.Data
+  leg: jax.Array  # () int32 the current leg
+  prev_action: jax.Array  # (R, 2) each robot's last action, in its skill's frame
+  steps: jax.Array  # () int32
+  delivered: jax.Array  # () bool
+  t_delivered: jax.Array  # () int32 steps to delivery (episode_length if never)
+  handovers: jax.Array  # () int32
+  collisions: jax.Array  # () int32 robot-steps in collision
+  interference: jax.Array  # () int32 robot-steps a waiting robot stood on the route ahead
+  wait_steps: jax.Array  # () int32 steps the parcel waited at a zone for its next robot
+  roles: jax.Array  # (R,) int32 each robot's role at the last step (coordinator.ROLES)
+
+
+class RelayEnv:
+  def __init__(self, layout: Layout, route: Route, skills: dict[str, ml_collections.ConfigDict],
+               config: ml_collections.ConfigDict | None = None):
+    """``skills``: the env configs of the "room" and "corridor" skills (a policy's own, so its
+    observation matches); map, goals and robot count are set here."""
+    self.layout, self.route = layout, route
+    self.config = config if config is not None else default_config()
+    self.num_robots = max(layout.robot_starts) + 1
+    self.legs = route.legs
+    self.leg_envs = [self._leg_env(leg, skills) for leg in self.legs]
+    base = self.leg_envs[0]
+    self.scene, self.spec, self._substeps = base.scene, base.spec, base._substeps
+    self._robot_starts = jnp.asarray(np.stack([
+        layout.robot_starts.get(i, np.asarray(base._park[i])) for i in range(self.num_robots)]),
+        jnp.float32)
+    self._route = jnp.asarray(route.path, jnp.float32)
+    rad = self.spec.robot_radius
+    # leg j's start zone, as a robot-clearance field (leg 0 starts at P: no standby for it)
+    self._zone_fields = [None] + [
+        jnp.asarray(F.distance_field(layout, layout.zone_cells(leg.start), rad + 0.01,
+                                     base.config.field_slope)) for leg in self.legs[1:]]
+    self._zone_xy = [None] + [jnp.asarray(layout.zone_center(leg.start), jnp.float32)
+                              for leg in self.legs[1:]]
+    self.leg_robot = jnp.asarray([leg.robot for leg in self.legs], jnp.int32)
+
+  def _leg_env(self, leg, skills):
+    cfg = skills[leg.skill].copy_and_resolve_references()
+    with cfg.unlocked():
+      cfg.scene.num_robots = self.num_robots
+      if leg.skill == ROOM:
+        cfg.goal = -1 if leg.goal == TARGET else int(leg.goal)
+        cfg.lesson = 3
+        return RoomEnv(cfg, self.layout)
+      cfg.start_zone, cfg.goal_zone = int(leg.start), int(leg.goal)
+      cfg.start.spread = 0.0
+      return CorridorEnv(cfg, self.layout)
+
+  # ---- observations of the shared state ----
+  def leg_view(self, k: int, data, prev_action):
+    """Leg k's pusher (static k): (geometry, observation, frame)."""
+    env, rob = self.leg_envs[k], self.legs[k].robot
+    g = env.geometry(data, jnp.int32(0), robot=rob)
+    return g, env.flatten(env.observe(g, prev_action[rob])), env.frame(g)
+
+  def standby_view(self, j: int, robot: int, data, pusher, prev_action):
+    """Robot ``robot`` waiting for leg j (static j >= 1) at its start zone: (geometry, obs)."""
+    env = self.leg_envs[j - 1]  # its field 0 is leg j's start zone (leg j-1's goal)
+    g = standby_view(env, data, robot, pusher, self._zone_fields[j], self._route,
+                     limits=self.config)
+    return g, env.flatten(standby_blocks(env, g, self._zone_xy[j], prev_action[robot]))
+
+  # ---- the episode ----
+  def reset(self, key: jax.Array) -> RelayState:
+    ky, = jax.random.split(key, 1)
+    yaw = jax.random.uniform(ky, (), minval=-self.config.max_yaw, maxval=self.config.max_yaw)
+    p = jnp.asarray(self.layout.parcel_start, jnp.float32)
+    data = self.leg_envs[0].make_data(p, yaw, self._robot_starts)
+    r = self.num_robots
+    z = jnp.int32(0)
+    return RelayState(data=data, leg=z, prev_action=jnp.zeros((r, 2), jnp.float32), steps=z,
+                      delivered=jnp.bool_(False), t_delivered=jnp.int32(
+                          self.config.episode_length), handovers=z, collisions=z,
+                      interference=z, wait_steps=z, roles=jnp.zeros(r, jnp.int32))
+
+  def step(self, state: RelayState, act: Callable[[str, jax.Array], jax.Array]) -> RelayState:
+    data, k, prev = state.data, state.leg, state.prev_action
+    n_legs, r_all = len(self.legs), self.num_robots
+    # every leg's pusher view (static loop over legs), then the current leg's
+    views = [self.leg_view(j, data, prev) for j in range(n_legs)]
+    push_raw = jnp.stack([jnp.clip(act(self.legs[j].skill, o), -1.0, 1.0)
+                          for j, (g, o, f) in enumerate(views)])  # (L, 2), skill frames
+    push_a = jnp.stack([geo.from_frame(f, push_raw[j])
+                        for j, (g, o, f) in enumerate(views)])  # (L, 2) world
+    at_goal = jnp.stack([self.leg_envs[j]._success(g) for j, (g, o, f) in enumerate(views)])[k]
+    collide = jnp.stack([g["collision"] for g, o, f in views])[k]
+    active = self.leg_robot[k]
+    # who waits for which leg (coordinator), and the standby views they need
+    upcoming = C.upcoming_leg(k, self.leg_robot, r_all)  # (R,) first leg ahead, -1 none
+    roles = C.roles(k, self.leg_robot, upcoming, r_all)
+    sb_a = jnp.zeros((r_all, 2), jnp.float32)
+    sb_ready = jnp.zeros(r_all, bool)
+    sb_way = jnp.zeros(r_all, bool)
+    sb_coll = jnp.zeros(r_all, bool)
+    for j in range(1, n_legs):
+      for rob in range(r_all):
+        if rob not in [leg.robot for leg in self.legs[j:]]:
+          continue  # this robot never waits for leg j
+        g, o = self.standby_view(j, rob, data, active, prev)
+        here = upcoming[rob] == j
+        a = jnp.clip(act("standby", o), -1.0, 1.0)
+        sb_a = sb_a.at[rob].set(jnp.where(here, a, sb_a[rob]))
+        sb_ready = sb_ready.at[rob].set(jnp.where(here, g["zone_dist"] <= self.config.radius,
+                                                  sb_ready[rob]))
+        sb_way = sb_way.at[rob].set(jnp.where(here, g["in_way"], sb_way[rob]))
+        sb_coll = sb_coll.at[rob].set(jnp.where(here, g["collision"], sb_coll[rob]))
+    # the handover: the parcel at leg k's goal and leg k+1's robot in place (or the same robot)
+    nxt = jnp.minimum(k + 1, n_legs - 1)
+    incoming = self.leg_robot[nxt]
+    in_place = (incoming == active) | sb_ready[incoming]
+    hand = at_goal & (k < n_legs - 1) & in_place
+    waiting = at_goal & (k < n_legs - 1) & ~in_place
+    delivered = state.delivered | (at_goal & (k == n_legs - 1))
+    # actions: the pusher pushes (holds while the parcel waits at the zone), standby robots
+    # stand by, the rest hold still; nothing moves once delivered
+    is_active = jnp.arange(r_all) == active
+    robots_xy = data.qpos[self.scene.robot_qpos]
+    parcel_xy = data.qpos[self.scene.parcel_qpos[:2]]
+    hold_a = C.retreat(robots_xy, parcel_xy, self.config.clear_radius)
+    world = jnp.where(is_active[:, None], jnp.where(waiting, 0.0, push_a[k])[None],
+                      jnp.where((roles == C.STANDBY)[:, None], sb_a, hold_a))
+    world = jnp.where(delivered, 0.0, world)
+    ctrl = world.reshape(-1) * self.spec.max_speed
+    ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32).at[:2 * r_all].set(ctrl)
+    new = step_physics(self.scene.mjx_model, data, ctrl, self._substeps)
+    finite = jnp.all(jnp.isfinite(new.qpos)) & jnp.all(jnp.isfinite(new.qvel))
+    new = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, data)
+    given = jnp.where(is_active[:, None], push_raw[k][None], sb_a)
+    live = ~state.delivered
+    return state.replace(
+        data=new,
+        leg=jnp.where(hand, k + 1, k).astype(jnp.int32),
+        prev_action=jnp.where(live, given, prev),
+        steps=state.steps + 1,
+        delivered=delivered,
+        t_delivered=jnp.where(delivered & ~state.delivered, state.steps + 1, state.t_delivered),
+        handovers=state.handovers + (hand & (incoming != active)).astype(jnp.int32),
+        collisions=state.collisions + live * (collide.astype(jnp.int32) + jnp.sum(
+            sb_coll & (roles == C.STANDBY)).astype(jnp.int32)),
+        interference=state.interference + live * jnp.sum(
+            sb_way & (roles == C.STANDBY)).astype(jnp.int32),
+        wait_steps=state.wait_steps + (live & waiting).astype(jnp.int32),
+        roles=roles)

@@ -1,0 +1,1 @@
+"""The asynchronous relay: a map's route (`route`), the coordinator's rules (`coordinator`)."""

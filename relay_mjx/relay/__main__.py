@@ -1,0 +1,66 @@
+"""python -m relay_mjx.relay --map FILE [--runs DIR] [--episodes N] [--json] [--out FILE]
+
+Runs the asynchronous relay on a map with the trained skills (found by name under ``--runs``)
+and, on the same episode starts, its baselines; reports delivery success with its 95% CI, time to
+delivery, handovers, collisions and interference. A map with no valid relay is reported in one
+line (exit code 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(prog="python -m relay_mjx.relay", description=__doc__.split("\n")[3])
+  p.add_argument("--map", required=True, help="a shipped map name or a map file")
+  p.add_argument("--runs", default="results/policies",
+                 help="where the skill policies are, by name (default: results/policies)")
+  p.add_argument("--room", default="room_l3", help="room skill: a policy name or 'heuristic'")
+  p.add_argument("--corridor", default="corridor_l2",
+                 help="corridor skill: a policy name or 'heuristic'")
+  p.add_argument("--standby", default="heuristic",
+                 help="standby skill: a policy name or 'heuristic' (default; none is trained)")
+  p.add_argument("--heuristic", action="store_true", help="the heuristic in every role")
+  p.add_argument("--episodes", type=int, default=1000, help="episodes (default: 1000)")
+  p.add_argument("--steps", type=int, default=None, help="episode length (default: 2500)")
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--no-baselines", action="store_true", help="the relay alone")
+  p.add_argument("--json", action="store_true", help="print the report as JSON")
+  p.add_argument("--out", default=None, help="also write the report here, with provenance")
+  a = p.parse_args(argv)
+  if a.episodes < 1:
+    p.error("--episodes must be at least 1")
+  from relay_mjx import provenance
+  from relay_mjx.maps.layout import MapError, load_map
+  from relay_mjx.relay.route import NoRelay, derive_route
+  from relay_mjx.relay.run import heuristic_skills, relay_report, trained_skills
+  from relay_mjx.training.checkpoint import CheckpointError
+  try:
+    layout = load_map(a.map)
+    derive_route(layout)  # a map with no valid relay fails here, before anything compiles
+    skills = heuristic_skills() if a.heuristic else trained_skills(
+        a.runs, dict(room=a.room, corridor=a.corridor, standby=a.standby))
+    rep = relay_report(layout, skills, a.episodes, a.seed, a.steps,
+                       baselines=not a.no_baselines,
+                       log=(lambda *_: None) if a.json else print)
+  except NoRelay as e:
+    print(f"relay_mjx.relay: no valid relay: {e}", file=sys.stderr)
+    return 2
+  except (MapError, FileNotFoundError, CheckpointError, ValueError) as e:
+    print(f"relay_mjx.relay: error: {e}", file=sys.stderr)
+    return 2
+  rep = dict(name="relay", map=a.map, seeds=[a.seed], **rep,
+             **provenance.provenance(" ".join(["python -m relay_mjx.relay"] + (
+                 argv if argv is not None else sys.argv[1:]))))
+  if a.out:
+    provenance.write_json(a.out, rep)
+  if a.json:
+    print(json.dumps(rep, indent=2, default=float))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,110 @@
+"""A map's relay route, from its topology alone: legs, their skills, and which robot serves each.
+
+The parcel's way from ``P`` to ``T`` is the descent of T's distance field (at the parcel's
+clearance) from ``P``. The handover zones it passes through, in order, cut it into legs. A
+corridor of the map (`relay_mjx.maps.generate.corridor_zones`: a piece of corridor floor with a
+zone at each mouth) entered at zone a and left at zone b is a Corridor Helper Pushing leg a -> b;
+everything between corridors is a Room Pushing leg (``P`` -> the first zone, a corridor's exit ->
+the next corridor's entry, the last exit -> ``T``). Legs are served in order, each by the
+unassigned robot nearest (along free space, at the robot's clearance) to where the leg starts;
+when every robot that can get there is taken, the previous leg's robot goes on with the next leg
+(it switches skill at the zone, and that handover needs no wait).
+
+`derive_route` raises `NoRelay` with one clear line when the map has no valid relay: no ``P`` or
+``T``, ``T`` unreachable for the parcel, no robot on the map, or no robot that can reach ``P``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from relay_mjx.maps import fields as F
+from relay_mjx.maps.generate import corridor_zones
+from relay_mjx.maps.layout import PARCEL_CLEARANCE, Layout
+
+ROOM, CORRIDOR = "room", "corridor"
+TARGET = -1  # a leg's goal: the target 'T' (else a zone index)
+START = -1  # a leg's start: the parcel start 'P' (else a zone index)
+
+
+class NoRelay(ValueError):
+  """The map has no valid relay (the message says why, in one line)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Leg:
+  skill: str  # ROOM or CORRIDOR
+  start: int  # START ('P') or the zone the leg starts at
+  goal: int  # TARGET ('T') or the zone the leg ends at
+  robot: int  # the robot that pushes this leg
+
+
+@dataclasses.dataclass(frozen=True)
+class Route:
+  legs: tuple[Leg, ...]
+  zones: tuple[int, ...]  # the zones the parcel passes, in order
+  path: np.ndarray  # (n, 2) the parcel's way, P -> T
+
+  def describe(self) -> str:
+    name = lambda z, end: ("T" if end else "P") if z < 0 else f"zone {z}"
+    return "; ".join(f"{leg.skill} {name(leg.start, False)} -> {name(leg.goal, True)} "
+                     f"(robot {leg.robot})" for leg in self.legs)
+
+
+def parcel_way(layout: Layout) -> np.ndarray:
+  """(n, 2) the parcel's way from P to T: the descent of T's field from P."""
+  from relay_mjx.envs.corridor import descent_path  # local: envs import the relay's users
+  if layout.parcel_start is None or layout.target is None:
+    raise NoRelay(f"{layout.source}: a relay needs a parcel start 'P' and a target 'T'")
+  dist = F.distance_field(layout, layout.xy_to_cell(layout.target)[None], PARCEL_CLEARANCE)
+  r, c = layout.xy_to_cell(layout.parcel_start)
+  if dist[r, c] >= 0.5 * F.UNREACHABLE:
+    raise NoRelay(f"{layout.source}: the parcel cannot reach 'T' from 'P' at its clearance")
+  return descent_path(dist, layout, layout.parcel_start)
+
+
+def zones_on(layout: Layout, path: np.ndarray) -> list[int]:
+  """The handover zones the path passes through, in order (each once per visit)."""
+  out = []
+  for rc in layout.xy_to_cell(path):
+    z = int(layout.handover_zone[tuple(rc)])
+    if z >= 0 and (not out or out[-1] != z):
+      out.append(z)
+  return out
+
+
+def derive_route(layout: Layout) -> Route:
+  path = parcel_way(layout)
+  zones = zones_on(layout, path)
+  corridors = {frozenset(p): p for p in corridor_zones(layout, strict=False)}
+  pieces = []  # (skill, start, goal)
+  here, i = START, 0
+  while i < len(zones):
+    z = zones[i]
+    nxt = zones[i + 1] if i + 1 < len(zones) else None
+    if nxt is not None and frozenset((z, nxt)) in corridors:
+      if here != z:
+        pieces.append((ROOM, here, z))
+      pieces.append((CORRIDOR, z, nxt))
+      here, i = nxt, i + 2
+    else:  # a zone passed in a room (or a mouth with no exit on the way): not a handover
+      i += 1
+  pieces.append((ROOM, here, TARGET))
+  legs, free = [], dict(layout.robot_starts)
+  for skill, start, goal in pieces:
+    at = layout.parcel_start if start == START else layout.zone_center(start)
+    field = F.distance_field(layout, layout.xy_to_cell(at)[None], 0.09)
+    reach = {i: float(field[tuple(layout.xy_to_cell(xy))]) for i, xy in free.items()}
+    ok = {i: d for i, d in reach.items() if d < 0.5 * F.UNREACHABLE}
+    if ok:
+      pick = min(ok, key=lambda i: (ok[i], i))
+      del free[pick]
+    elif legs:  # no robot left to hand over to: the last leg's robot goes on with this one
+      pick = legs[-1].robot
+    else:
+      raise NoRelay(f"{layout.source}: no robot can reach 'P'" if layout.robot_starts else
+                    f"{layout.source}: the map has no robot start (digits 0-9)")
+    legs.append(Leg(skill, start, goal, pick))
+  return Route(legs=tuple(legs), zones=tuple(zones), path=path)

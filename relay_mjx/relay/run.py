@@ -1,0 +1,133 @@
+"""Relay episodes, batched and jitted, with trained skills or the heuristics; their report.
+
+`evaluate_relay(env, act, key, episodes)` runs ``episodes`` relay episodes at once (vmapped
+`RelayEnv.step` in a `lax.scan`) and returns per-episode numpy arrays. `relay_report` runs the
+relay with the chosen skills and, on the same episode starts, the two baselines: the relay with
+the heuristic in every role, and one robot pushing the whole way with the room policy (no
+relay).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+from relay_mjx.agents.heuristic import make_heuristic, make_standby_heuristic
+from relay_mjx.envs import default_config
+from relay_mjx.envs.relay import RelayEnv
+from relay_mjx.envs.relay import default_config as relay_config
+from relay_mjx.envs.standby import StandbyEnv
+from relay_mjx.envs.standby import default_config as standby_config
+from relay_mjx.relay.route import ROOM, START, TARGET, Leg, Route, derive_route
+from relay_mjx.training.rollout import wilson_ci
+
+SKILLS = ("room", "corridor", "standby")
+
+
+def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
+                   steps: int | None = None) -> dict[str, np.ndarray]:
+  steps = int(steps or env.config.episode_length)
+
+  @jax.jit
+  def run(keys):
+    def one(k):
+      s = env.reset(k)
+      s = jax.lax.scan(lambda s, _: (env.step(s, act), None), s, None, length=steps)[0]
+      return dict(delivered=s.delivered, t_delivered=s.t_delivered, handovers=s.handovers,
+                  collisions=s.collisions, interference=s.interference, wait_steps=s.wait_steps)
+    return jax.vmap(one)(keys)
+  return {k: np.asarray(v) for k, v in jax.device_get(run(jax.random.split(key, episodes))).items()}
+
+
+def summarise(r: dict[str, np.ndarray]) -> dict[str, Any]:
+  n = len(r["delivered"])
+  ok = r["delivered"].astype(bool)
+  lo, hi = wilson_ci(float(ok.sum()), n)
+  mean = lambda x: float(np.mean(x)) if len(x) else None
+  return dict(success=float(ok.mean()), success_ci95=[lo, hi], episodes=n,
+              time_to_delivery_steps=mean(r["t_delivered"][ok]),
+              handovers=mean(r["handovers"]), collisions=mean(r["collisions"]),
+              interference=mean(r["interference"]), wait_steps=mean(r["wait_steps"]))
+
+
+@dataclasses.dataclass
+class Skills:
+  """Per skill: (env config its observation is built with, obs -> action, where it came from)."""
+  configs: dict[str, Any]
+  policies: dict[str, Callable]
+  sources: dict[str, str]
+
+  def act(self, skill, obs):
+    return self.policies[skill](obs)
+
+
+def heuristic_skills() -> Skills:
+  """The heuristic in every role. The standby heuristic reads only its observation's layout,
+  which no map changes: it is built on the shipped corridor map's standby env."""
+  configs = dict(room=default_config("room"), corridor=default_config("corridor", 1))
+  sb = StandbyEnv(standby_config())
+  return Skills(configs, dict(standby=make_standby_heuristic(sb)),
+                dict(room="heuristic", corridor="heuristic", standby="heuristic"))
+
+
+def trained_skills(runs: str, names: dict[str, str]) -> Skills:
+  """Policies ``runs/NAME`` for room and corridor; standby a policy or 'heuristic'."""
+  from relay_mjx.agents.policy import load_policy
+  sk = heuristic_skills()
+  for skill in SKILLS:
+    name = names.get(skill, "heuristic")
+    if name == "heuristic":
+      continue
+    pol = load_policy(os.path.join(runs, name) if not os.path.isdir(name) else name)
+    if pol.env_kind != skill:
+      raise ValueError(f"{name}: a {pol.env_kind} policy, not a {skill} one")
+    sk.configs[skill] = pol.config.env
+    sk.policies[skill] = pol
+    sk.sources[skill] = name
+  return sk
+
+
+def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
+  """Heuristic pushers read the obs layout of the leg env they push in (same for every leg of
+  a skill)."""
+  pol = dict(sk.policies)
+  for leg, lenv in zip(env.legs, env.leg_envs):
+    if sk.sources[leg.skill] == "heuristic" and leg.skill not in pol:
+      pol[leg.skill] = make_heuristic(lenv)
+  return dataclasses.replace(sk, policies=pol)
+
+
+def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
+                 steps: int | None = None, baselines: bool = True, log=print) -> dict[str, Any]:
+  route = derive_route(layout)
+  key = jax.random.PRNGKey(seed)
+  out = dict(route=route.describe(), legs=[dataclasses.asdict(l) for l in route.legs],
+             skills=skills.sources)
+  runs = [("relay", skills, route)]
+  if baselines:
+    runs += [("relay_heuristic", heuristic_skills(), route),
+             ("single_robot_room", skills, Route(legs=(Leg(ROOM, START, TARGET,
+                                                           route.legs[0].robot),),
+                                                 zones=(), path=route.path))]
+  for name, sk, rt in runs:
+    t = time.time()
+    env = RelayEnv(layout, rt, sk.configs, relay_config())
+    sk = _bind_heuristics(env, sk)
+    res = summarise(evaluate_relay(env, sk.act, key, episodes, steps))
+    res.update(wall_time_s=time.time() - t, route=rt.describe(),
+               skills={l.skill: sk.sources[l.skill] for l in rt.legs} | {
+                   "standby": sk.sources["standby"]})
+    out[name] = res
+    log(f"[relay] {name}: success {res['success']:.3f} ({res['success_ci95'][0]:.3f}-"
+        f"{res['success_ci95'][1]:.3f}), {res['episodes']} episodes, delivery "
+        f"{res['time_to_delivery_steps'] or float('nan'):.0f} steps, handovers "
+        f"{res['handovers']:.2f} ({time.time() - t:.0f} s)")
+  return out
+
+
+__all__ = ["evaluate_relay", "relay_report", "trained_skills", "heuristic_skills", "summarise"]

@@ -1,0 +1,120 @@
+"""The relay: its route from a map's topology, the coordinator's rules, observations that match the
+single-skill envs, a heuristic relay that delivers, and the CLI's report of a map with no relay."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from relay_mjx.envs import make_env
+from relay_mjx.envs.relay import RelayEnv
+from relay_mjx.maps.layout import load_map
+from relay_mjx.relay import coordinator as C
+from relay_mjx.relay.__main__ import main as relay_main
+from relay_mjx.relay.route import CORRIDOR, ROOM, START, TARGET, NoRelay, derive_route
+from relay_mjx.relay.run import evaluate_relay, heuristic_skills, _bind_heuristics
+
+
+def test_route_of_the_shipped_maps():
+  r = derive_route(load_map("corridor"))
+  assert [(l.skill, l.start, l.goal) for l in r.legs] == [
+      (ROOM, START, 0), (CORRIDOR, 0, 1), (ROOM, 1, TARGET)]
+  assert len({l.robot for l in r.legs}) == 3  # three robots, one leg each
+  m = derive_route(load_map("maze"))
+  assert [(l.skill, l.start, l.goal) for l in m.legs] == [
+      (ROOM, START, 0), (CORRIDOR, 0, 3), (ROOM, 3, TARGET)]
+  one = derive_route(load_map("room"))
+  assert [(l.skill, l.start, l.goal) for l in one.legs] == [(ROOM, START, TARGET)]
+
+
+def test_fewer_robots_than_legs_reuse_the_last_pusher():
+  import os
+  lay = load_map(os.path.join(os.path.dirname(__file__), "..", "maps", "heldout",
+                              "map_9001.txt"))
+  r = derive_route(lay)
+  assert len(r.legs) == 3 and len(lay.robot_starts) == 2
+  assert r.legs[2].robot == r.legs[1].robot  # the corridor pusher goes on into the room
+
+
+def _strip(text, chars):
+  return "\n".join("".join("." if ch in chars else ch for ch in line)
+                   for line in text.splitlines()) + "\n"
+
+
+def _corridor_text():
+  import os
+  from relay_mjx.shipped import shipped_dir
+  with open(os.path.join(shipped_dir("maps"), "corridor.txt"), encoding="utf-8") as f:
+    return f.read()
+
+
+@pytest.mark.parametrize("chars, match", [("T", "target 'T'"), ("012", "no robot start")])
+def test_a_map_with_no_relay_raises_one_clear_line(chars, match):
+  text = _strip(_corridor_text(), chars)
+  with pytest.raises(NoRelay, match=match):
+    derive_route(load_map(text))
+
+
+def test_the_cli_reports_a_map_with_no_relay(tmp_path, capsys):
+  path = tmp_path / "no_robots.txt"
+  path.write_text(_strip(_corridor_text(), "012"))
+  assert relay_main(["--map", str(path), "--heuristic", "--episodes", "2"]) == 2
+  err = capsys.readouterr().err.strip()
+  assert err.startswith("relay_mjx.relay: no valid relay:") and "no robot start" in err
+  assert len(err.splitlines()) == 1
+
+
+def test_coordinator_roles():
+  leg_robot = jnp.asarray([0, 1, 2])
+  for k, want in [(0, [C.ACTIVE, C.STANDBY, C.STANDBY]), (1, [C.HOLD, C.ACTIVE, C.STANDBY]),
+                  (2, [C.HOLD, C.HOLD, C.ACTIVE])]:
+    up = C.upcoming_leg(k, leg_robot, 3)
+    assert C.roles(k, leg_robot, up, 3).tolist() == want
+  assert C.upcoming_leg(0, leg_robot, 3).tolist() == [-1, 1, 2]
+  # a robot serving two legs stays active across them; an unused robot holds
+  reuse = jnp.asarray([0, 1, 1])
+  assert C.roles(1, reuse, C.upcoming_leg(1, reuse, 3), 3).tolist() == [C.HOLD, C.ACTIVE,
+                                                                        C.HOLD]
+  # never all idle: at every leg of any assignment exactly one robot is active
+  rng = np.random.default_rng(0)
+  for _ in range(20):
+    lr = jnp.asarray(rng.integers(0, 4, size=5))
+    for k in range(5):
+      roles = C.roles(k, lr, C.upcoming_leg(k, lr, 4), 4)
+      assert int(jnp.sum(roles == C.ACTIVE)) == 1
+  # holding robots back off the parcel, and only when near it
+  a = C.retreat(jnp.asarray([[1.0, 0.0], [5.0, 0.0]]), jnp.asarray([0.5, 0.0]), 0.7)
+  np.testing.assert_allclose(np.asarray(a), [[1.0, 0.0], [0.0, 0.0]], atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def corridor_relay():
+  lay = load_map("corridor")
+  sk = heuristic_skills()
+  env = RelayEnv(lay, derive_route(lay), sk.configs)
+  return env, _bind_heuristics(env, sk)
+
+
+def test_relay_observations_equal_the_single_skill_envs(corridor_relay):
+  env, _ = corridor_relay
+  corridor = make_env("corridor", map=load_map("corridor"), lesson=1)
+  parcel, yaw = jnp.asarray([3.0, 1.15]), jnp.float32(0.1)
+  pusher = jnp.asarray([2.7, 1.1])
+  robots = env._robot_starts.at[env.legs[1].robot].set(pusher)
+  data = env.leg_envs[0].make_data(parcel, yaw, robots)
+  prev = jnp.zeros((env.num_robots, 2)).at[env.legs[1].robot].set(jnp.asarray([0.3, -0.2]))
+  _, obs, _ = env.leg_view(1, data, prev)
+  single = corridor.make_data(parcel, yaw, pusher[None])
+  want = corridor.flatten(corridor.observe(corridor.geometry(single, jnp.int32(0)),
+                                           jnp.asarray([0.3, -0.2])))
+  np.testing.assert_allclose(np.asarray(obs), np.asarray(want), atol=1e-5)
+
+
+def test_the_heuristic_relay_delivers_on_the_straight_corridor(corridor_relay):
+  env, sk = corridor_relay
+  r = evaluate_relay(env, sk.act, jax.random.PRNGKey(0), 4, steps=1200)
+  assert r["delivered"].mean() >= 0.75
+  assert np.all(r["handovers"][r["delivered"]] == 2)  # P -> zone 0 -> zone 1 -> T
+  assert np.all(r["t_delivered"][r["delivered"]] < 1200)
