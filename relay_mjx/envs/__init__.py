@@ -43,7 +43,7 @@ def lesson_config(kind: str, config: ml_collections.ConfigDict,
 def default_config(kind: str, lesson: int | None = None) -> ml_collections.ConfigDict:
   if kind not in _KINDS:
     raise ValueError(f"unknown env kind {kind!r}; known: {', '.join(sorted(_KINDS))} "
-                     "(the relay arrives with its issue)")
+                     "(the relay is relay_mjx.envs.relay.RelayEnv, built from a route)")
   cfg = _KINDS[kind][1](lesson)
   if lesson is not None:
     cfg.lesson = lesson
