@@ -29,7 +29,7 @@ import numpy as np
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.push import PushEnv, base_config
 from relay_mjx.maps import fields as F
-from relay_mjx.maps.layout import load_map
+from relay_mjx.maps.layout import ROOM, load_map
 
 LESSONS = {1: dict(map="corridor", start_zone=0, goal_zone=1, episode_length=300),
            2: dict(map="maze", start_zone=0, goal_zone=3, episode_length=800)}
@@ -69,7 +69,11 @@ class CorridorEnv(PushEnv):
   kind = "corridor"
 
   def _goal_cells(self):
-    return [self.layout.zone_cells(self.config.goal_zone)]
+    zone = self.layout.zone_cells(self.config.goal_zone)
+    beyond = float(self.config.get("goal_beyond", 0.0))
+    if beyond <= 0.0:
+      return [zone]
+    return [beyond_zone(self.layout, zone, beyond)]
 
   def __init__(self, config, layout=None):
     layout = layout if layout is not None else load_map(config.map)
@@ -150,6 +154,20 @@ class CorridorEnv(PushEnv):
     return dict(candidates=jnp.concatenate(
         [to(cand - g["robot"]), to(cand - g["parcel"]), clear[:, None]], -1),
         aff_patch=occ, robot_clear=robot_clear[None])
+
+
+def beyond_zone(layout, zone: np.ndarray, depth: float) -> np.ndarray:
+  """(n, 2) the room cells about ``depth`` metres beyond the zone (a band one cell wide): the
+  goal of a corridor leg that hands the parcel over in the room, not in the corridor's mouth."""
+  from scipy import ndimage
+  mask = np.zeros(layout.walls.shape, bool)
+  mask[tuple(zone.T)] = True
+  d = ndimage.distance_transform_edt(~mask) * layout.cell  # metres to the nearest zone cell
+  room = (layout.region == ROOM) & ~layout.walls & (layout.handover_zone < 0)
+  band = room & (d >= depth) & (d < depth + layout.cell)
+  if not band.any():
+    raise ValueError(f"{layout.source}: no room cells {depth} m beyond the zone")
+  return np.argwhere(band)
 
 
 def descent_path(dist: np.ndarray, layout, start_xy) -> np.ndarray:

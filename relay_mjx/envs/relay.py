@@ -46,6 +46,10 @@ def default_config() -> ml_collections.ConfigDict:
       # `path_margin`, off the pusher by `active_margin` (the standby env's defaults)
       radius=0.8, path_margin=0.45, active_margin=0.15,
       clear_radius=0.7,  # a robot with no leg ahead backs off the parcel to this distance (m)
+      # a corridor leg followed by a room leg pushes the parcel this far past its exit zone into
+      # the room (the zone is the corridor's mouth: a parcel handed over there still stands in
+      # the corridor, where the room robot cannot get behind it); 0: hand over in the zone
+      handover_depth=0.35,
   ))
 
 
@@ -73,7 +77,7 @@ class RelayEnv:
     self.config = config if config is not None else default_config()
     self.num_robots = max(layout.robot_starts) + 1
     self.legs = route.legs
-    self.leg_envs = [self._leg_env(leg, skills) for leg in self.legs]
+    self.leg_envs = [self._leg_env(j, skills) for j in range(len(self.legs))]
     base = self.leg_envs[0]
     self.scene, self.spec, self._substeps = base.scene, base.spec, base._substeps
     self._robot_starts = jnp.asarray(np.stack([
@@ -89,7 +93,8 @@ class RelayEnv:
                               for leg in self.legs[1:]]
     self.leg_robot = jnp.asarray([leg.robot for leg in self.legs], jnp.int32)
 
-  def _leg_env(self, leg, skills):
+  def _leg_env(self, j, skills):
+    leg = self.legs[j]
     cfg = skills[leg.skill].copy_and_resolve_references()
     with cfg.unlocked():
       cfg.scene.num_robots = self.num_robots
@@ -99,6 +104,9 @@ class RelayEnv:
         return RoomEnv(cfg, self.layout)
       cfg.start_zone, cfg.goal_zone = int(leg.start), int(leg.goal)
       cfg.start.spread = 0.0
+      nxt = self.legs[j + 1] if j + 1 < len(self.legs) else None
+      if nxt is not None and nxt.skill == ROOM and nxt.robot != leg.robot:
+        cfg.goal_beyond = float(self.config.handover_depth)
       return CorridorEnv(cfg, self.layout)
 
   # ---- observations of the shared state ----
