@@ -150,3 +150,19 @@ def test_field_frame_changes_nothing_the_heuristic_does():
   world, field = run("world"), run("field")
   np.testing.assert_allclose(world, field, atol=1e-3)
   assert np.linalg.norm(world[-1, :2] - world[0, :2]) > 0.2  # and the parcel did move
+
+
+def test_goal_beyond_the_zone_is_a_band_of_room_cells_past_the_mouth():
+  from relay_mjx.envs.corridor import beyond_zone
+  from relay_mjx.maps.layout import ROOM
+  lay = load_map("corridor")
+  zone = lay.zone_cells(1)
+  band = beyond_zone(lay, zone, 0.35)
+  assert len(band) > 0
+  assert np.all(lay.region[tuple(band.T)] == ROOM) and not lay.walls[tuple(band.T)].any()
+  d = np.min(np.linalg.norm(band[:, None] - zone[None], axis=-1), axis=1) * lay.cell
+  assert np.all((d >= 0.35 - 1e-9) & (d < 0.35 + lay.cell + 1e-9))
+  # on the far side of zone 1 from the corridor (room B), not back towards zone 0
+  assert lay.cell_center(band)[:, 0].min() > lay.zone_center(1)[0]
+  with pytest.raises(ValueError, match="beyond the zone"):
+    beyond_zone(lay, zone, 50.0)
