@@ -99,7 +99,8 @@ def corridor_relay():
 
 def test_relay_observations_equal_the_single_skill_envs(corridor_relay):
   env, _ = corridor_relay
-  corridor = make_env("corridor", map=load_map("corridor"), lesson=1)
+  corridor = make_env("corridor", map=load_map("corridor"), lesson=1,
+                      goal_beyond=env.config.handover_depth)
   parcel, yaw = jnp.asarray([3.0, 1.15]), jnp.float32(0.1)
   pusher = jnp.asarray([2.7, 1.1])
   robots = env._robot_starts.at[env.legs[1].robot].set(pusher)

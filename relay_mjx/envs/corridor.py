@@ -47,6 +47,9 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
   # 0.15 m the heuristic pusher gets through the maze corridor (lesson 2). The parcel still
   # collides with the real walls; the field only guides.
   c.field_clearance = 0.15
+  # > 0: the goal is the band of room cells this far past the goal zone, not the zone (the
+  # relay's handover into the room; see relay_mjx/envs/relay.py)
+  c.goal_beyond = 0.0
   c.num_candidates = 8  # candidate push positions evaluated by the affordance map
   # the affordance net's occupancy patch: a polar grid around the parcel, world frame
   c.aff_angles = 16  # angles (a multiple of num_candidates keeps candidates on grid rows)
@@ -70,7 +73,7 @@ class CorridorEnv(PushEnv):
 
   def _goal_cells(self):
     zone = self.layout.zone_cells(self.config.goal_zone)
-    beyond = float(self.config.get("goal_beyond", 0.0))
+    beyond = float(self.config.get("goal_beyond", 0.0))  # absent in older policies' configs
     if beyond <= 0.0:
       return [zone]
     return [beyond_zone(self.layout, zone, beyond)]
