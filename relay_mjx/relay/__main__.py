@@ -38,6 +38,9 @@ def main(argv=None) -> int:
   from relay_mjx.relay.route import NoRelay, derive_route
   from relay_mjx.relay.run import heuristic_skills, relay_report, trained_skills
   from relay_mjx.training.checkpoint import CheckpointError
+  # provenance as the run starts: the commit of the code that runs, not of the tree when it ends
+  prov = provenance.provenance(" ".join(["python -m relay_mjx.relay"] + (
+      argv if argv is not None else sys.argv[1:])))
   try:
     layout = load_map(a.map)
     derive_route(layout)  # a map with no valid relay fails here, before anything compiles
@@ -52,9 +55,7 @@ def main(argv=None) -> int:
   except (MapError, FileNotFoundError, CheckpointError, ValueError) as e:
     print(f"relay_mjx.relay: error: {e}", file=sys.stderr)
     return 2
-  rep = dict(name="relay", map=a.map, seeds=[a.seed], **rep,
-             **provenance.provenance(" ".join(["python -m relay_mjx.relay"] + (
-                 argv if argv is not None else sys.argv[1:]))))
+  rep = dict(name="relay", map=a.map, seeds=[a.seed], **rep, **prov)
   if a.out:
     provenance.write_json(a.out, rep)
   if a.json:
