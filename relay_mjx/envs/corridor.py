@@ -98,7 +98,7 @@ class CorridorEnv(PushEnv):
     goal zone's cells (and the last ``success_radius`` + 0.3 m before them) left out: where
     spread training starts are drawn."""
     dist = np.asarray(self.fields.dist[0])
-    path = descent_path(dist, self.layout, np.asarray(self._start_xy))
+    path = F.descent_path(dist, self.layout, np.asarray(self._start_xy))
     d = np.asarray([dist[tuple(q)] for q in self.layout.xy_to_cell(path)])
     keep = path[d > self.config.success_radius + 0.3]
     if d[0] >= 0.5 * F.UNREACHABLE or not len(keep):
@@ -171,22 +171,6 @@ def beyond_zone(layout, zone: np.ndarray, depth: float) -> np.ndarray:
   if not band.any():
     raise ValueError(f"{layout.source}: no room cells {depth} m beyond the zone")
   return np.argwhere(band)
-
-
-def descent_path(dist: np.ndarray, layout, start_xy) -> np.ndarray:
-  """(n, 2) cell centres of the steepest descent of field ``dist`` (H, W) over 8-connected
-  cells from the cell holding ``start_xy``, to where it stops falling (the goal)."""
-  h, w = dist.shape
-  path = [tuple(layout.xy_to_cell(start_xy))]
-  for _ in range(h * w):
-    r, c = path[-1]
-    nb = [(r + i, c + j) for i in (-1, 0, 1) for j in (-1, 0, 1)
-          if (i or j) and 0 <= r + i < h and 0 <= c + j < w]
-    best = min(nb, key=lambda q: dist[q])
-    if dist[best] >= dist[r, c]:
-      break
-    path.append(best)
-  return layout.cell_center(np.asarray(path))
 
 
 def _check_zones(config, layout):

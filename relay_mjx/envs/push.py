@@ -20,7 +20,7 @@ from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.base import Env, State, strong_types
 from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import ROOM, Layout, load_map
-from relay_mjx.sim.scene import SceneSpec, build_scene, step_physics
+from relay_mjx.sim.scene import SceneSpec, build_scene, step_physics_guarded
 from mujoco import mjx
 
 
@@ -284,11 +284,9 @@ class PushEnv(Env):
     # the action is in the frame the last observation was in
     a_world = geo.from_frame(state.info["frame"], a)
     ctrl = ctrl.at[2 * self.active:2 * self.active + 2].set(a_world * self.spec.max_speed)
-    data = step_physics(self.scene.mjx_model, state.data, ctrl, self._substeps)
-    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     # A non-finite physics state ends the episode with zero reward; the geometry is computed on
     # the last finite state so nothing non-finite reaches the observation or the replay buffer.
-    data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, state.data)
+    data, finite = step_physics_guarded(self.scene.mjx_model, state.data, ctrl, self._substeps)
     goal = state.info["goal"]
     g = self.geometry(data, goal)
     success = self._success(g)

@@ -34,7 +34,7 @@ from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import Layout
 from relay_mjx.relay import coordinator as C
 from relay_mjx.relay.route import CORRIDOR, ROOM, TARGET, Route
-from relay_mjx.sim.scene import step_physics
+from relay_mjx.sim.scene import step_physics_guarded
 from mujoco import mjx
 
 
@@ -185,9 +185,7 @@ class RelayEnv:
     world = jnp.where(delivered, 0.0, world)
     ctrl = world.reshape(-1) * self.spec.max_speed
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32).at[:2 * r_all].set(ctrl)
-    new = step_physics(self.scene.mjx_model, data, ctrl, self._substeps)
-    finite = jnp.all(jnp.isfinite(new.qpos)) & jnp.all(jnp.isfinite(new.qvel))
-    new = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, data)
+    new, _ = step_physics_guarded(self.scene.mjx_model, data, ctrl, self._substeps)
     given = jnp.where(is_active[:, None], push_raw[k][None], sb_a)
     live = ~state.delivered
     return state.replace(

@@ -31,10 +31,9 @@ import numpy as np
 from relay_mjx.agents.heuristic import make_heuristic
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.base import State
-from relay_mjx.envs.corridor import descent_path
 from relay_mjx.envs.push import PushEnv, base_config
 from relay_mjx.maps import fields as F
-from relay_mjx.sim.scene import step_physics
+from relay_mjx.sim.scene import step_physics_guarded
 
 LESSONS = {1: {}}
 
@@ -102,8 +101,8 @@ class StandbyEnv(PushEnv):
     self._zone_field = jnp.asarray(F.distance_field(lay, zone, rad + 0.01, config.field_slope))
     self._start_xy = jnp.asarray(lay.zone_center(config.pusher_zone), jnp.float32)
     dist = [np.asarray(d) for d in self.fields.dist]
-    leg1 = descent_path(dist[0], lay, np.asarray(self._start_xy))
-    leg2 = descent_path(dist[1], lay, np.asarray(self._zone_xy))
+    leg1 = F.descent_path(dist[0], lay, np.asarray(self._start_xy))
+    leg2 = F.descent_path(dist[1], lay, np.asarray(self._zone_xy))
     self._route = jnp.asarray(np.concatenate([leg1, leg2]), jnp.float32)  # (n, 2)
     # where the standby robot starts: the room beyond the wait zone (the next leg's room)
     room = self.room_component(leg2[-1])
@@ -160,9 +159,7 @@ class StandbyEnv(PushEnv):
     vmax = self.spec.max_speed
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
     ctrl = ctrl.at[0:2].set(a0 * vmax).at[2 * self.active:2 * self.active + 2].set(a * vmax)
-    data = step_physics(self.scene.mjx_model, state.data, ctrl, self._substeps)
-    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-    data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, state.data)
+    data, finite = step_physics_guarded(self.scene.mjx_model, state.data, ctrl, self._substeps)
     g = self.standby_geometry(data)
     handover = g["dist"] <= cfg.success_radius
     success = handover & g["ready"]

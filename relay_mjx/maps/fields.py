@@ -173,3 +173,19 @@ def direction(grid: jax.Array, cell: jax.Array, xy: jax.Array, eps: float = 1e-6
   n2 = jnp.sum(g * g, -1, keepdims=True)
   safe = jnp.where(n2 > eps * eps, n2, 1.0)
   return jnp.where(n2 > eps * eps, g / jnp.sqrt(safe), 0.0)
+
+
+def descent_path(dist: np.ndarray, layout, start_xy) -> np.ndarray:
+  """(n, 2) cell centres of the steepest descent of field ``dist`` (H, W) over 8-connected
+  cells from the cell holding ``start_xy``, to where it stops falling (the goal)."""
+  h, w = dist.shape
+  path = [tuple(layout.xy_to_cell(start_xy))]
+  for _ in range(h * w):
+    r, c = path[-1]
+    nb = [(r + i, c + j) for i in (-1, 0, 1) for j in (-1, 0, 1)
+          if (i or j) and 0 <= r + i < h and 0 <= c + j < w]
+    best = min(nb, key=lambda q: dist[q])
+    if dist[best] >= dist[r, c]:
+      break
+    path.append(best)
+  return layout.cell_center(np.asarray(path))

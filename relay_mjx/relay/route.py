@@ -55,14 +55,13 @@ class Route:
 
 def parcel_way(layout: Layout) -> np.ndarray:
   """(n, 2) the parcel's way from P to T: the descent of T's field from P."""
-  from relay_mjx.envs.corridor import descent_path  # local: envs import the relay's users
   if layout.parcel_start is None or layout.target is None:
     raise NoRelay(f"{layout.source}: a relay needs a parcel start 'P' and a target 'T'")
   dist = F.distance_field(layout, layout.xy_to_cell(layout.target)[None], PARCEL_CLEARANCE)
   r, c = layout.xy_to_cell(layout.parcel_start)
   if dist[r, c] >= 0.5 * F.UNREACHABLE:
     raise NoRelay(f"{layout.source}: the parcel cannot reach 'T' from 'P' at its clearance")
-  return descent_path(dist, layout, layout.parcel_start)
+  return F.descent_path(dist, layout, layout.parcel_start)
 
 
 def zones_on(layout: Layout, path: np.ndarray) -> list[int]:

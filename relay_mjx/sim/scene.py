@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
@@ -158,3 +159,12 @@ def step_physics(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, n_substeps: 
 
   data, _ = jax.lax.scan(body, data, None, length=n_substeps)
   return data
+
+
+def step_physics_guarded(model: mjx.Model, data: mjx.Data, ctrl: jax.Array,
+                         n_substeps: int) -> tuple[mjx.Data, jax.Array]:
+  """`step_physics`, keeping ``data`` where the result is non-finite -> (data, finite): nothing
+  non-finite reaches an observation or a replay buffer; the env ends such an episode."""
+  new = step_physics(model, data, ctrl, n_substeps)
+  finite = jnp.all(jnp.isfinite(new.qpos)) & jnp.all(jnp.isfinite(new.qvel))
+  return jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, data), finite
