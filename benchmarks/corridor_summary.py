@@ -82,8 +82,8 @@ def seed_row(name: str, seed: int) -> dict:
 
 def transfer_table() -> list[dict]:
   rows = {}
-  for fname, keys in (("ablations/world_frame/corridor_transfer.json", None),
-                      ("corridor_transfer_aff.json", None), ("corridor_transfer_noaff.json", None)):
+  for fname in ("ablations/world_frame/corridor_transfer.json", "corridor_transfer_aff.json",
+                "corridor_transfer_noaff.json"):
     path = os.path.join(RES, fname)
     if not os.path.exists(path):
       continue

@@ -46,9 +46,13 @@ def cases(heldout_dir: str) -> list[dict]:
   return out
 
 
+def _map(case) -> str:
+  """The case's map as make_env takes it: a shipped name, or the held-out file's path."""
+  return os.path.join(ROOT, case["map"]) if case["split"] == "heldout" else case["map"]
+
+
 def run_heuristic(case, episodes, seed):
-  env = make_env("corridor", map=os.path.join(ROOT, case["map"]) if case["split"] == "heldout"
-                 else case["map"], lesson=2, start_zone=case["start_zone"],
+  env = make_env("corridor", map=_map(case), lesson=2, start_zone=case["start_zone"],
                  goal_zone=case["goal_zone"], episode_length=EPISODE_LENGTH)
   r = evaluate_policy(env, make_heuristic(env), jax.random.PRNGKey(seed), episodes)
   lo, hi = wilson_ci(float(r["success"].sum()), episodes)
@@ -58,7 +62,7 @@ def run_heuristic(case, episodes, seed):
 
 
 def run_policy(name, case, episodes, seed):
-  mp = os.path.join(ROOT, case["map"]) if case["split"] == "heldout" else case["map"]
+  mp = _map(case)
   run = name if os.path.isdir(name) else os.path.join(ROOT, "results", "policies", name)
   r = evaluate_run(run, map_file=mp, lesson=2,
                    episodes=episodes, seed=seed,

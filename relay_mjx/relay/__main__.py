@@ -14,7 +14,8 @@ import sys
 
 
 def main(argv=None) -> int:
-  p = argparse.ArgumentParser(prog="python -m relay_mjx.relay", description=__doc__.split("\n")[3])
+  p = argparse.ArgumentParser(prog="python -m relay_mjx.relay",
+                              description=__doc__.split("\n\n", 1)[1].strip())
   p.add_argument("--map", required=True, help="a shipped map name or a map file")
   p.add_argument("--runs", default="results/policies",
                  help="where the skill policies are, by name (default: results/policies)")
