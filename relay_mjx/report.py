@@ -148,7 +148,21 @@ def _corridor_tables(r) -> str:
       cells.append("-" if v is None else f"{v['success']:.3f} ({v['episodes']})")
     tr.append(f"| {row['map']} {row['start_zone']}->{row['goal_zone']} | {row['split']} | "
               + " | ".join(cells) + " |")
-  return ("\n".join(seeds) + "\n\nCorridor transfer: success (episodes) from the start zone, "
+  again = [("`results/corridor_summary.json` (the two tables, from the files below)",
+            r.get("command"))]
+  for name, c in r["configs"].items():
+    for s in c["seeds"]:
+      label = f"{name} seed {s['seed']}"
+      if not s.get("command"):  # no result file came back: the log's folder says how it ran
+        label += f" (no result file; `{os.path.dirname(s['log'])}/README.md` gives the command)"
+      again.append((label, s.get("command")))
+  files = sorted({v["file"] for row in r["transfer"] for v in row.values()
+                  if isinstance(v, dict) and "file" in v})
+  for f in files:
+    path = os.path.join(REPO, f)
+    again.append((f"`{f}`", _load(path).get("command") if os.path.exists(path) else None))
+  return ("\n".join(seeds) + "\n\n" + _reproduce_list(again)
+          + "\n\nCorridor transfer: success (episodes) from the start zone, "
           "files in `results/corridor_transfer_*.json` and "
           "`results/ablations/world_frame/corridor_transfer.json`\n\n" + "\n".join(tr))
 
