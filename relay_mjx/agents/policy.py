@@ -29,6 +29,7 @@ class Policy:
   """A loaded policy: ``policy(obs) -> action`` (deterministic), batched over leading axes."""
 
   apply: Callable[[Any, jax.Array], jax.Array]  # apply(params, obs) -> action; one stable fn
+  apply_sample: Callable[[Any, jax.Array, jax.Array], jax.Array]  # (params, obs, key) -> action
   params: Any  # (normaliser, policy params, aux params)
   config: ml_collections.ConfigDict  # the run's training config
   meta: dict[str, Any]  # the policy marker (name, env_kind, lesson, env_steps, commit, ...)
@@ -46,6 +47,10 @@ class Policy:
 
   def __call__(self, obs):
     return self.apply(self.params, obs)
+
+  def sample(self, obs, key):
+    """An action drawn from the policy's tanh-Gaussian (the mean is `__call__`'s action)."""
+    return self.apply_sample(self.params, obs, key)
 
   def affordance_map(self, obs):
     """A_t (..., M) and the candidates relative to the robot (..., M, 2) at ``obs``."""
@@ -129,7 +134,12 @@ def load_policy(run: str) -> Policy:
     x = network_inputs(aux, aux_params, obs)
     return inference((normalizer, policy), deterministic=True)(x, jax.random.PRNGKey(0))[0]
 
+  def apply_sample(p, obs, key):
+    normalizer, policy, aux_params = p
+    x = network_inputs(aux, aux_params, obs)
+    return inference((normalizer, policy), deterministic=False)(x, key)[0]
+
   params = jax.tree.map(jnp.asarray, params)
-  return Policy(apply=apply, params=(params["normalizer_params"], params["policy_params"],
+  return Policy(apply=apply, apply_sample=apply_sample, params=(params["normalizer_params"], params["policy_params"],
                                      params["aux_params"]),
                 config=cfg, meta=meta, affordance=aux, q_params=params["q_params"], path=path)

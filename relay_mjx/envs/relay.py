@@ -11,9 +11,12 @@ The coordinator's rules (`relay_mjx.relay.coordinator`) decide, every step and p
 pushes (the robot of the current leg), who stands by (a robot with a leg still ahead, at that
 leg's start zone), who holds still (no leg ahead), and when the parcel changes hands.
 
-`step(state, act)` takes ``act(skill, obs) -> action`` for the skills "room", "corridor" and
-"standby" (batched over a leading axis); a policy's action is in its skill env's frame, and the
-env turns it into world velocities.
+`step(state, act)` takes ``act(skill, obs, key) -> action`` for the skills "room", "corridor"
+and "standby"; a policy's action is in its skill env's frame, and the env turns it into world
+velocities. ``key`` is a fresh key of the episode's stream for every call (the state carries it),
+so a policy may sample its action: `relay_mjx.relay.run.Skills` samples trained SAC policies by
+default, because their deterministic mean action has absorbing dead-locks on maps they were not
+trained on (docs/relay.md).
 """
 
 from __future__ import annotations
@@ -66,6 +69,7 @@ class RelayState:
   interference: jax.Array  # () int32 robot-steps a waiting robot stood on the route ahead
   wait_steps: jax.Array  # () int32 steps the parcel waited at a zone for its next robot
   roles: jax.Array  # (R,) int32 each robot's role at the last step (coordinator.ROLES)
+  key: jax.Array  # the episode's random stream (policies that sample draw from it)
 
 
 class RelayEnv:
@@ -126,6 +130,7 @@ class RelayEnv:
   # ---- the episode ----
   def reset(self, key: jax.Array) -> RelayState:
     ky, = jax.random.split(key, 1)
+    key = jax.random.fold_in(key, 1)  # the policies' stream (the start draws are unchanged)
     yaw = jax.random.uniform(ky, (), minval=-self.config.max_yaw, maxval=self.config.max_yaw)
     p = jnp.asarray(self.layout.parcel_start, jnp.float32)
     data = self.leg_envs[0].make_data(p, yaw, self._robot_starts)
@@ -134,14 +139,16 @@ class RelayEnv:
     return RelayState(data=data, leg=z, prev_action=jnp.zeros((r, 2), jnp.float32), steps=z,
                       delivered=jnp.bool_(False), t_delivered=jnp.int32(
                           self.config.episode_length), handovers=z, collisions=z,
-                      interference=z, wait_steps=z, roles=jnp.zeros(r, jnp.int32))
+                      interference=z, wait_steps=z, roles=jnp.zeros(r, jnp.int32), key=key)
 
   def step(self, state: RelayState, act: Callable[[str, jax.Array], jax.Array]) -> RelayState:
     data, k, prev = state.data, state.leg, state.prev_action
     n_legs, r_all = len(self.legs), self.num_robots
+    key, k_push, k_sb = jax.random.split(state.key, 3)
+    k_push, k_sb = jax.random.split(k_push, n_legs), jax.random.split(k_sb, n_legs * r_all)
     # every leg's pusher view (static loop over legs), then the current leg's
     views = [self.leg_view(j, data, prev) for j in range(n_legs)]
-    push_raw = jnp.stack([jnp.clip(act(self.legs[j].skill, o), -1.0, 1.0)
+    push_raw = jnp.stack([jnp.clip(act(self.legs[j].skill, o, k_push[j]), -1.0, 1.0)
                           for j, (g, o, f) in enumerate(views)])  # (L, 2), skill frames
     push_a = jnp.stack([geo.from_frame(f, push_raw[j])
                         for j, (g, o, f) in enumerate(views)])  # (L, 2) world
@@ -161,7 +168,7 @@ class RelayEnv:
           continue  # this robot never waits for leg j
         g, o = self.standby_view(j, rob, data, active, prev)
         here = upcoming[rob] == j
-        a = jnp.clip(act("standby", o), -1.0, 1.0)
+        a = jnp.clip(act("standby", o, k_sb[j * r_all + rob]), -1.0, 1.0)
         sb_a = sb_a.at[rob].set(jnp.where(here, a, sb_a[rob]))
         sb_ready = sb_ready.at[rob].set(jnp.where(here, g["zone_dist"] <= self.config.radius,
                                                   sb_ready[rob]))
@@ -201,4 +208,4 @@ class RelayEnv:
         interference=state.interference + live * jnp.sum(
             sb_way & (roles == C.STANDBY)).astype(jnp.int32),
         wait_steps=state.wait_steps + (live & waiting).astype(jnp.int32),
-        roles=roles)
+        roles=roles, key=key)

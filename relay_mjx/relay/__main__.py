@@ -25,6 +25,9 @@ def main(argv=None) -> int:
   p.add_argument("--standby", default="heuristic",
                  help="standby skill: a policy name or 'heuristic' (default; none is trained)")
   p.add_argument("--heuristic", action="store_true", help="the heuristic in every role")
+  p.add_argument("--mean", action="store_true",
+                 help="trained skills act with their mean action (default: sampled, as SAC's "
+                      "policy is; the report's relay_policy_mean row shows the mean beside it)")
   p.add_argument("--episodes", type=int, default=1000, help="episodes (default: 1000)")
   p.add_argument("--steps", type=int, default=None, help="episode length (default: 2500)")
   p.add_argument("--seed", type=int, default=0)
@@ -46,7 +49,7 @@ def main(argv=None) -> int:
     layout = load_map(a.map)
     derive_route(layout)  # a map with no valid relay fails here, before anything compiles
     skills = heuristic_skills() if a.heuristic else trained_skills(
-        a.runs, dict(room=a.room, corridor=a.corridor, standby=a.standby))
+        a.runs, dict(room=a.room, corridor=a.corridor, standby=a.standby), sample=not a.mean)
     rep = relay_report(layout, skills, a.episodes, a.seed, a.steps,
                        baselines=not a.no_baselines,
                        log=(lambda *_: None) if a.json else print)

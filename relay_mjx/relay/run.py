@@ -44,6 +44,33 @@ def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
   return {k: np.asarray(v) for k, v in jax.device_get(run(jax.random.split(key, episodes))).items()}
 
 
+def trace_relay(env: RelayEnv, act: Callable, key, episodes: int,
+                steps: int | None = None) -> dict[str, np.ndarray]:
+  """Like `evaluate_relay`, and also every step's poses (batched, jitted): ``qpos`` (E, T, nq),
+  ``parcel_xy`` (E, T, 2), ``robots_xy`` (E, T, R, 2), ``leg`` (E, T), ``roles`` (E, T, R) and
+  ``delivered`` (E, T), for pictures, videos and diagnosis."""
+  steps = int(steps or env.config.episode_length)
+  sc = env.scene
+
+  @jax.jit
+  def run(keys):
+    def one(k):
+      def body(s, _):
+        s = env.step(s, act)
+        q = s.data.qpos
+        return s, dict(qpos=q, parcel_xy=q[sc.parcel_qpos[:2]],
+                       robots_xy=q[sc.robot_qpos].reshape(-1, 2), leg=s.leg, roles=s.roles,
+                       delivered=s.delivered)
+      s0 = env.reset(k)
+      s, tr = jax.lax.scan(body, s0, None, length=steps)
+      return tr | dict(final=dict(delivered=s.delivered, t_delivered=s.t_delivered,
+                                  handovers=s.handovers, collisions=s.collisions,
+                                  interference=s.interference, wait_steps=s.wait_steps),
+                       start_qpos=s0.data.qpos)
+    return jax.vmap(one)(keys)
+  return jax.tree.map(np.asarray, jax.device_get(run(jax.random.split(key, episodes))))
+
+
 def summarise(r: dict[str, np.ndarray]) -> dict[str, Any]:
   n = len(r["delivered"])
   ok = r["delivered"].astype(bool)
@@ -57,13 +84,23 @@ def summarise(r: dict[str, np.ndarray]) -> dict[str, Any]:
 
 @dataclasses.dataclass
 class Skills:
-  """Per skill: (env config its observation is built with, obs -> action, where it came from)."""
+  """Per skill: (env config its observation is built with, obs -> action, where it came from).
+
+  ``sample``: trained policies draw their action from their tanh-Gaussian (SAC's own policy);
+  False takes its mean. The mean has dead-locks: states where it is zero, or pushes a wedged
+  parcel, so nothing moves and the observation, hence the action, never changes again. On the
+  maze map 5 of 32 relay episodes ended in one during the first room leg (docs/relay.md).
+  Heuristics are deterministic either way."""
   configs: dict[str, Any]
   policies: dict[str, Callable]
   sources: dict[str, str]
+  sample: bool = True
 
-  def act(self, skill, obs):
-    return self.policies[skill](obs)
+  def act(self, skill, obs, key):
+    pol = self.policies[skill]
+    if self.sample and hasattr(pol, "sample"):
+      return pol.sample(obs, key)
+    return pol(obs)
 
 
 def heuristic_skills() -> Skills:
@@ -75,10 +112,11 @@ def heuristic_skills() -> Skills:
                 dict(room="heuristic", corridor="heuristic", standby="heuristic"))
 
 
-def trained_skills(runs: str, names: dict[str, str]) -> Skills:
-  """Policies ``runs/NAME`` for room and corridor; standby a policy or 'heuristic'."""
+def trained_skills(runs: str, names: dict[str, str], sample: bool = True) -> Skills:
+  """Policies ``runs/NAME`` for room and corridor; standby a policy or 'heuristic'. ``sample``:
+  see `Skills`."""
   from relay_mjx.agents.policy import load_policy
-  sk = heuristic_skills()
+  sk = dataclasses.replace(heuristic_skills(), sample=sample)
   for skill in SKILLS:
     name = names.get(skill, "heuristic")
     if name == "heuristic":
@@ -109,6 +147,9 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   out = dict(route=route.describe(), legs=[dataclasses.asdict(l) for l in route.legs],
              skills=skills.sources)
   runs = [("relay", skills, route)]
+  trained = any(v != "heuristic" for v in skills.sources.values())
+  if baselines and trained and skills.sample:  # the same skills with their mean actions
+    runs.append(("relay_policy_mean", dataclasses.replace(skills, sample=False), route))
   if baselines:
     runs += [("relay_heuristic", heuristic_skills(), route),
              ("single_robot_room", skills, Route(legs=(Leg(ROOM, START, TARGET,
@@ -118,10 +159,12 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
     t = time.time()
     env = RelayEnv(layout, rt, sk.configs, relay_config())
     sk = _bind_heuristics(env, sk)
+    used = {l.skill for l in rt.legs} | {"standby"}
     res = summarise(evaluate_relay(env, sk.act, key, episodes, steps))
     res.update(wall_time_s=time.time() - t, route=rt.describe(),
-               skills={l.skill: sk.sources[l.skill] for l in rt.legs} | {
-                   "standby": sk.sources["standby"]})
+               actions=("heuristic" if all(sk.sources[s] == "heuristic" for s in used)
+                        else "sampled" if sk.sample else "mean"),
+               skills={s: sk.sources[s] for s in sorted(used)})
     out[name] = res
     log(f"[relay] {name}: success {res['success']:.3f} ({res['success_ci95'][0]:.3f}-"
         f"{res['success_ci95'][1]:.3f}), {res['episodes']} episodes, delivery "
@@ -130,4 +173,4 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   return out
 
 
-__all__ = ["evaluate_relay", "relay_report", "trained_skills", "heuristic_skills", "summarise"]
+__all__ = ["evaluate_relay", "trace_relay", "relay_report", "trained_skills", "heuristic_skills", "summarise"]
