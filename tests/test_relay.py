@@ -29,13 +29,23 @@ def test_route_of_the_shipped_maps():
   assert [(l.skill, l.start, l.goal) for l in one.legs] == [(ROOM, START, TARGET)]
 
 
-def test_fewer_robots_than_legs_reuse_the_last_pusher():
+def test_no_robot_is_sent_through_a_corridor_ahead_of_the_parcel():
   import os
   lay = load_map(os.path.join(os.path.dirname(__file__), "..", "maps", "heldout",
                               "map_9001.txt"))
   r = derive_route(lay)
   assert len(r.legs) == 3 and len(lay.robot_starts) == 2
-  assert r.legs[2].robot == r.legs[1].robot  # the corridor pusher goes on into the room
+  # robot 1 starts beyond the corridor: it could drive to the corridor's entry only through the
+  # corridor the parcel is about to enter, so robot 0 pushes on through it and robot 1 takes
+  # the parcel in its own room
+  assert [l.robot for l in r.legs] == [0, 0, 1]
+  # with the corridor floor open, robot 1 could reach the entry: the rule, not the map, decides
+  from relay_mjx.relay.route import _reachable, corridor_floor
+  entry = lay.xy_to_cell(lay.zone_center(r.legs[1].start))
+  assert 1 in _reachable(lay, entry, lay.robot_starts, None)
+  floor = corridor_floor(lay, r.legs[1].start, r.legs[1].goal)
+  assert floor.sum() > 0 and not (floor & (lay.handover_zone >= 0)).any()
+  assert 1 not in _reachable(lay, entry, lay.robot_starts, floor)
 
 
 def _strip(text, chars):

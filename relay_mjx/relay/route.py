@@ -6,9 +6,13 @@ corridor of the map (`relay_mjx.maps.generate.corridor_zones`: a piece of corrid
 zone at each mouth) entered at zone a and left at zone b is a Corridor Helper Pushing leg a -> b;
 everything between corridors is a Room Pushing leg (``P`` -> the first zone, a corridor's exit ->
 the next corridor's entry, the last exit -> ``T``). Legs are served in order, each by the
-unassigned robot nearest (along free space, at the robot's clearance) to where the leg starts;
-when every robot that can get there is taken, the previous leg's robot goes on with the next leg
-(it switches skill at the zone, and that handover needs no wait).
+unassigned robot nearest (along free space, at the robot's clearance) to where the leg starts,
+among those that can get there without passing through a corridor the parcel has yet to pass
+(the floor of every corridor leg from this one on counts as wall): a robot sent down such a
+corridor meets the parcel head-on, or comes out where the pusher needs to be. When no such
+robot is free, the previous leg's robot goes on with the next leg (it switches skill at the
+zone, and that handover needs no wait). Only the first leg, when no robot stands on its side of
+the corridors, falls back to any robot that can reach ``P``.
 
 `derive_route` raises `NoRelay` with one clear line when the map has no valid relay: no ``P`` or
 ``T``, ``T`` unreachable for the parcel, no robot on the map, or no robot that can reach ``P``.
@@ -19,12 +23,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy import ndimage
 
 from relay_mjx.maps import fields as F
 from relay_mjx.maps.generate import corridor_zones
+from relay_mjx.maps.layout import CORRIDOR as CORRIDOR_REGION
 from relay_mjx.maps.layout import PARCEL_CLEARANCE, Layout
 
 ROOM, CORRIDOR = "room", "corridor"
+ROBOT_CLEARANCE = 0.09  # a robot's clearance for reachability (m; its radius, less a margin)
 TARGET = -1  # a leg's goal: the target 'T' (else a zone index)
 START = -1  # a leg's start: the parcel start 'P' (else a zone index)
 
@@ -74,6 +81,24 @@ def zones_on(layout: Layout, path: np.ndarray) -> list[int]:
   return out
 
 
+def corridor_floor(layout: Layout, za: int, zb: int) -> np.ndarray:
+  """(H, W) bool: the corridor floor between zones ``za`` and ``zb`` (zone cells left out)."""
+  zone = layout.handover_zone
+  mask = ~layout.walls & ((layout.region == CORRIDOR_REGION) | (zone >= 0))
+  lab, _ = ndimage.label(mask)
+  ids = set(np.unique(lab[zone == za])) & set(np.unique(lab[zone == zb])) - {0}
+  return np.isin(lab, list(ids)) & (zone < 0)
+
+
+def _reachable(layout: Layout, goal_rc, robots: dict, blocked) -> dict[int, float]:
+  """{robot: free-space distance to ``goal_rc``} of the robots that can reach it (robot
+  clearance), with the ``blocked`` cells as walls."""
+  lay = layout if blocked is None else dataclasses.replace(layout, walls=layout.walls | blocked)
+  d = F.grid_distance(lay, np.asarray(goal_rc)[None], ROBOT_CLEARANCE)
+  out = {i: float(d[tuple(layout.xy_to_cell(xy))]) for i, xy in robots.items()}
+  return {i: v for i, v in out.items() if np.isfinite(v)}
+
+
 def derive_route(layout: Layout) -> Route:
   path = parcel_way(layout)
   zones = zones_on(layout, path)
@@ -91,12 +116,17 @@ def derive_route(layout: Layout) -> Route:
     else:  # a zone passed in a room (or a mouth with no exit on the way): not a handover
       i += 1
   pieces.append((ROOM, here, TARGET))
+  floors = {(a, b): corridor_floor(layout, a, b) for skill, a, b in pieces if skill == CORRIDOR}
   legs, free = [], dict(layout.robot_starts)
-  for skill, start, goal in pieces:
-    at = layout.parcel_start if start == START else layout.zone_center(start)
-    field = F.distance_field(layout, layout.xy_to_cell(at)[None], 0.09)
-    reach = {i: float(field[tuple(layout.xy_to_cell(xy))]) for i, xy in free.items()}
-    ok = {i: d for i, d in reach.items() if d < 0.5 * F.UNREACHABLE}
+  for j, (skill, start, goal) in enumerate(pieces):
+    at = layout.xy_to_cell(layout.parcel_start if start == START else layout.zone_center(start))
+    ahead = np.zeros_like(layout.walls)
+    for s, a, b in pieces[j:]:
+      if s == CORRIDOR:
+        ahead |= floors[(a, b)]
+    ok = _reachable(layout, at, free, ahead)
+    if not ok and not legs:  # no robot on P's side: any that can reach P at all
+      ok = _reachable(layout, at, free, None)
     if ok:
       pick = min(ok, key=lambda i: (ok[i], i))
       del free[pick]
