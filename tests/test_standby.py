@@ -31,7 +31,7 @@ def _step_with_waiter_at(env, waiter_xy):
 
 
 def test_reward_ranks_a_robot_on_the_path_below_one_beside_the_zone(env):
-  zone = np.asarray(env._zone_xy)
+  zone = np.asarray(env._zone_xy[0])
   on_path = zone + np.array([0.5, 0.0])  # just out of the corridor, on the way to T
   beside = zone + np.array([0.3, 0.6])  # in the same room, off the route, near the zone
   a, b = _step_with_waiter_at(env, on_path), _step_with_waiter_at(env, beside)
@@ -39,8 +39,8 @@ def test_reward_ranks_a_robot_on_the_path_below_one_beside_the_zone(env):
   assert float(b.metrics["in_way"]) == 0.0 and float(b.metrics["ready"]) == 1.0
   assert float(a.reward) < float(b.reward)
   # and far away from the zone is worse than beside it, though out of the way
-  far = np.asarray(env._robot_cells)[np.argmax(np.linalg.norm(
-      np.asarray(env._robot_cells) - zone, axis=-1))]
+  cells = np.asarray(env._robot_cells[0])
+  far = cells[np.argmax(np.linalg.norm(cells - zone, axis=-1))]
   c = _step_with_waiter_at(env, far)
   assert float(c.metrics["ready"]) == 0.0 and float(c.reward) < float(b.reward)
 
@@ -56,9 +56,34 @@ def test_the_baseline_waits_where_the_zero_policy_does_not(env):
   assert base["success"].mean() > idle["success"].mean() + 0.4
 
 
+def test_each_task_waits_at_its_own_zone_in_its_own_room():
+  env = make_env("standby", tasks=((-1, 0, 1), (0, 1, -1)))
+  lay = env.layout
+  starts = jax.vmap(env._sample_start)(jax.random.split(jax.random.PRNGKey(0), 256))
+  task, parcel, waiter = (np.asarray(x) for x in (starts[0], starts[1], starts[4]))
+  assert set(task.tolist()) == {0, 1}
+  for t, zone in ((0, 0), (1, 1)):
+    near = np.linalg.norm(parcel[task == t] - (lay.parcel_start if t == 0 else
+                                               lay.zone_center(0)), axis=-1)
+    assert near.max() < 0.1  # entry: the parcel starts at P; exit: at zone 0
+  # entry: the waiting robot starts in P's room, west of the corridor; exit: beyond it, east
+  mouth = lay.zone_center(0)[0]
+  assert np.all(waiter[task == 0][:, 0] < mouth) and np.all(waiter[task == 1][:, 0] > mouth)
+  # the observation tells the task apart only through geometry: the zone it is drawn to
+  s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(1), 64))
+  zone_rel = np.asarray(s.obs[:, env.obs_layout["zone_rel"]]) + np.asarray(
+      s.data.qpos[:, env.scene.robot_qpos[env.active]])
+  t = np.asarray(s.info["task"])
+  np.testing.assert_allclose(zone_rel[t == 0], np.broadcast_to(lay.zone_center(0), (
+      (t == 0).sum(), 2)), atol=0.06)
+  np.testing.assert_allclose(zone_rel[t == 1], np.broadcast_to(lay.zone_center(1), (
+      (t == 1).sum(), 2)), atol=0.06)
+
+
 @pytest.mark.parametrize("bad, match", [
-    (dict(wait_zone=0), "pusher_zone == wait_zone"),
-    (dict(wait_zone=7), "wait_zone=7"),
+    (dict(tasks=((0, 0, -1),)), "must be different"),
+    (dict(tasks=((0, 7, -1),)), "wait=7"),
+    (dict(tasks=()), "at least one"),
     (dict(radius=0.0), "radius"),
     (dict(scene=dict(num_robots=1)), "num_robots"),
 ])

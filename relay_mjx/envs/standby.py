@@ -1,17 +1,27 @@
 """Standby: wait near a handover zone, out of the way, while another robot brings the parcel.
 
 Two robots and the parcel in one scene. Robot 0, the pusher, runs the heuristic pusher (part of
-the env's dynamics): it pushes the parcel from handover zone ``pusher_zone`` down the field of
-zone ``wait_zone`` (on the shipped ``corridor`` map: through the corridor, zone 0 -> 1). Robot 1,
-the standby robot, is driven by the action. It starts anywhere in the room beyond the wait zone
-and must reach, and hold, a spot that is
+the env's dynamics). Robot 1, the standby robot, is driven by the action. Each episode is one of
+the config's ``tasks``, drawn uniformly; a task ``(start, wait, next)`` is
+
+- ``start``: where the pusher starts the parcel: a zone index, or -1 for ``P``;
+- ``wait``: the zone it pushes the parcel to, where the standby robot takes over;
+- ``next``: the goal of the standby robot's own leg after the handover (-1 ``T``, else a zone).
+
+The standby robot starts anywhere in the room it will wait in: the room beyond ``wait`` when the
+parcel comes through a corridor (a zone ``start``), the room of ``P`` when the parcel crosses
+that room to a corridor's entry (``start`` -1). It must reach, and hold, a spot that is
 
 - near the zone: its distance to the zone along free space (the zone's distance field at the
   robot's clearance) at most ``radius``;
 - off the parcel's coming path: farther than ``path_margin`` from every point of the route still
   ahead of the parcel (the rest of its push to the zone, then the next leg, from the zone down
-  the field of ``next_goal``, which the standby robot will push after the handover);
+  the field of ``next``, which the standby robot will push after the handover);
 - clear of the pusher (``active_margin``) and of walls.
+
+The relay uses the skill in both places: at a corridor's exit (the room beyond it) and at its
+entry (beside the mouth, while the parcel crosses the room). The config ``standby`` trains on
+both; `default_config` holds only the first.
 
 The episode ends when the parcel reaches the wait zone (the handover); it is a success if the
 standby robot is in such a spot at that moment. The reward pays for closing in on the zone and
@@ -45,9 +55,9 @@ def default_config() -> ml_collections.ConfigDict:
   c.success_radius = 0.05  # the parcel inside the wait zone: the handover
   c.field_clearance = 0.15  # the corridor pusher's (see corridor.py)
   c.scene.num_robots = 2
-  c.pusher_zone = 0  # the pusher starts the parcel at this zone ...
-  c.wait_zone = 1  # ... and pushes it to this one, where the standby robot takes over
-  c.next_goal = -1  # the next leg, from the wait zone: -1 the target 'T', k >= 0 zone k
+  # (start, wait, next): the pusher brings the parcel from zone `start` (-1: 'P') to zone
+  # `wait`, where the standby robot takes over for its leg to `next` (-1: 'T', else a zone)
+  c.tasks = ((0, 1, -1),)
   c.radius = 0.8  # metres (along free space) from the zone within which the robot is near it
   c.path_margin = 0.45  # metres from the route ahead of the parcel that count as in the way
   c.active_margin = 0.15  # gap to the pusher (beyond touching) that counts as in its way
@@ -73,20 +83,33 @@ class StandbyEnv(PushEnv):
   kind = "standby"
   active = 1  # the standby robot; robot 0 pushes
 
-  def _goal_cells(self):
-    lay, cfg = self.layout, self.config
+  def _tasks(self):
+    lay = self.layout
+    tasks = [tuple(int(v) for v in t) for t in self.config.tasks]
+    if not tasks:
+      raise ValueError("standby env tasks=(): needs at least one (start, wait, next) task")
     n = lay.num_zones
-    bad = [f"{k}={cfg[k]}" for k in ("pusher_zone", "wait_zone") if not 0 <= cfg[k] < n]
-    if bad or cfg.pusher_zone == cfg.wait_zone:
-      raise ValueError(f"{lay.source}: standby env {', '.join(bad) or 'pusher_zone == wait_zone'}"
-                       f": needs two different handover zones of the map's {n}")
-    if cfg.next_goal < 0:
-      if lay.target is None:
-        raise ValueError(f"{lay.source}: no target 'T' for the next leg (set next_goal=<zone>)")
-      nxt = lay.xy_to_cell(lay.target)[None]
-    else:
-      nxt = lay.zone_cells(cfg.next_goal)
-    return [lay.zone_cells(cfg.wait_zone), nxt]  # field 0: the pusher's goal, 1: the next leg
+    for t in tasks:
+      if len(t) != 3:
+        raise ValueError(f"standby env task {t}: needs (start, wait, next)")
+      start, wait, nxt = t
+      bad = [f"{k}={v}" for k, v in (("start", start), ("wait", wait), ("next", nxt))
+             if not (-1 if k != "wait" else 0) <= v < n]
+      if bad or start == wait or nxt == wait:
+        raise ValueError(f"{lay.source}: standby task {t}: {', '.join(bad) or 'start, wait and next'}"
+                         f" must be different handover zones of the map's {n} (start, next: "
+                         f"-1 for P, T)")
+      if (start < 0 and lay.parcel_start is None) or (nxt < 0 and lay.target is None):
+        raise ValueError(f"{lay.source}: standby task {t} needs the map's 'P' and 'T'")
+    return tasks
+
+  def _goal_cells(self):
+    lay = self.layout
+    goals = []
+    for _, wait, nxt in self._tasks():  # per task: its wait zone (the pusher's goal), next leg
+      goals += [lay.zone_cells(wait),
+                lay.xy_to_cell(lay.target)[None] if nxt < 0 else lay.zone_cells(nxt)]
+    return goals
 
   def __init__(self, config, layout=None):
     super().__init__(config, layout)
@@ -96,27 +119,43 @@ class StandbyEnv(PushEnv):
       if not config[k] > 0:
         raise ValueError(f"standby env {k}={config[k]} must be > 0")
     lay, rad = self.layout, self.spec.robot_radius
-    zone = lay.zone_cells(config.wait_zone)
-    self._zone_xy = jnp.asarray(lay.cell_center(zone).mean(0), jnp.float32)
-    self._zone_field = jnp.asarray(F.distance_field(lay, zone, rad + 0.01, config.field_slope))
-    self._start_xy = jnp.asarray(lay.zone_center(config.pusher_zone), jnp.float32)
     dist = [np.asarray(d) for d in self.fields.dist]
-    leg1 = F.descent_path(dist[0], lay, np.asarray(self._start_xy))
-    leg2 = F.descent_path(dist[1], lay, np.asarray(self._zone_xy))
-    self._route = jnp.asarray(np.concatenate([leg1, leg2]), jnp.float32)  # (n, 2)
-    # where the standby robot starts: the room beyond the wait zone (the next leg's room)
-    room = self.room_component(leg2[-1])
-    self._robot_cells = self.cells_xy(room, rad + 0.02)
+    zone_xy, zone_field, start_xy, routes, cells = [], [], [], [], []
+    for t, (start, wait, _) in enumerate(self._tasks()):
+      zone = lay.zone_cells(wait)
+      zone_xy.append(lay.cell_center(zone).mean(0))
+      zone_field.append(F.distance_field(lay, zone, rad + 0.01, config.field_slope))
+      p0 = lay.parcel_start if start < 0 else lay.zone_center(start)
+      start_xy.append(p0)
+      leg1 = F.descent_path(dist[2 * t], lay, np.asarray(p0, np.float32))
+      leg2 = F.descent_path(dist[2 * t + 1], lay, np.asarray(zone_xy[-1], np.float32))
+      routes.append(np.concatenate([leg1, leg2]))
+      # where the standby robot starts: the room it waits in (see the module docstring)
+      room = self.room_component(p0 if start < 0 else leg2[-1])
+      cells.append(np.asarray(self.cells_xy(room, rad + 0.02)))
+    n_max = lambda xs: max(map(len, xs))
+    # routes repeat their last point; cell lists repeat themselves (uniform draws stay uniform
+    # up to one cell)
+    pad = lambda xs: np.stack([np.concatenate([x, np.repeat(x[-1:], n_max(xs) - len(x), 0)])
+                               for x in xs])
+    cycle = lambda xs: np.stack([np.resize(x, (n_max(xs), 2)) for x in xs])
+    self.num_tasks = len(zone_xy)
+    self._zone_xy = jnp.asarray(np.stack(zone_xy), jnp.float32)  # (K, 2)
+    self._zone_field = jnp.asarray(np.stack(zone_field))  # (K, H, W)
+    self._start_xy = jnp.asarray(np.stack(start_xy), jnp.float32)  # (K, 2)
+    self._route = jnp.asarray(pad(routes), jnp.float32)  # (K, n, 2): repeats its last point
+    self._robot_cells = jnp.asarray(cycle(cells), jnp.float32)  # (K, m, 2)
     self._pusher = make_heuristic(types.SimpleNamespace(
         unwrapped=types.SimpleNamespace(obs_layout=PushEnv.obs_layout.fget(self),
                                         spec=self.spec)))
 
   # ---- the standby robot's view of the state ----
-  def standby_geometry(self, data) -> dict[str, jax.Array]:
-    return standby_view(self, data, self.active, 0, self._zone_field, self._route)
+  def standby_geometry(self, data, task=0) -> dict[str, jax.Array]:
+    return standby_view(self, data, self.active, 0, self._zone_field[task], self._route[task],
+                        goal=2 * task)
 
-  def observe_standby(self, g, prev_action) -> dict[str, jax.Array]:
-    return standby_blocks(self, g, self._zone_xy, prev_action)
+  def observe_standby(self, g, prev_action, task=0) -> dict[str, jax.Array]:
+    return standby_blocks(self, g, self._zone_xy[task], prev_action)
 
   @property
   def obs_layout(self) -> dict[str, slice]:
@@ -127,40 +166,47 @@ class StandbyEnv(PushEnv):
   # ---- the API ----
   def _sample_start(self, key):
     st = self.config.start
-    kp, ky, kb, kr = jax.random.split(key, 4)
-    parcel = self._start_xy + jax.random.uniform(kp, (2,), minval=-st.jitter, maxval=st.jitter)
+    kt, kp, ky, kb, kr = jax.random.split(key, 5)
+    task = jax.random.randint(kt, (), 0, self.num_tasks)
+    parcel = self._start_xy[task] + jax.random.uniform(kp, (2,), minval=-st.jitter,
+                                                       maxval=st.jitter)
     yaw = jax.random.uniform(ky, (), minval=-st.max_yaw, maxval=st.max_yaw)
-    u = F.direction(self.fields.dist[0], self.fields.cell, parcel)
+    u = F.direction(self.fields.dist[2 * task], self.fields.cell, parcel)
     back = jax.random.uniform(kb, (), minval=st.backoff_min, maxval=st.backoff_max)
     pusher = geo.push_point(parcel, yaw, self.spec.parcel_half, u, self.spec.robot_radius, back)
-    waiter = self.pick(kr, self._robot_cells, lambda c: jnp.ones(c.shape[0], bool))
-    return parcel, yaw, pusher, waiter
+    # the waiting robot: clear of the parcel and the pusher where it starts
+    clear = self.spec.parcel_half * 1.5 + 3 * self.spec.robot_radius
+    waiter = self.pick(kr, self._robot_cells[task], lambda c: (
+        geo.safe_norm(c - parcel) > clear) & (geo.safe_norm(c - pusher) > clear))
+    return task, parcel, yaw, pusher, waiter
 
   def reset(self, key: jax.Array) -> State:
-    parcel, yaw, pusher, waiter = self._sample_start(key)
+    task, parcel, yaw, pusher, waiter = self._sample_start(key)
     robots = self._park.at[0].set(pusher).at[self.active].set(waiter)
     data = self.make_data(parcel, yaw, robots)
-    g = self.standby_geometry(data)
+    g = self.standby_geometry(data, task)
     zero2 = jnp.zeros(2, jnp.float32)
-    obs = self.flatten(self.observe_standby(g, zero2))
+    obs = self.flatten(self.observe_standby(g, zero2, task))
     zero = jnp.float32(0.0)
     metrics = {f"reward/{k}": zero for k in self.config.reward.scales}
     metrics.update(success=zero, nonfinite=zero, ready=zero, in_way=zero,
                    dist_to_goal=g["zone_dist"])
-    info = dict(prev_action=zero2, pusher_prev=zero2, prev_zone_dist=g["zone_dist"])
+    info = dict(prev_action=zero2, pusher_prev=zero2, prev_zone_dist=g["zone_dist"],
+                task=task.astype(jnp.int32))
     return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self.config
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
-    g0 = self.geometry(state.data, jnp.int32(0), robot=0)
+    task = state.info["task"]
+    g0 = self.geometry(state.data, 2 * task, robot=0)
     a0 = self._pusher(self.flatten(PushEnv.observe(self, g0, state.info["pusher_prev"])))
     a0 = jnp.clip(a0, -1.0, 1.0)
     vmax = self.spec.max_speed
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
     ctrl = ctrl.at[0:2].set(a0 * vmax).at[2 * self.active:2 * self.active + 2].set(a * vmax)
     data, finite = step_physics_guarded(self.scene.mjx_model, state.data, ctrl, self._substeps)
-    g = self.standby_geometry(data)
+    g = self.standby_geometry(data, task)
     handover = g["dist"] <= cfg.success_radius
     success = handover & g["ready"]
     clip = cfg.reward.progress_clip
@@ -177,7 +223,7 @@ class StandbyEnv(PushEnv):
     scales = cfg.reward.scales
     reward = jnp.where(finite, sum(terms[k] * scales[k] for k in scales), 0.0)
     done = (handover | ~finite).astype(jnp.float32)
-    obs = self.flatten(self.observe_standby(g, a))
+    obs = self.flatten(self.observe_standby(g, a, task))
     metrics = {f"reward/{k}": v for k, v in terms.items()}
     metrics.update(success=success.astype(jnp.float32), nonfinite=(~finite).astype(jnp.float32),
                    ready=terms["ready"], in_way=terms["interference"],
@@ -187,13 +233,13 @@ class StandbyEnv(PushEnv):
 
 
 def standby_view(env: PushEnv, data, robot, pusher, zone_field: jax.Array,
-                 route: jax.Array, limits=None) -> dict[str, jax.Array]:
+                 route: jax.Array, limits=None, goal=0) -> dict[str, jax.Array]:
   """Robot ``robot``'s standby geometry in ``env``'s scene (``env.config`` holds ``radius``,
   ``path_margin``, ``active_margin``, unless ``limits`` gives them): its distance to the zone along free space (``zone_field``,
   at the robot's clearance), the nearest point of ``route`` (n, 2) still ahead of the parcel,
   the pusher ``pusher`` (an index, traced or not), and readiness. The parcel's field is
-  ``env``'s field 0 (the pusher's goal: the zone). The relay calls this too."""
-  g = env.geometry(data, jnp.int32(0), robot=robot)
+  ``env``'s field ``goal`` (the pusher's goal: the zone). The relay calls this too."""
+  g = env.geometry(data, jnp.asarray(goal, jnp.int32), robot=robot)
   cfg = limits if limits is not None else env.config
   rad, tol = env.spec.robot_radius, env.config.contact_tol
   r = g["robot"]

@@ -12,6 +12,8 @@ import argparse
 import json
 import sys
 
+from relay_mjx.relay import BASELINES
+
 
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(prog="python -m relay_mjx.relay",
@@ -32,6 +34,9 @@ def main(argv=None) -> int:
   p.add_argument("--steps", type=int, default=None, help="episode length (default: 2500)")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--no-baselines", action="store_true", help="the relay alone")
+  p.add_argument("--baselines", default=",".join(BASELINES),
+                 help="comma-separated baselines to run beside the relay (default: all, "
+                      f"{','.join(BASELINES)})")
   p.add_argument("--json", action="store_true", help="print the report as JSON")
   p.add_argument("--out", default=None, help="also write the report here, with provenance")
   a = p.parse_args(argv)
@@ -51,7 +56,8 @@ def main(argv=None) -> int:
     skills = heuristic_skills() if a.heuristic else trained_skills(
         a.runs, dict(room=a.room, corridor=a.corridor, standby=a.standby), sample=not a.mean)
     rep = relay_report(layout, skills, a.episodes, a.seed, a.steps,
-                       baselines=not a.no_baselines,
+                       baselines=() if a.no_baselines else [
+                           b for b in a.baselines.split(",") if b],
                        log=(lambda *_: None) if a.json else print)
   except NoRelay as e:
     print(f"relay_mjx.relay: no valid relay: {e}", file=sys.stderr)

@@ -23,6 +23,7 @@ from relay_mjx.envs.relay import RelayEnv
 from relay_mjx.envs.relay import default_config as relay_config
 from relay_mjx.envs.standby import StandbyEnv
 from relay_mjx.envs.standby import default_config as standby_config
+from relay_mjx.relay import BASELINES
 from relay_mjx.relay.route import ROOM, START, TARGET, Leg, Route, derive_route
 from relay_mjx.training.rollout import wilson_ci
 
@@ -141,20 +142,26 @@ def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
 
 
 def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
-                 steps: int | None = None, baselines: bool = True, log=print) -> dict[str, Any]:
+                 steps: int | None = None, baselines=BASELINES, log=print) -> dict[str, Any]:
+  """The relay with ``skills`` and the ``baselines`` (a subset of `BASELINES`; True: all of
+  them, False: none) on the same episode starts."""
+  baselines = BASELINES if baselines is True else () if not baselines else tuple(baselines)
+  unknown = sorted(set(baselines) - set(BASELINES))
+  if unknown:
+    raise ValueError(f"unknown baseline(s) {unknown}: choose from {list(BASELINES)}")
   route = derive_route(layout)
   key = jax.random.PRNGKey(seed)
   out = dict(route=route.describe(), legs=[dataclasses.asdict(l) for l in route.legs],
              skills=skills.sources)
   runs = [("relay", skills, route)]
   trained = any(v != "heuristic" for v in skills.sources.values())
-  if baselines and trained and skills.sample:  # the same skills with their mean actions
+  if "relay_policy_mean" in baselines and trained and skills.sample:  # their mean actions
     runs.append(("relay_policy_mean", dataclasses.replace(skills, sample=False), route))
-  if baselines:
-    runs += [("relay_heuristic", heuristic_skills(), route),
-             ("single_robot_room", skills, Route(legs=(Leg(ROOM, START, TARGET,
-                                                           route.legs[0].robot),),
-                                                 zones=(), path=route.path))]
+  if "relay_heuristic" in baselines:
+    runs.append(("relay_heuristic", heuristic_skills(), route))
+  if "single_robot_room" in baselines:
+    runs.append(("single_robot_room", skills, Route(
+        legs=(Leg(ROOM, START, TARGET, route.legs[0].robot),), zones=(), path=route.path)))
   for name, sk, rt in runs:
     t = time.time()
     env = RelayEnv(layout, rt, sk.configs, relay_config())
