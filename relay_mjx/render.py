@@ -1,14 +1,23 @@
-"""Top-down matplotlib pictures of maps, fields and episodes, and learning-curve plots."""
+"""Top-down matplotlib pictures of maps, fields and episodes, learning-curve plots, and MuJoCo
+frames of an episode (`mujoco.Renderer`; ``MUJOCO_GL=egl`` renders headless) saved as a GIF.
+
+Importing this module changes no matplotlib backend (a notebook keeps its inline figures; with
+no display, matplotlib picks a non-interactive backend by itself). Episodes are drawn from a
+rollout computed batched and jitted (`relay_mjx.relay.run.trace_relay`), never stepped from
+Python.
+"""
 
 from __future__ import annotations
 
+import copy
 import csv
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+ROBOT_COLORS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
+                "tab:cyan", "tab:gray", "tab:red", "black")
+SKILL_STYLE = {"room": "-", "corridor": "--", "standby": ":"}  # line style of a robot's path
 
 
 def plot_layout(layout, ax=None, field=None, title=None):
@@ -66,3 +75,114 @@ def plot_curve(csv_path: str, png_path: str, title: str = "") -> str:
   fig.savefig(png_path, dpi=110)
   plt.close(fig)
   return png_path
+
+
+def relay_segments(trace: dict, route, episode: int = 0):
+  """Per robot, the runs of consecutive steps it spent in one skill: a list of
+  (robot, skill, (n, 2) xy) with skill "room", "corridor", "standby" or "hold"; and the
+  handovers: a list of (step, xy of the parcel, leg it entered)."""
+  from relay_mjx.relay import coordinator as C
+  leg, roles = trace["leg"][episode], trace["roles"][episode]
+  xy = trace["robots_xy"][episode]
+  done = trace["delivered"][episode]
+  live = ~np.concatenate([[False], done[:-1]])  # up to and including the delivering step
+  skills = np.array([[route.legs[k].skill if r == C.ACTIVE else
+                      "standby" if r == C.STANDBY else "hold" for r in roles[t]]
+                     for t, k in enumerate(leg)])
+  segs = []
+  for i in range(xy.shape[1]):
+    t = 0
+    n = int(live.sum())
+    while t < n:
+      u = t
+      while u + 1 < n and skills[u + 1, i] == skills[t, i]:
+        u += 1
+      segs.append((i, str(skills[t, i]), xy[t:min(u + 2, n), i]))
+      t = u + 1
+  change = np.nonzero(np.diff(leg[:int(live.sum())]))[0] + 1
+  hand = [(int(t), trace["parcel_xy"][episode][t], int(leg[t])) for t in change]
+  return segs, hand
+
+
+def plot_relay(layout, trace: dict, route, episode: int = 0, ax=None, title=None):
+  """One relay episode from above: the parcel's path, each robot's path coloured by robot and
+  styled by skill (room solid, corridor dashed, standby dotted, holding faint), handovers as
+  crosses numbered by the leg they start."""
+  ax = plot_layout(layout, ax, title=title)
+  segs, hand = relay_segments(trace, route, episode)
+  p = trace["parcel_xy"][episode]
+  n = int((~np.concatenate([[False], trace["delivered"][episode][:-1]])).sum())
+  ax.plot(p[:n, 0], p[:n, 1], "-", color="orange", lw=3, alpha=0.8, label="parcel")
+  seen = set()
+  for i, skill, xy in segs:
+    lab = None
+    if skill not in seen:
+      seen.add(skill)
+      lab = skill
+    c = ROBOT_COLORS[i % len(ROBOT_COLORS)]
+    if skill == "hold":
+      ax.plot(xy[:, 0], xy[:, 1], "-", color=c, lw=0.8, alpha=0.35)
+    else:
+      ax.plot(xy[:, 0], xy[:, 1], SKILL_STYLE[skill], color=c, lw=1.6,
+              label=f"{skill} (line style)" if lab else None)
+  for t, xy, k in hand:
+    ax.plot(*xy, "x", color="red", ms=10, mew=2.5)
+    ax.annotate(f"leg {k}, t={t}", xy, xytext=(4, 4), textcoords="offset points", fontsize=7,
+                color="red")
+  for i in range(trace["robots_xy"].shape[2]):
+    ax.plot([], [], "o", color=ROBOT_COLORS[i % len(ROBOT_COLORS)], label=f"robot {i}")
+  ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.7)
+  return ax
+
+
+def render_frames(scene, qpos: np.ndarray, every: int = 4, height: int = 240,
+                  width: int | None = None) -> list[np.ndarray]:
+  """Top-down RGB frames (``mujoco.Renderer``) of the scene at ``qpos[::every]`` ((T, nq))."""
+  import mujoco
+  m = copy.deepcopy(scene.mj_model)
+  m.vis.headlight.ambient[:] = 0.5
+  m.vis.headlight.diffuse[:] = 0.6
+  for i, (ax, ay) in enumerate(scene.robot_qpos):  # robots in the pictures' colours
+    body = int(m.jnt_bodyid[np.nonzero(m.jnt_qposadr == ax)[0][0]])
+    rgba = matplotlib_rgba(ROBOT_COLORS[i % len(ROBOT_COLORS)])
+    m.geom_rgba[m.geom_bodyid == body] = rgba
+  d = mujoco.MjData(m)
+  lo, hi = _floor_extent(m)
+  width = width or int(round(height * (hi[0] - lo[0]) / max(hi[1] - lo[1], 1e-6)))
+  width = max(16, min(width, 4 * height))
+  m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
+  m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
+  cam = mujoco.MjvCamera()
+  cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+  cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0]
+  cam.elevation, cam.azimuth = -90.0, 90.0
+  cam.distance = float(max(hi[1] - lo[1], (hi[0] - lo[0]) * height / width)) * 1.25
+  frames = []
+  with mujoco.Renderer(m, height, width) as r:
+    for q in qpos[::every]:
+      d.qpos[:] = q
+      mujoco.mj_forward(m, d)
+      r.update_scene(d, camera=cam)
+      frames.append(r.render().copy())
+  return frames
+
+
+def matplotlib_rgba(color) -> np.ndarray:
+  from matplotlib.colors import to_rgba
+  return np.asarray(to_rgba(color), np.float32)
+
+
+def _floor_extent(m):
+  """(lo, hi) xy of the static (wall) geoms: the map's extent."""
+  static = m.geom_bodyid == 0
+  c, s = m.geom_pos[static, :2], m.geom_size[static, :2]
+  return (c - s).min(0), (c + s).max(0)
+
+
+def save_gif(frames: list[np.ndarray], path: str, fps: int = 10) -> str:
+  """Frames -> an animated GIF (Pillow, which matplotlib already needs)."""
+  from PIL import Image
+  imgs = [Image.fromarray(f) for f in frames]
+  imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0,
+               optimize=True)
+  return path

@@ -1,4 +1,4 @@
-"""python -m relay_mjx.relay --map FILE [--runs DIR] [--episodes N] [--json] [--out FILE]
+"""python -m relay_mjx.relay --map FILE [--runs DIR] [--episodes N] [--json] [--out FILE] [--video OUT]
 
 Runs the asynchronous relay on a map with the trained skills (found by name under ``--runs``)
 and, on the same episode starts, its baselines; reports delivery success with its 95% CI, time to
@@ -39,13 +39,17 @@ def main(argv=None) -> int:
                       f"{','.join(BASELINES)})")
   p.add_argument("--json", action="store_true", help="print the report as JSON")
   p.add_argument("--out", default=None, help="also write the report here, with provenance")
+  p.add_argument("--video", default=None, metavar="OUT",
+                 help="also draw the relay's first episode: OUT.png from above (paths by robot "
+                      "and skill, handovers marked) and OUT.gif (MuJoCo frames; set "
+                      "MUJOCO_GL=egl on a machine with no display)")
   a = p.parse_args(argv)
   if a.episodes < 1:
     p.error("--episodes must be at least 1")
   from relay_mjx import provenance
   from relay_mjx.maps.layout import MapError, load_map
   from relay_mjx.relay.route import NoRelay, derive_route
-  from relay_mjx.relay.run import heuristic_skills, relay_report, trained_skills
+  from relay_mjx.relay.run import heuristic_skills, relay_media, relay_report, trained_skills
   from relay_mjx.training.checkpoint import CheckpointError
   # provenance as the run starts: the commit of the code that runs, not of the tree when it ends
   prov = provenance.provenance(" ".join(["python -m relay_mjx.relay"] + (
@@ -65,6 +69,12 @@ def main(argv=None) -> int:
   except (MapError, FileNotFoundError, CheckpointError, ValueError) as e:
     print(f"relay_mjx.relay: error: {e}", file=sys.stderr)
     return 2
+  if a.video:
+    media = relay_media(layout, skills, a.video, a.seed, a.steps)
+    rep["media"] = media
+    if not a.json:
+      print(f"[relay] episode 0 drawn: {media['picture']}, {media['video']} "
+            f"({media['frames']} frames)")
   rep = dict(name="relay", map=a.map, seeds=[a.seed], **rep, **prov)
   if a.out:
     provenance.write_json(a.out, rep)

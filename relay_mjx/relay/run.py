@@ -180,4 +180,33 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   return out
 
 
-__all__ = ["evaluate_relay", "trace_relay", "relay_report", "trained_skills", "heuristic_skills", "summarise"]
+def relay_media(layout, skills: Skills, out: str, seed: int = 0, steps: int | None = None,
+                every: int = 5, height: int = 240) -> dict[str, Any]:
+  """One relay episode (episode 0 of ``seed``'s starts, the report's first) as a top-down
+  picture (``out`` with suffix .png) and a MuJoCo GIF (``out`` with suffix .gif, every
+  ``every``-th step). Returns the paths and the episode's outcome."""
+  from relay_mjx import render
+  route = derive_route(layout)
+  env = RelayEnv(layout, route, skills.configs, relay_config())
+  sk = _bind_heuristics(env, skills)
+  tr = trace_relay(env, sk.act, jax.random.PRNGKey(seed), 1, steps)
+  stem = os.path.splitext(out)[0]
+  fin = {k: v[0].item() for k, v in tr["final"].items()}
+  import matplotlib.pyplot as plt
+  h, w = layout.shape
+  fig, ax = plt.subplots(figsize=(7.5, 5.5 * h / w + 0.6))
+  render.plot_relay(layout, tr, route, 0, ax, title=(
+      f"{os.path.basename(layout.source)}: " + ("delivered at step "
+      f"{fin['t_delivered']}" if fin["delivered"] else "not delivered") +
+      f", {fin['handovers']} handovers"))
+  fig.tight_layout()
+  fig.savefig(stem + ".png", dpi=110)
+  plt.close(fig)
+  t_end = int(fin["t_delivered"]) + 10 if fin["delivered"] else tr["qpos"].shape[1]
+  frames = render.render_frames(env.scene, tr["qpos"][0][:t_end], every=every, height=height)
+  render.save_gif(frames, stem + ".gif", fps=10)  # every 5th step of 0.1 s: 5x real time
+  return dict(picture=stem + ".png", video=stem + ".gif", frames=len(frames),
+              episode=dict(fin, seed=seed))
+
+
+__all__ = ["relay_media", "evaluate_relay", "trace_relay", "relay_report", "trained_skills", "heuristic_skills", "summarise"]
