@@ -114,11 +114,47 @@ def table() -> str:
   summ = os.path.join(res, "corridor_summary.json")
   if os.path.exists(summ):  # benchmarks/corridor_summary.py: corridor seeds and transfer
     out += "\n\n" + _corridor_tables(_load(summ))
+  relay = _relay_table(res)
+  if relay:
+    out += "\n\n" + relay
   if thr:
     out += ("\n\n| env | device | best batch | MJX physics steps/s | C MuJoCo, all threads | "
             "C MuJoCo, one thread | file |\n|---|---|---|---|---|---|---|\n" + "\n".join(thr)
             + "\n\n" + _reproduce_list(thr_again))
   return out
+
+
+RELAY_ROWS = ("relay", "relay_policy_mean", "relay_heuristic", "single_robot_room")
+
+
+def _relay_table(res: str) -> str:
+  """The relay reports (`python -m relay_mjx.relay --out`), one row per method and map."""
+  lines = ["| relay map | method | skills (room / corridor / standby) | actions | success (95% CI) "
+           "| episodes | steps to delivery | handovers | collisions | interference | device | "
+           "commit | file |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+  again = []
+  for path in sorted(glob.glob(os.path.join(res, "relay_*.json"))):
+    r = _load(path)
+    name = os.path.basename(path)
+    if r.get("name") != "relay" or name.endswith("_media.json"):
+      continue  # a one-episode run made for its picture and video
+    again.append((f"`results/{name}`", r.get("command")))
+    for row in RELAY_ROWS:
+      v = r.get(row)
+      if not v:
+        continue
+      sk = v.get("skills", {})
+      skills = " / ".join(sk.get(k, "-") for k in ("room", "corridor", "standby"))
+      lo, hi = v["success_ci95"]
+      t = v.get("time_to_delivery_steps")
+      lines.append(
+          f"| {r['map']} | {row} | {skills} | {v.get('actions', 'mean')} | {v['success']:.3f} "
+          f"({lo:.3f}-{hi:.3f}) | {v['episodes']} | {'-' if t is None else f'{t:.0f}'} | "
+          f"{v['handovers']:.2f} | {v['collisions']:.1f} | {v['interference']:.1f} | "
+          f"{r['device']} | {_commit(r)} | `results/{name}` |")
+  if not again:
+    return ""
+  return "\n".join(lines) + "\n\n" + _reproduce_list(again)
 
 
 def _corridor_tables(r) -> str:

@@ -182,7 +182,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
 
 def relay_media(layout, skills: Skills, out: str, seed: int = 0, steps: int | None = None,
                 every: int = 5, height: int = 240) -> dict[str, Any]:
-  """One relay episode (episode 0 of ``seed``'s starts, the report's first) as a top-down
+  """One relay episode (the first of ``seed``'s key, run alone) as a top-down
   picture (``out`` with suffix .png) and a MuJoCo GIF (``out`` with suffix .gif, every
   ``every``-th step). Returns the paths and the episode's outcome."""
   from relay_mjx import render
