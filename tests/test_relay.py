@@ -3,6 +3,8 @@ single-skill envs, a heuristic relay that delivers, and the CLI's report of a ma
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -129,3 +131,20 @@ def test_the_heuristic_relay_delivers_on_the_straight_corridor(corridor_relay):
   assert r["delivered"].mean() >= 0.75
   assert np.all(r["handovers"][r["delivered"]] == 2)  # P -> zone 0 -> zone 1 -> T
   assert np.all(r["t_delivered"][r["delivered"]] < 1200)
+
+
+def test_trained_skills_sample_and_the_mean_is_the_policy_itself():
+  from relay_mjx.agents.policy import observation_size
+  from relay_mjx.relay.run import trained_skills
+  sk = trained_skills("results/policies", dict(room="room_l3", corridor="heuristic"))
+  mean = dataclasses.replace(sk, sample=False)
+  pol = sk.policies["room"]
+  obs = make_env("room", config=pol.config.env).reset(jax.random.PRNGKey(0)).obs
+  assert obs.shape == (observation_size(pol.config, pol.meta),)
+  k1, k2 = jax.random.split(jax.random.PRNGKey(1))
+  a1, a2 = sk.act("room", obs, k1), sk.act("room", obs, k2)
+  assert not np.allclose(a1, a2)  # a fresh key, a fresh draw
+  np.testing.assert_allclose(sk.act("room", obs, k1), a1)  # the same key, the same draw
+  np.testing.assert_allclose(mean.act("room", obs, k1), sk.policies["room"](obs), atol=1e-6)
+  np.testing.assert_allclose(mean.act("room", obs, k1), mean.act("room", obs, k2))
+  assert np.all(np.abs(np.asarray(a1)) <= 1.0)
