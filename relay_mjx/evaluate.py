@@ -1,10 +1,13 @@
-"""Evaluate a trained policy: python -m relay_mjx.evaluate --run DIR [--map FILE] [--lesson N]
-[--episodes N] [--set env.KEY=VALUE ...] [--json]
+"""Evaluate a trained policy: python -m relay_mjx.evaluate --run DIR [--map FILE | --maps DIR]
+[--lesson N] [--episodes N] [--set env.KEY=VALUE ...] [--json] [--out FILE]
 
 ``--run`` is a training workdir or a directory under results/policies/. ``--map`` takes any map
 file in the shipped format (held-out maps included); the policy's env kind and settings come from
-the run's saved config. ``--set env.scene.max_geom_pairs=4`` and the like evaluate the policy in a
-changed env (scene fields newer than the run included); only ``env.*`` keys may be set.
+the run's saved config. ``--maps DIR`` evaluates it on every ``*.txt`` map of a folder and
+reports success per map and pooled over them, with 95% CIs; a map that fails to load or to
+build the env is reported by name with its error, and the others are evaluated.
+``--set env.scene.max_geom_pairs=4`` and the like evaluate the policy in a changed env (scene
+fields newer than the run included); only ``env.*`` keys may be set.
 """
 
 from __future__ import annotations
@@ -17,16 +20,14 @@ import sys
 import jax
 
 
-def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = None,
-                 episodes: int = 1000, seed: int = 0, overrides: list[str] = ()) -> dict:
+def _prepare(run: str, lesson: int | None, overrides: list[str]):
+  """(policy, env config with lesson and overrides applied, lesson) of ``run``."""
   import ml_collections
 
-  from relay_mjx import provenance
   from relay_mjx.agents.policy import load_policy
-  from relay_mjx.envs import lesson_config, make_env
+  from relay_mjx.envs import lesson_config
   from relay_mjx.sim.scene import SceneSpec
   from relay_mjx.training.config import ConfigError, apply_overrides
-  from relay_mjx.training.rollout import evaluate_policy, wilson_ci
 
   policy = load_policy(run)
   cfg = ml_collections.ConfigDict(policy.config.to_dict())
@@ -42,17 +43,72 @@ def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = Non
   lesson = int(lesson if lesson is not None else policy.lesson)
   cfg.env = lesson_config(cfg.env_kind, cfg.env, lesson)
   cfg = apply_overrides(cfg, list(overrides))
+  return policy, cfg, lesson
+
+
+def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
+  from relay_mjx.envs import make_env
+  from relay_mjx.training.rollout import evaluate_policy, wilson_ci
+
+  cfg = cfg.copy_and_resolve_references()
   if map_file is not None:
     cfg.env.map = map_file
   env = make_env(cfg.env_kind, config=cfg.env).for_evaluation()  # the task's own starts
   r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
                       params=policy.params)
   lo, hi = wilson_ci(float(r["success"].sum()), episodes)
-  return dict(run=run, map=cfg.env.map, lesson=lesson, episodes=episodes,
-              overrides=list(overrides),
-              success=float(r["success"].mean()), success_ci95=[lo, hi],
-              **{"return": float(r["return"].mean())}, length=float(r["length"].mean()),
-              nonfinite=int(r["nonfinite"].sum()), **provenance.provenance())
+  return dict(map=cfg.env.map, episodes=episodes, success=float(r["success"].mean()),
+              success_ci95=[lo, hi], **{"return": float(r["return"].mean())},
+              length=float(r["length"].mean()), nonfinite=int(r["nonfinite"].sum()))
+
+
+def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = None,
+                 episodes: int = 1000, seed: int = 0, overrides: list[str] = ()) -> dict:
+  from relay_mjx import provenance
+  policy, cfg, lesson = _prepare(run, lesson, list(overrides))
+  res = _evaluate(policy, cfg, map_file, episodes, seed)
+  return dict(run=run, lesson=lesson, overrides=list(overrides), **res,
+              **provenance.provenance())
+
+
+def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: int = 1000,
+                  seed: int = 0, overrides: list[str] = (), log=print) -> dict:
+  """``run`` on every ``*.txt`` map of ``maps_dir``: per map and pooled (all maps' episodes
+  together), each with its 95% CI. A map that fails to load or build is listed under
+  ``errors`` by file name with its one-line error, and the others are evaluated."""
+  import glob
+  import os
+
+  from relay_mjx import provenance
+  from relay_mjx.maps.layout import MapError
+  from relay_mjx.training.rollout import wilson_ci
+  if not os.path.isdir(maps_dir):
+    raise FileNotFoundError(f"{maps_dir}: no such folder of maps")
+  files = sorted(glob.glob(os.path.join(maps_dir, "*.txt")))
+  if not files:
+    raise FileNotFoundError(f"{maps_dir}: holds no *.txt map")
+  policy, cfg, lesson = _prepare(run, lesson, list(overrides))
+  per_map, errors = {}, {}
+  for path in files:
+    name = os.path.basename(path)
+    try:
+      per_map[name] = _evaluate(policy, cfg, path, episodes, seed)
+    except (MapError, ValueError) as e:
+      errors[name] = str(e).splitlines()[0]
+      log(f"[evaluate] {name}: error: {errors[name]}")
+      continue
+    r = per_map[name]
+    log(f"[evaluate] {name}: success {r['success']:.3f} ({r['success_ci95'][0]:.3f}-"
+        f"{r['success_ci95'][1]:.3f})")
+  wins = sum(round(r["success"] * r["episodes"]) for r in per_map.values())
+  n = sum(r["episodes"] for r in per_map.values())
+  pooled = None
+  if n:
+    lo, hi = wilson_ci(float(wins), n)
+    pooled = dict(success=wins / n, success_ci95=[lo, hi], episodes=n, maps=len(per_map))
+  return dict(run=run, maps_dir=maps_dir, lesson=lesson, overrides=list(overrides),
+              episodes_per_map=episodes, seed=seed, pooled=pooled, maps=per_map, errors=errors,
+              **provenance.provenance())
 
 
 def main(argv=None) -> int:
@@ -62,8 +118,11 @@ def main(argv=None) -> int:
   p.add_argument("--run", required=True,
                  help="a training workdir (runs/NAME) or a published policy "
                       "(results/policies/NAME); required")
-  p.add_argument("--map", default=None,
-                 help="a shipped map name or a map file (default: the run's own map)")
+  where = p.add_mutually_exclusive_group()
+  where.add_argument("--map", default=None,
+                     help="a shipped map name or a map file (default: the run's own map)")
+  where.add_argument("--maps", default=None, metavar="DIR",
+                     help="evaluate on every *.txt map of DIR: per map and pooled")
   p.add_argument("--lesson", type=int, default=None,
                  help="the lesson to evaluate (default: the policy's own)")
   p.add_argument("--episodes", type=int, default=1000, help="episodes to run (default: 1000)")
@@ -74,16 +133,33 @@ def main(argv=None) -> int:
                       "env.scene.max_geom_pairs=-1 (repeatable; default: none)")
   p.add_argument("--json", action="store_true",
                  help="print the result as JSON on stdout (default: one line of text)")
+  p.add_argument("--out", default=None, help="also write the result here (JSON, provenance)")
   a = p.parse_args(argv)
+  if a.episodes < 1:
+    p.error("--episodes must be at least 1")
   from relay_mjx.training.checkpoint import CheckpointError, quiet_orbax
   try:
     with quiet_orbax():  # a corrupt policy: one line below, not orbax's tracebacks
-      res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
+      if a.maps:
+        res = evaluate_maps(a.run, a.maps, a.lesson, a.episodes, a.seed, a.overrides,
+                            log=(lambda *_: None) if a.json else print)
+      else:
+        res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
   except (FileNotFoundError, ValueError, CheckpointError) as e:  # ValueError: a bad --set too
     print(f"relay_mjx.evaluate: error: {e}", file=sys.stderr)
     return 2
+  if a.out:
+    from relay_mjx import provenance
+    provenance.write_json(a.out, res)
   if a.json:
     print(json.dumps(res, indent=2))
+  elif a.maps:
+    pl = res["pooled"]
+    print(f"{res['run']} on {len(res['maps'])} maps of {a.maps}: pooled success " + (
+        f"{pl['success']:.3f} (95% CI {pl['success_ci95'][0]:.3f}-{pl['success_ci95'][1]:.3f}),"
+        f" {pl['episodes']} episodes" if pl else "- (no map could be evaluated)") +
+        (f"; {len(res['errors'])} map(s) failed: {', '.join(res['errors'])}"
+         if res["errors"] else ""))
   else:
     print(f"{res['run']} on {res['map']} lesson {res['lesson']}: success {res['success']:.3f} "
           f"(95% CI {res['success_ci95'][0]:.3f}-{res['success_ci95'][1]:.3f}), return "
