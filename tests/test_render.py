@@ -69,3 +69,25 @@ def test_importing_render_leaves_the_matplotlib_backend_alone():
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                        env=dict(os.environ, MPLBACKEND="svg")).stdout.split()
   assert out == ["svg", "svg"]
+
+
+def test_trace_policy_returns_every_step_and_freezes_after_done():
+  import jax
+  from relay_mjx.agents.heuristic import make_heuristic
+  from relay_mjx.envs import make_env
+  from relay_mjx.training.rollout import evaluate_policy, trace_policy
+  env = make_env("room", lesson=1)
+  pol = make_heuristic(env)
+  tr = trace_policy(env, pol, jax.random.PRNGKey(1), 3, 120)
+  assert tr["qpos"].shape[:2] == (3, 120) and tr["parcel_xy"].shape == (3, 120, 2)
+  d = tr["done"]
+  assert np.all(d[:, 1:] >= d[:, :-1])  # once done, done
+  for e in range(3):
+    if d[e].any():  # nothing moves after the step that ended the episode
+      t = int(np.argmax(d[e]))
+      np.testing.assert_allclose(tr["qpos"][e, t:], np.broadcast_to(tr["qpos"][e, t],
+                                                                   tr["qpos"][e, t:].shape))
+  assert np.linalg.norm(tr["parcel_xy"][:, -1] - tr["parcel_xy"][:, 0], axis=-1).max() > 0.1
+  # the same episodes as evaluate_policy (same keys, same policy)
+  ev = evaluate_policy(env, pol, jax.random.PRNGKey(1), 3, episode_length=120)
+  np.testing.assert_array_equal(tr["success"], ev["success"] > 0)

@@ -44,6 +44,37 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   return res
 
 
+def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
+                 episode_length: int | None = None) -> dict:
+  """Like `evaluate_policy`, and every step's poses, for pictures and videos: one jitted,
+  vmapped scan. Returns numpy arrays ``qpos`` (E, T, nq), ``parcel_xy`` (E, T, 2),
+  ``robot_xy`` (E, T, 2) (the env's driven robot) and ``done`` (E, T) (True from the step that
+  ended the episode on; the env stops moving its robot there), ``success`` (E,)."""
+  episode_length = int(episode_length or env.config.episode_length)
+  sc = env.unwrapped.scene if hasattr(env, "unwrapped") else env.scene
+  rob = sc.robot_qpos[getattr(env, "active", 0)]
+
+  @jax.jit
+  def run(keys):
+    def one(k):
+      def body(c, _):
+        s, done, ok = c
+        a = jnp.where(done, 0.0, policy(s.obs))
+        s2 = env.step(s, a)
+        s = jax.tree.map(lambda x, y: jnp.where(done, x, y), s, s2)
+        ok = ok | (~done & (s.metrics["success"] > 0))
+        done = done | (s.done > 0)
+        q = s.data.qpos
+        return (s, done, ok), dict(qpos=q, parcel_xy=q[sc.parcel_qpos[:2]], robot_xy=q[rob],
+                                   done=done)
+      s0 = env.reset(k)
+      (_, _, ok), tr = jax.lax.scan(body, (s0, jnp.bool_(False), jnp.bool_(False)), None,
+                                    length=episode_length)
+      return tr | dict(success=ok)
+    return jax.vmap(one)(keys)
+  return jax.tree.map(np.asarray, jax.device_get(run(jax.random.split(key, episodes))))
+
+
 def _batched_rollout(env, policy, episode_length):
   @jax.jit
   def run(keys, params):
