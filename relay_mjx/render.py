@@ -77,6 +77,12 @@ def plot_curve(csv_path: str, png_path: str, title: str = "") -> str:
   return png_path
 
 
+def _drawn_steps(trace: dict, episode: int) -> int:
+  """Steps of ``episode`` worth drawing: up to and including the delivering step."""
+  done = trace["delivered"][episode]
+  return int((~np.concatenate([[False], done[:-1]])).sum())
+
+
 def relay_segments(trace: dict, route, episode: int = 0):
   """Per robot, the runs of consecutive steps it spent in one skill: a list of
   (robot, skill, (n, 2) xy) with skill "room", "corridor", "standby" or "hold"; and the
@@ -84,22 +90,20 @@ def relay_segments(trace: dict, route, episode: int = 0):
   from relay_mjx.relay import coordinator as C
   leg, roles = trace["leg"][episode], trace["roles"][episode]
   xy = trace["robots_xy"][episode]
-  done = trace["delivered"][episode]
-  live = ~np.concatenate([[False], done[:-1]])  # up to and including the delivering step
+  n = _drawn_steps(trace, episode)
   skills = np.array([[route.legs[k].skill if r == C.ACTIVE else
                       "standby" if r == C.STANDBY else "hold" for r in roles[t]]
                      for t, k in enumerate(leg)])
   segs = []
   for i in range(xy.shape[1]):
     t = 0
-    n = int(live.sum())
     while t < n:
       u = t
       while u + 1 < n and skills[u + 1, i] == skills[t, i]:
         u += 1
       segs.append((i, str(skills[t, i]), xy[t:min(u + 2, n), i]))
       t = u + 1
-  change = np.nonzero(np.diff(leg[:int(live.sum())]))[0] + 1
+  change = np.nonzero(np.diff(leg[:n]))[0] + 1
   hand = [(int(t), trace["parcel_xy"][episode][t], int(leg[t])) for t in change]
   return segs, hand
 
@@ -111,7 +115,7 @@ def plot_relay(layout, trace: dict, route, episode: int = 0, ax=None, title=None
   ax = plot_layout(layout, ax, title=title)
   segs, hand = relay_segments(trace, route, episode)
   p = trace["parcel_xy"][episode]
-  n = int((~np.concatenate([[False], trace["delivered"][episode][:-1]])).sum())
+  n = _drawn_steps(trace, episode)
   ax.plot(p[:n, 0], p[:n, 1], "-", color="orange", lw=3, alpha=0.8, label="parcel")
   seen = set()
   for i, skill, xy in segs:
@@ -142,7 +146,7 @@ def render_frames(scene, qpos: np.ndarray, every: int = 4, height: int = 240,
   m = copy.deepcopy(scene.mj_model)
   m.vis.headlight.ambient[:] = 0.5
   m.vis.headlight.diffuse[:] = 0.6
-  for i, (ax, ay) in enumerate(scene.robot_qpos):  # robots in the pictures' colours
+  for i, (ax, _) in enumerate(scene.robot_qpos):  # robots in the pictures' colours
     body = int(m.jnt_bodyid[np.nonzero(m.jnt_qposadr == ax)[0][0]])
     rgba = matplotlib_rgba(ROBOT_COLORS[i % len(ROBOT_COLORS)])
     m.geom_rgba[m.geom_bodyid == body] = rgba

@@ -129,17 +129,19 @@ def load_policy(run: str) -> Policy:
   params, _ = ckpt.load_policy(path, target)
   inference = sac_networks.make_inference_fn(nets)
 
-  def apply(p, obs):
+  def act(p, obs, key, deterministic):
     normalizer, policy, aux_params = p
     x = network_inputs(aux, aux_params, obs)
-    return inference((normalizer, policy), deterministic=True)(x, jax.random.PRNGKey(0))[0]
+    return inference((normalizer, policy), deterministic=deterministic)(x, key)[0]
+
+  def apply(p, obs):
+    return act(p, obs, jax.random.PRNGKey(0), True)
 
   def apply_sample(p, obs, key):
-    normalizer, policy, aux_params = p
-    x = network_inputs(aux, aux_params, obs)
-    return inference((normalizer, policy), deterministic=False)(x, key)[0]
+    return act(p, obs, key, False)
 
   params = jax.tree.map(jnp.asarray, params)
-  return Policy(apply=apply, apply_sample=apply_sample, params=(params["normalizer_params"], params["policy_params"],
-                                     params["aux_params"]),
+  return Policy(apply=apply, apply_sample=apply_sample,
+                params=(params["normalizer_params"], params["policy_params"],
+                        params["aux_params"]),
                 config=cfg, meta=meta, affordance=aux, q_params=params["q_params"], path=path)

@@ -30,6 +30,12 @@ from relay_mjx.training.rollout import wilson_ci
 SKILLS = ("room", "corridor", "standby")
 
 
+def _outcome(s) -> dict[str, jax.Array]:
+  """An episode's outcome from its last `RelayState`."""
+  return dict(delivered=s.delivered, t_delivered=s.t_delivered, handovers=s.handovers,
+              collisions=s.collisions, interference=s.interference, wait_steps=s.wait_steps)
+
+
 def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
                    steps: int | None = None) -> dict[str, np.ndarray]:
   steps = int(steps or env.config.episode_length)
@@ -38,9 +44,8 @@ def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
   def run(keys):
     def one(k):
       s = env.reset(k)
-      s = jax.lax.scan(lambda s, _: (env.step(s, act), None), s, None, length=steps)[0]
-      return dict(delivered=s.delivered, t_delivered=s.t_delivered, handovers=s.handovers,
-                  collisions=s.collisions, interference=s.interference, wait_steps=s.wait_steps)
+      return _outcome(jax.lax.scan(lambda s, _: (env.step(s, act), None), s, None,
+                                   length=steps)[0])
     return jax.vmap(one)(keys)
   return {k: np.asarray(v) for k, v in jax.device_get(run(jax.random.split(key, episodes))).items()}
 
@@ -64,10 +69,7 @@ def trace_relay(env: RelayEnv, act: Callable, key, episodes: int,
                        delivered=s.delivered)
       s0 = env.reset(k)
       s, tr = jax.lax.scan(body, s0, None, length=steps)
-      return tr | dict(final=dict(delivered=s.delivered, t_delivered=s.t_delivered,
-                                  handovers=s.handovers, collisions=s.collisions,
-                                  interference=s.interference, wait_steps=s.wait_steps),
-                       start_qpos=s0.data.qpos)
+      return tr | dict(final=_outcome(s), start_qpos=s0.data.qpos)
     return jax.vmap(one)(keys)
   return jax.tree.map(np.asarray, jax.device_get(run(jax.random.split(key, episodes))))
 
@@ -209,4 +211,5 @@ def relay_media(layout, skills: Skills, out: str, seed: int = 0, steps: int | No
               episode=dict(fin, seed=seed))
 
 
-__all__ = ["relay_media", "evaluate_relay", "trace_relay", "relay_report", "trained_skills", "heuristic_skills", "summarise"]
+__all__ = ["relay_media", "evaluate_relay", "trace_relay", "relay_report", "trained_skills",
+           "heuristic_skills", "summarise"]
