@@ -1,14 +1,14 @@
-"""The shared machinery of the pushing envs: scene, fields, geometry, reward terms, observation.
+"""The shared machinery of the pushing envs: geometry, reward terms, observation.
 
-`PushEnv` is the base of the Room Pushing and Corridor Helper envs (and later the relay). It owns
-a scene with ``num_robots`` robots of which robot ``active`` is driven by the action; the others
-hold still (velocity actuators at zero). Subclasses choose the goal cells, the start sampler
-(`_sample_start`), success, and extra observation blocks.
+`PushEnv` is the base of the room, corridor and standby envs, each a thin layer on the map's
+`World` (relay_mjx.envs.world: the scene with ``num_robots`` robots, the distance fields). Robot
+``active`` is driven by the action; the others hold still (velocity actuators at zero).
+Subclasses choose the goal cells, the start sampler (`_sample_start`), success, and extra
+observation blocks. `geometry(data, goal, robot)` is the pushing geometry of any robot of the
+scene, so the relay (relay_mjx.envs.relay) reads every robot's observation from one shared state.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -17,10 +17,11 @@ import numpy as np
 from scipy import ndimage
 
 from relay_mjx.envs import geometry as geo
-from relay_mjx.envs.base import Env, State, strong_types
+from relay_mjx.envs.base import Env, State
+from relay_mjx.envs.world import World
 from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import ROOM, Layout, load_map
-from relay_mjx.sim.scene import SceneSpec, build_scene, step_physics_guarded
+from relay_mjx.sim.scene import SceneSpec, step_physics_guarded
 from mujoco import mjx
 
 
@@ -82,21 +83,22 @@ class PushEnv(Env):
   def __init__(self, config: ml_collections.ConfigDict, layout: Layout | None = None):
     self.config = config
     self.layout = layout if layout is not None else load_map(config.map)
-    self.spec = SceneSpec(**config.scene.to_dict())
-    self.scene = build_scene(self.layout, self.spec)
+    # the map's world: its one scene (every robot of the scene config) and its fields, shared
+    # with every other env on the same map and scene (relay_mjx.envs.world)
+    self.world = World.of(self.layout, SceneSpec(**config.scene.to_dict()))
+    self.spec, self.scene = self.world.spec, self.world.scene
     self._substeps = int(round(config.ctrl_dt / self.spec.timestep))
     if self._substeps < 1 or abs(self._substeps * self.spec.timestep - config.ctrl_dt) > 1e-9:
       raise ValueError(f"ctrl_dt={config.ctrl_dt} is not a multiple of the physics timestep "
                        f"{self.spec.timestep}")
     self.goal_cells = self._goal_cells()  # list of (n, 2) int arrays, one per field
-    self.fields = F.make_fields(self.layout, self.goal_cells, config.field_clearance,
-                                config.field_slope)
+    self.fields = self.world.fields(self.goal_cells, config.field_clearance, config.field_slope)
     self._goal_xy = jnp.asarray(np.stack([self.layout.cell_center(g).mean(0)
                                           for g in self.goal_cells]), jnp.float32)
-    self._data0 = strong_types(mjx.make_data(self.scene.mjx_model))
+    self._data0 = self.world.data0
     s = config.patch_spacing * (np.arange(config.patch_size) - (config.patch_size - 1) / 2)
     self._patch = jnp.asarray(np.stack(np.meshgrid(s, s[::-1]), -1).reshape(-1, 2), jnp.float32)
-    self._park = jnp.asarray(self._parking_spots(), jnp.float32)  # (R, 2) idle robots' starts
+    self._park = self.world.park  # (R, 2) idle robots' starts
 
   # ---- things subclasses define ----
   def _goal_cells(self) -> list[np.ndarray]:
@@ -141,18 +143,6 @@ class PushEnv(Env):
     cand = cells[idx] + j
     ok = valid_fn(cand)
     return cand[jnp.argmax(ok)]
-
-  def _parking_spots(self) -> np.ndarray:
-    r = self.spec.num_robots
-    starts = self.layout.robot_starts
-    spots = []
-    for i in range(r):
-      if i in starts:
-        spots.append(starts[i])
-      else:  # a far corner of free space, apart from one another
-        free = np.argwhere(self.layout.clearance() >= self.spec.robot_radius + 0.02)
-        spots.append(self.layout.cell_center(free[(i * 7919) % len(free)]))
-    return np.asarray(spots).reshape(r, 2)
 
   # ---- geometry of a physics state ----
   def geometry(self, data: mjx.Data, goal: jax.Array,
@@ -255,12 +245,7 @@ class PushEnv(Env):
     return 2
 
   def make_data(self, parcel_xy, parcel_yaw, robots_xy) -> mjx.Data:
-    sc = self.scene
-    qpos = jnp.zeros(sc.nq, jnp.float32)
-    qpos = qpos.at[sc.parcel_qpos].set(jnp.concatenate([parcel_xy, parcel_yaw[None]]))
-    qpos = qpos.at[sc.robot_qpos.reshape(-1)].set(robots_xy.reshape(-1))
-    return self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),
-                               ctrl=jnp.zeros_like(self._data0.ctrl))
+    return self.world.make_data(parcel_xy, parcel_yaw, robots_xy)
 
   def reset(self, key: jax.Array) -> State:
     parcel_xy, parcel_yaw, robot_xy = self._sample_start(key)

@@ -1,9 +1,10 @@
 """The relay: every robot of a map and the parcel in one scene, each robot running its skill.
 
-`RelayEnv(layout, route, skills)` holds one MJX scene with all the map's robots and, for each leg
-of the route (`relay_mjx.relay.route`), that leg's skill env built on the same map and robot
-count (a `RoomEnv` pushing to the leg's goal, a `CorridorEnv` from zone to zone). The skill envs
-are used for their pure functions alone: geometry of robot i, observation, frame, success. So a
+`RelayEnv(layout, route, skills)` runs on the map's `World` (relay_mjx.envs.world: one MJX scene
+with all the map's robots, the fields) and, for each leg of the route (`relay_mjx.relay.route`),
+holds that leg's skill env built on the same world (a `RoomEnv` pushing to the leg's goal, a
+`CorridorEnv` from zone to zone). The skill envs are used for their functions of the shared
+state alone: geometry of robot i, observation, frame, success. So a
 robot's observation is built exactly as its skill's policy was trained on, from the shared state.
 Waiting robots see the standby skill's observation (`relay_mjx.envs.standby.standby_view`).
 
@@ -26,17 +27,15 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 import ml_collections
-import numpy as np
 from flax import struct
 
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.corridor import CorridorEnv
 from relay_mjx.envs.room import RoomEnv
 from relay_mjx.envs.standby import standby_blocks, standby_view
-from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import Layout
 from relay_mjx.relay import coordinator as C
-from relay_mjx.relay.route import CORRIDOR, ROOM, TARGET, Route
+from relay_mjx.relay.route import ROOM, TARGET, Route
 from relay_mjx.sim.scene import step_physics_guarded
 from mujoco import mjx
 
@@ -83,16 +82,19 @@ class RelayEnv:
     self.legs = route.legs
     self.leg_envs = [self._leg_env(j, skills) for j in range(len(self.legs))]
     base = self.leg_envs[0]
+    # one world: every leg's env is a view of the same scene (World.of: same map, same scene)
+    self.world = base.world
+    odd = [j for j, e in enumerate(self.leg_envs) if e.world is not self.world]
+    if odd:
+      raise ValueError(f"relay: the skills' scene configs differ (legs {odd} vs leg 0: "
+                       f"{[self.legs[j].skill for j in odd]} vs {self.legs[0].skill}); the "
+                       f"relay runs every skill in one scene")
     self.scene, self.spec, self._substeps = base.scene, base.spec, base._substeps
-    self._robot_starts = jnp.asarray(np.stack([
-        layout.robot_starts.get(i, np.asarray(base._park[i])) for i in range(self.num_robots)]),
-        jnp.float32)
+    self._robot_starts = self.world.park  # the map's digits (parking spots for the others)
     self._route = jnp.asarray(route.path, jnp.float32)
-    rad = self.spec.robot_radius
     # leg j's start zone, as a robot-clearance field (leg 0 starts at P: no standby for it)
-    self._zone_fields = [None] + [
-        jnp.asarray(F.distance_field(layout, layout.zone_cells(leg.start), rad + 0.01,
-                                     base.config.field_slope)) for leg in self.legs[1:]]
+    self._zone_fields = [None] + [self.world.zone_field(int(leg.start), base.config.field_slope)
+                                  for leg in self.legs[1:]]
     self._zone_xy = [None] + [jnp.asarray(layout.zone_center(leg.start), jnp.float32)
                               for leg in self.legs[1:]]
     self.leg_robot = jnp.asarray([leg.robot for leg in self.legs], jnp.int32)
@@ -133,7 +135,7 @@ class RelayEnv:
     key = jax.random.fold_in(key, 1)  # the policies' stream (the start draws are unchanged)
     yaw = jax.random.uniform(ky, (), minval=-self.config.max_yaw, maxval=self.config.max_yaw)
     p = jnp.asarray(self.layout.parcel_start, jnp.float32)
-    data = self.leg_envs[0].make_data(p, yaw, self._robot_starts)
+    data = self.world.make_data(p, yaw, self._robot_starts)
     r = self.num_robots
     z = jnp.int32(0)
     return RelayState(data=data, leg=z, prev_action=jnp.zeros((r, 2), jnp.float32), steps=z,

@@ -52,11 +52,7 @@ class RoomEnv(PushEnv):
     lay, cfg = self.layout, self.config
     if lay.parcel_start is None:
       raise ValueError(f"{lay.source}: the room env needs a parcel start 'P'")
-    if cfg.goal < 0:
-      if lay.target is None:
-        raise ValueError(f"{lay.source}: no target 'T' (set goal=<zone> to push to a zone)")
-      return [lay.xy_to_cell(lay.target)[None]]
-    return [lay.zone_cells(cfg.goal)]
+    return [self.world.goal_cells(-1 if cfg.goal < 0 else int(cfg.goal))]
 
   def __init__(self, config, layout=None):
     super().__init__(config, layout)

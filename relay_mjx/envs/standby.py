@@ -104,11 +104,9 @@ class StandbyEnv(PushEnv):
     return tasks
 
   def _goal_cells(self):
-    lay = self.layout
     goals = []
     for _, wait, nxt in self._tasks():  # per task: its wait zone (the pusher's goal), next leg
-      goals += [lay.zone_cells(wait),
-                lay.xy_to_cell(lay.target)[None] if nxt < 0 else lay.zone_cells(nxt)]
+      goals += [self.world.goal_cells(wait), self.world.goal_cells(nxt)]
     return goals
 
   def __init__(self, config, layout=None):
@@ -124,7 +122,7 @@ class StandbyEnv(PushEnv):
     for t, (start, wait, _) in enumerate(self._tasks()):
       zone = lay.zone_cells(wait)
       zone_xy.append(lay.cell_center(zone).mean(0))
-      zone_field.append(F.distance_field(lay, zone, rad + 0.01, config.field_slope))
+      zone_field.append(self.world.zone_field(wait, config.field_slope))
       p0 = lay.parcel_start if start < 0 else lay.zone_center(start)
       start_xy.append(p0)
       leg1 = F.descent_path(dist[2 * t], lay, np.asarray(p0, np.float32))
