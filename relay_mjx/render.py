@@ -55,13 +55,9 @@ def plot_trajectory(ax, parcel_xy, robot_xy, **kw):
 
 def plot_curve(csv_path: str, png_path: str, title: str = "") -> str:
   """Success vs env steps and vs wall time from a metrics.csv (like the paper's Fig. 2)."""
-  with open(csv_path, encoding="utf-8") as f:
-    rows = list(csv.DictReader(f))
-  steps = np.array([float(r["env_steps"]) for r in rows])
-  wall = np.array([float(r["wall_time_s"]) for r in rows])
-  succ = np.array([float(r["success"]) for r in rows])
-  lo = np.array([float(r["success_ci95_low"]) for r in rows])
-  hi = np.array([float(r["success_ci95_high"]) for r in rows])
+  c = _read_curve(csv_path)
+  steps, wall, succ = c["env_steps"], c["wall_time_s"], c["success"]
+  lo, hi = c["success_ci95_low"], c["success_ci95_high"]
   fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
   for ax, x, label in ((axes[0], steps, "env steps"), (axes[1], wall, "wall time (s)")):
     ax.plot(x, succ, "-o", ms=3)
@@ -75,6 +71,46 @@ def plot_curve(csv_path: str, png_path: str, title: str = "") -> str:
   fig.savefig(png_path, dpi=110)
   plt.close(fig)
   return png_path
+
+
+def _read_curve(csv_path: str) -> dict[str, np.ndarray]:
+  with open(csv_path, encoding="utf-8") as f:
+    rows = list(csv.DictReader(f))
+  return {k: np.array([float(r[k]) for r in rows]) for k in (
+      "env_steps", "wall_time_s", "success", "success_ci95_low", "success_ci95_high")}
+
+
+def plot_learning_curves(panels, png_path: str | None = None):
+  """Eval success vs env steps, one panel per skill, several runs per panel.
+
+  ``panels``: a list of ``(title, [(label, csv_path), ...], reference)``; ``reference`` is the
+  paper's figure drawn beside the curves: None, a band ``(lo, hi)`` or a list of
+  ``(value, label)`` lines. Returns the figure (saved to ``png_path`` if given, then closed)."""
+  fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.3), squeeze=False)
+  for ax, (title, runs, ref) in zip(axes[0], panels):
+    if isinstance(ref, tuple):
+      ax.axhspan(*ref, color="0.85", zorder=0, label=f"paper ({ref[0]:g}-{ref[1]:g})")
+    for value, label in (ref if isinstance(ref, list) else []):
+      ax.axhline(value, color="k", lw=0.8, ls="--")
+      ax.annotate(label, (0.02, value), xycoords=("axes fraction", "data"), fontsize=7,
+                  va="bottom")
+    for label, path in runs:
+      c = _read_curve(path)
+      x = c["env_steps"] / 1e6
+      ax.plot(x, c["success"], "-o", ms=2.5 if len(x) > 1 else 6, label=label)
+      ax.fill_between(x, c["success_ci95_low"], c["success_ci95_high"], alpha=0.2)
+    ax.set_xlim(left=0)
+    ax.set_xlabel("env steps (millions)")
+    ax.set_ylabel("eval success")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+  fig.tight_layout()
+  if png_path:
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+  return fig
 
 
 def _drawn_steps(trace: dict, episode: int) -> int:

@@ -14,6 +14,20 @@ from relay_mjx.training.config import REPO
 
 START, END = "<!-- results:start -->", "<!-- results:end -->"
 
+# The paper's own figures (its text), drawn beside our curves: room lessons 0.8-0.9 success;
+# corridor lesson 2 about 0.8 with the affordance guidance and below 0.5 without.
+PAPER = dict(room=(0.8, 0.9), corridor=[(0.8, "paper, with affordance (about 0.8)"),
+                                        (0.5, "paper, without (below 0.5)")])
+# (panel title, [(label, result name)], reference): each run's curve is results/<name>_curve.csv
+CURVES = (
+    ("Room Pushing (lessons 2, 3: steps after their warm start)", [("lesson 1", "room_l1"), ("lesson 2", "room_l2"), ("lesson 3", "room_l3")],
+     PAPER["room"]),
+    ("Corridor Helper Pushing, lesson 2", [("with the affordance net", "corridor_l2"),
+                                           ("without", "corridor_l2_noaff")], PAPER["corridor"]),
+    ("Standby", [("standby", "standby")], None),
+)
+CURVES_PNG = "learning_curves.png"
+
 
 def _load(path):
   with open(path, encoding="utf-8") as f:
@@ -89,6 +103,11 @@ def table() -> str:
                  f"{c.get('one_thread', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"`results/{os.path.basename(path)}` |")
   out = "\n".join(lines) + "\n\n" + _reproduce_list(again)
+  if os.path.exists(os.path.join(res, CURVES_PNG)):
+    out = (f"![Eval success vs env steps of every published skill, the paper's figures beside "
+           f"them](results/{CURVES_PNG})\n\nLearning curves (`results/{CURVES_PNG}`, drawn by "
+           f"this script from each run's `results/<name>_curve.csv`; sources in "
+           f"`results/learning_curves.json`).\n\n" + out)
   perf_path = os.path.join(res, "perf.json")
   if os.path.exists(perf_path):  # benchmarks/perf_summary.py: the headline performance figures
     perf_r = _load(perf_path)
@@ -203,6 +222,35 @@ def _corridor_tables(r) -> str:
           "`results/ablations/world_frame/corridor_transfer.json`\n\n" + "\n".join(tr))
 
 
+def learning_curves(res: str) -> str | None:
+  """Draws results/learning_curves.png from the committed curves (results/<name>_curve.csv, each
+  written by its training run beside results/<name>.json) and writes learning_curves.json, which
+  names each curve's source, device and commit. Returns the PNG's path, None if no curve exists."""
+  from relay_mjx import provenance, render
+  panels, sources = [], {}
+  for title, runs, ref in CURVES:
+    have = [(label, os.path.join(res, f"{name}_curve.csv")) for label, name in runs
+            if os.path.exists(os.path.join(res, f"{name}_curve.csv"))]
+    if not have:
+      continue
+    panels.append((title, have, ref))
+    for label, name in runs:
+      meta = os.path.join(res, f"{name}.json")
+      if os.path.exists(os.path.join(res, f"{name}_curve.csv")):
+        r = _load(meta) if os.path.exists(meta) else {}
+        sources[name] = dict(curve=f"results/{name}_curve.csv", result=f"results/{name}.json",
+                             device=r.get("device"), commit=r.get("commit"),
+                             command=r.get("command"))
+  if not panels:
+    return None
+  png = os.path.join(res, CURVES_PNG)
+  render.plot_learning_curves(panels, png)
+  provenance.write_json(os.path.join(res, "learning_curves.json"), dict(
+      name="learning_curves", picture=f"results/{CURVES_PNG}", sources=sources,
+      paper=PAPER, **provenance.provenance("python -m relay_mjx.report")))
+  return png
+
+
 def main() -> int:
   readme = os.path.join(REPO, "README.md")
   with open(readme, encoding="utf-8") as f:
@@ -210,6 +258,7 @@ def main() -> int:
   if START not in text or END not in text:
     print(f"{readme} has no results markers", file=sys.stderr)
     return 2
+  learning_curves(os.path.join(REPO, "results"))
   head, rest = text.split(START, 1)
   _, tail = rest.split(END, 1)
   new = head + START + "\n" + table() + "\n" + END + tail  # built first: a failure keeps README

@@ -52,3 +52,27 @@ def test_a_broken_result_file_leaves_readme_intact(tmp_path, monkeypatch):
   with pytest.raises(KeyError):
     report.main()
   assert readme.read_text() == before
+
+
+def test_learning_curves_are_drawn_from_the_committed_curves_with_their_sources(tmp_path,
+                                                                                monkeypatch):
+  readme = _repo(tmp_path, {"room_l1.json": dict(
+      name="room_l1", success=0.9, success_ci95=[0.85, 0.95], episodes=256, env_steps=2000,
+      wall_time_s=10.0, device="cpu", commit="c" * 40, command="python train.py --config room_l1")})
+  head = "env_steps,wall_time_s,success,success_ci95_low,success_ci95_high\n"
+  (tmp_path / "results" / "room_l1_curve.csv").write_text(
+      head + "1000,5,0.2,0.1,0.3\n2000,10,0.9,0.85,0.95\n")
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  assert (tmp_path / "results" / "learning_curves.png").stat().st_size > 1000
+  meta = json.loads((tmp_path / "results" / "learning_curves.json").read_text())
+  assert list(meta["sources"]) == ["room_l1"]  # only the curves that exist
+  assert meta["sources"]["room_l1"]["commit"] == "c" * 40
+  assert meta["paper"]["room"] == [0.8, 0.9]
+  assert "(results/learning_curves.png)" in readme.read_text()
+  # no curve at all: no picture, and the README says nothing of one
+  (tmp_path / "results" / "room_l1_curve.csv").unlink()
+  (tmp_path / "results" / "learning_curves.png").unlink()
+  assert report.main() == 0
+  assert not (tmp_path / "results" / "learning_curves.png").exists()
+  assert "learning_curves.png" not in readme.read_text()
