@@ -72,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     jax.distributed.initialize(coordinator_address=args.coordinator,
                                num_processes=args.num_processes, process_id=args.process_id)
 
+  from relay_mjx import compile_cache
+  compile_cache.enable()  # a second run of a config loads its compiled programs from disk
   from relay_mjx.training import checkpoint as ckpt
   from relay_mjx.training import config as C
   from relay_mjx.training import loop

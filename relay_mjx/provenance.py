@@ -49,6 +49,8 @@ def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
       command=command if command is not None else " ".join([os.path.basename(sys.executable)]
                                                             + sys.argv),
       date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+  if jax.config.jax_compilation_cache_dir:  # programs may have come from the persistent cache
+    out["compile_cache"] = jax.config.jax_compilation_cache_dir
   if os.environ.get("XLA_FLAGS"):  # they change what runs, and how fast
     out["xla_flags"] = os.environ["XLA_FLAGS"]
   out.update(extra)

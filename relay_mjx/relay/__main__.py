@@ -46,7 +46,8 @@ def main(argv=None) -> int:
   a = p.parse_args(argv)
   if a.episodes < 1:
     p.error("--episodes must be at least 1")
-  from relay_mjx import provenance
+  from relay_mjx import compile_cache, provenance
+  compile_cache.enable()
   from relay_mjx.maps.layout import MapError, load_map
   from relay_mjx.relay.route import NoRelay, derive_route
   from relay_mjx.relay.run import heuristic_skills, relay_media, relay_report, trained_skills
