@@ -726,6 +726,11 @@ def test_train_py_end_to_end_outputs(runs):
   assert "train.py --config room_l1" in ev["command"] and "--seed 3" in ev["command"]
   assert ev["config"]["sac"]["num_envs"] == NUM_ENVS and ev["config"]["seed"] == 3
   assert ev["resumed_from_step"] is None
+  # start-up per phase, each first call with its compile, all inside the run's wall time
+  st = ev["startup"]
+  assert set(st) == {"build_s", "replay_fill_s", "first_train_call_s", "first_eval_s"}
+  assert all(v > 0 for v in st.values()) and sum(st.values()) < ev["wall_time_s"]
+  assert st["first_train_call_s"] == ev["compile_s"]
   rows = read_csv(wd / "metrics.csv")
   assert [int(r["env_steps"]) for r in rows] == [K_STEPS, END_STEPS]
   assert set(loop.CSV_FIELDS) <= set(rows[0])

@@ -252,6 +252,9 @@ def _train(cfg, workdir, resume, command, stop):
   history: list[dict[str, Any]] = []
   train_time = train_time0
   compile_s = None
+  # start-up, per phase (seconds; each first call includes its compile): building the envs and
+  # the learner until the loop starts, the replay fill, the first train call, the first eval
+  startup: dict[str, float] = dict(build_s=time.time() - t_start)
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
   final_key = jax.random.PRNGKey(20_000 + cfg.seed)  # the final eval's (and confirmations')
   final_ev = None
@@ -273,10 +276,13 @@ def _train(cfg, workdir, resume, command, stop):
     n_call = int(cfg.train.steps_per_call)
     per_call = n_call * cfg.sac.num_envs
     if need_fill:
+      t_fill = time.time()
       fill = max(1, -(-int(cfg.sac.min_replay_size) // cfg.sac.num_envs))
       ts, env_state, buffer_state, _ = agent.collect(ts, env_state, buffer_state, fill,
                                                      restored_from is not None
                                                      or bool(cfg.init_from))
+      jax.block_until_ready(ts)
+      startup.setdefault("replay_fill_s", time.time() - t_fill)
     need_fill = False
     next_eval = (int(ts.env_steps) // cfg.train.eval_every + 1) * cfg.train.eval_every
     bar = _Progress(cfg, int(ts.env_steps), budgets[lesson_idx], t_lesson)
@@ -293,7 +299,7 @@ def _train(cfg, workdir, resume, command, stop):
       m = jax.device_get(m)
       dt = time.time() - t0
       if compile_s is None:
-        compile_s = dt
+        compile_s = startup["first_train_call_s"] = dt
       train_time += dt
       steps = int(ts.env_steps)
       eps = max(float(m["episodes"]), 1.0)
@@ -306,7 +312,9 @@ def _train(cfg, workdir, resume, command, stop):
       out_of_time = time.time() - t_lesson > budgets[lesson_idx]
       if steps >= next_eval or out_of_time or steps >= cfg.train.num_timesteps:
         next_eval += cfg.train.eval_every
+        t_ev = time.time()
         ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes)
+        startup.setdefault("first_eval_s", time.time() - t_ev)
         row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
         history.append(row)
         log.eval_row(row)
@@ -348,7 +356,7 @@ def _train(cfg, workdir, resume, command, stop):
   wall = time.time() - t_start
   final = dict(
       name=cfg.name, **ev, env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps),
-      wall_time_s=wall, train_time_s=train_time, compile_s=compile_s,
+      wall_time_s=wall, train_time_s=train_time, compile_s=compile_s, startup=startup,
       first_success_at_target=_first_at_target(history, cfg.train.target_success,
                                                bool(cfg.train.confirm_at_target)),
       lesson=lessons[-1], seeds=[int(cfg.seed)], resumed_from_step=restored_from,
