@@ -23,9 +23,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from relay_mjx import provenance  # noqa: E402
 from relay_mjx.agents.policy import load_policy  # noqa: E402
-from relay_mjx.envs import geometry as geo  # noqa: E402
 from relay_mjx.envs import lesson_config, make_env  # noqa: E402
-from relay_mjx.maps import fields as F  # noqa: E402
 
 
 def poses_along_corridor(env, n: int, seed: int = 0):
@@ -49,19 +47,9 @@ def main(argv=None) -> int:
   env = make_env(cfg.env_kind, config=lesson_config(cfg.env_kind, cfg.env, a.lesson))
   xy, yaw = poses_along_corridor(env, a.poses)
   spec = env.spec
-
-  @jax.jit
-  def observe(p, y):
-    u = F.direction(env.fields.dist[0], env.fields.cell, p)
-    r = geo.push_point(p, y, spec.parcel_half, u, spec.robot_radius, env.config.push_gap)
-    data = env.make_data(p, y, env._park.at[env.active].set(r))
-    obs = env.flatten(env.observe(env.geometry(data, jnp.int32(0)), jnp.zeros(2)))
-    # world positions (the observation's vectors are in the env's observation frame); the
-    # candidates in the env's order, which is the affordance map's
-    cand = geo.candidate_push_points(p, y, spec.parcel_half, spec.robot_radius,
-                                     env.config.num_candidates, env.config.push_gap)
-    return obs, r, cand
-
+  # the observation with the robot behind the parcel, and the candidates in world xy (the
+  # observation's vectors are in the env's frame) in the env's order, the affordance map's
+  observe = jax.jit(env.push_ready_view)
   got = [observe(jnp.asarray(q, jnp.float32), jnp.float32(y)) for q, y in zip(xy, yaw)]
   obs = jnp.stack([g[0] for g in got])
   robot = np.stack([np.asarray(g[1]) for g in got])

@@ -144,6 +144,21 @@ class CorridorEnv(PushEnv):
     robot = cand[jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(clear))]
     return parcel, yaw, robot
 
+  def push_ready_view(self, parcel_xy, parcel_yaw):
+    """The robot at the push point behind the parcel (along the goal's field), the others
+    parked: -> (flat observation, robot xy (2,), candidate push points (C, 2) in world xy, in
+    the order of the observation's candidates and so of the affordance map). Pure jnp: jit and
+    vmap it over parcel poses."""
+    spec = self.spec
+    u = F.direction(self.fields.dist[0], self.fields.cell, parcel_xy)
+    robot = geo.push_point(parcel_xy, parcel_yaw, spec.parcel_half, u, spec.robot_radius,
+                           self.config.push_gap)
+    data = self.make_data(parcel_xy, parcel_yaw, self._park.at[self.active].set(robot))
+    obs = self.flatten(self.observe(self.geometry(data, jnp.int32(0)), jnp.zeros(2)))
+    cand = geo.candidate_push_points(parcel_xy, parcel_yaw, spec.parcel_half, spec.robot_radius,
+                                     self.config.num_candidates, self.config.push_gap)
+    return obs, robot, cand
+
   def _extra_obs(self, g, frame):
     cand = geo.candidate_push_points(g["parcel"], g["yaw"], self.spec.parcel_half,
                                      self.spec.robot_radius, self.config.num_candidates,
