@@ -133,6 +133,15 @@ def table() -> str:
   summ = os.path.join(res, "corridor_summary.json")
   if os.path.exists(summ):  # benchmarks/corridor_summary.py: corridor seeds and transfer
     out += "\n\n" + _corridor_tables(_load(summ))
+  newcomer = os.path.join(res, "newcomer_quickstart.json")
+  if os.path.exists(newcomer):  # benchmarks/newcomer.py: clone, install, the quickstart
+    n = _load(newcomer)
+    out += (f"\n\nA newcomer's first minutes (`results/newcomer_quickstart.json`, "
+            f"`{n.get('command', '-')}`, {n['device']}, commit {_commit(n)}): clone "
+            f"{n['clone_s']:.0f} s, `pip install -e .` {n['install_s']:.0f} s, the quickstart "
+            f"notebook at full size {n['notebook_s']:.0f} s; {n['total_s']:.0f} s in all, "
+            f"{'with' if n['video_shown'] else 'without'} the video of a trained policy "
+            f"(the bar: {n['bar_s']:.0f} s).")
   relay = _relay_table(res)
   if relay:
     out += "\n\n" + relay

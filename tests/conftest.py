@@ -9,7 +9,6 @@ run one), so the suite is organised around compiling as little as possible:
   orders or selects the tests that use it.
 - `EnvKit.episode()` is one random-action episode per env, run once and shared by every test
   that reads it (contract, vmap-vs-loop, retrace).
-- XLA's CPU backend compiles at optimisation level 0 (below): compiling is what costs.
 - A persistent XLA compilation cache in a fresh temporary directory (unless the user set one)
   lets envs whose programs are identical share one compile: the three room lessons differ only
   in their start sampler, so their step functions lower to the same HLO. Being fresh per
@@ -24,15 +23,6 @@ import os
 import shutil
 import tempfile
 from typing import Callable
-
-# XLA's CPU backend at optimisation level 0 (set before jax starts, inherited by the suite's
-# subprocesses and notebook kernels): the suite is compile-bound (tests/test_relay.py: 61 s at
-# the default level, 48.5 s at 0, on a 2-core CPU) and its programs run for milliseconds.
-# Optimisation level changes no test's outcome; RELAY_MJX_TEST_XLA_OPT=default keeps XLA's.
-if (os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0") != "default"
-    and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")):
-  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level="
-                             + os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0")).strip()
 
 import jax
 import jax.numpy as jnp

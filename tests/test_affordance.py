@@ -3,7 +3,6 @@ replay windows, policies without a learner, and corridor input checks."""
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -135,9 +134,7 @@ def test_affordance_net_learns_a_separable_labelling():
   opt = optax.adam(3e-3)
   tp, tq, ty = jnp.asarray(patch), jnp.asarray(pose), jnp.asarray(y)
 
-  # compute-bound (400 SGD steps of a conv net): XLA's default optimisation level, not the
-  # suite's level 0 for compile-bound tests (tests/conftest.py): 163 s -> 14 s on a 2-core CPU
-  @functools.partial(jax.jit, compiler_options={"xla_backend_optimization_level": 2})
+  @jax.jit
   def fit(params, key):
     def step(carry, k):
       p, s = carry

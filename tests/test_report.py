@@ -76,3 +76,15 @@ def test_learning_curves_are_drawn_from_the_committed_curves_with_their_sources(
   assert report.main() == 0
   assert not (tmp_path / "results" / "learning_curves.png").exists()
   assert "learning_curves.png" not in readme.read_text()
+
+
+def test_the_newcomer_line_copies_its_file(tmp_path, monkeypatch):
+  readme = _repo(tmp_path, {"newcomer_quickstart.json": dict(
+      name="newcomer_quickstart", clone_s=1.2, install_s=61.0, notebook_s=97.4, total_s=162.0,
+      bar_s=600.0, video_shown=True, device="cpu", commit="d" * 40,
+      command="python benchmarks/newcomer.py")})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert "`pip install -e .` 61 s, the quickstart notebook at full size 97 s; 162 s in all" in text
+  assert "with the video of a trained policy (the bar: 600 s)" in text
