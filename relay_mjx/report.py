@@ -27,6 +27,10 @@ CURVES = (
     ("Standby", [("standby", "standby")], None),
 )
 CURVES_PNG = "learning_curves.png"
+# the paper's figure beside each result of ours that it has one for (the results table)
+PAPER_BY_RESULT = {**{f"room_l{i}": "{:g}-{:g}".format(*PAPER["room"]) for i in (1, 2, 3)},
+                   "corridor_l2": f"about {PAPER['corridor'][0][0]:g}",
+                   "corridor_l2_noaff": f"below {PAPER['corridor'][1][0]:g}"}
 
 
 def _load(path):
@@ -69,8 +73,8 @@ def _reproduce_list(items: list[tuple[str, str | None]]) -> str:
 def table() -> str:
   res = os.path.join(REPO, "results")
   again: list[tuple[str, str | None]] = []
-  lines = ["| result | success (95% CI) | episodes | env steps | wall time | device | commit | file |",
-           "|---|---|---|---|---|---|---|---|"]
+  lines = ["| result | success (95% CI) | paper | episodes | env steps | wall time | device | commit "
+           "| file |", "|---|---|---|---|---|---|---|---|---|"]
   for path in sorted(glob.glob(os.path.join(res, "*.json"))):
     r = _load(path)
     name = os.path.basename(path)
@@ -81,12 +85,13 @@ def table() -> str:
       for row in r["lessons"]:
         lo, hi = row["success_ci95"]
         lines.append(f"| {r['name']}: {row['name']} | {row['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
-                     f"{row['episodes']} | - | {row['wall_time_s']:.0f} s | {r['device']} | "
+                     f"- | {row['episodes']} | - | {row['wall_time_s']:.0f} s | {r['device']} | "
                      f"{_commit(r)} | `results/{name}` |")
     elif "success" in r:
       again.append((r["name"], r.get("command")))
       lo, hi = r["success_ci95"]
-      lines.append(f"| {r['name']} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | {r['episodes']} | "
+      lines.append(f"| {r['name']} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
+                   f"{PAPER_BY_RESULT.get(r['name'], '-')} | {r['episodes']} | "
                    f"{r['env_steps']:,} | {r['wall_time_s']:.0f} s | {r['device']} | "
                    f"{_commit(r)} | `results/{name}` |")
   thr, thr_again = [], []

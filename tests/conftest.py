@@ -9,6 +9,7 @@ run one), so the suite is organised around compiling as little as possible:
   orders or selects the tests that use it.
 - `EnvKit.episode()` is one random-action episode per env, run once and shared by every test
   that reads it (contract, vmap-vs-loop, retrace).
+- XLA's CPU backend compiles at optimisation level 0 (below).
 - A persistent XLA compilation cache in a fresh temporary directory (unless the user set one)
   lets envs whose programs are identical share one compile: the three room lessons differ only
   in their start sampler, so their step functions lower to the same HLO. Being fresh per
@@ -23,6 +24,20 @@ import os
 import shutil
 import tempfile
 from typing import Callable
+
+# XLA's CPU backend at optimisation level 0 (set before jax starts, inherited by the suite's
+# subprocesses and notebook kernels): most of the suite's time is compiling large programs,
+# which LLVM's optimiser dominates. Measured on a 2-core CPU, one process:
+# tests/test_affordance.py::test_train_py_corridor_l2_end_to_end (a train.py subprocess) takes
+# 48 s at level 0, 117 s at 1, 120 s at XLA's default (2); the whole suite 16 min 6 s at 0 and
+# 17 min 58 s at the default. Compute-bound code runs slower at 0 (the standby baseline test:
+# 95 s against 50 s), so a test whose own jitted work is compute-bound compiles it with
+# ``compiler_options={"xla_backend_optimization_level": 2}``. The level changes no test's
+# outcome; RELAY_MJX_TEST_XLA_OPT=N picks another level, =default XLA's own.
+if (os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0") != "default"
+    and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")):
+  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level="
+                             + os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0")).strip()
 
 import jax
 import jax.numpy as jnp

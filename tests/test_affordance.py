@@ -3,6 +3,7 @@ replay windows, policies without a learner, and corridor input checks."""
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -134,7 +135,9 @@ def test_affordance_net_learns_a_separable_labelling():
   opt = optax.adam(3e-3)
   tp, tq, ty = jnp.asarray(patch), jnp.asarray(pose), jnp.asarray(y)
 
-  @jax.jit
+  # compute-bound (400 SGD steps of a conv net): XLA's default optimisation level, not the
+  # suite's level 0 for compile-bound work (tests/conftest.py): 163 s -> 14 s on a 2-core CPU
+  @functools.partial(jax.jit, compiler_options={"xla_backend_optimization_level": 2})
   def fit(params, key):
     def step(carry, k):
       p, s = carry

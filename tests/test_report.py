@@ -25,7 +25,7 @@ def test_table_copies_the_result_files(tmp_path, monkeypatch):
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   text = readme.read_text()
-  assert "| room_l9 | 0.812 (0.700-0.900) | 16 | 12,345 | 42 s | cpu |" in text
+  assert "| room_l9 | 0.812 (0.700-0.900) | - | 16 | 12,345 | 42 s | cpu |" in text
   assert "| corridor | gpu | 64 | 1,234 | nan | nan |" in text  # no C MuJoCo rows: nan, no crash
   assert "old table" not in text and text.startswith("# title") and text.endswith("tail text\n")
 
@@ -65,6 +65,7 @@ def test_learning_curves_are_drawn_from_the_committed_curves_with_their_sources(
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   assert (tmp_path / "results" / "learning_curves.png").stat().st_size > 1000
+  assert "| room_l1 | 0.900 (0.850-0.950) | 0.8-0.9 | 256 |" in readme.read_text()  # the paper's
   meta = json.loads((tmp_path / "results" / "learning_curves.json").read_text())
   assert list(meta["sources"]) == ["room_l1"]  # only the curves that exist
   assert meta["sources"]["room_l1"]["commit"] == "c" * 40
