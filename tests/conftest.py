@@ -31,8 +31,8 @@ from typing import Callable
 # tests/test_affordance.py::test_train_py_corridor_l2_end_to_end (a train.py subprocess) takes
 # 48 s at level 0, 117 s at 1, 120 s at XLA's default (2); the whole suite 16 min 6 s at 0 and
 # 17 min 58 s at the default. Compute-bound code runs slower at 0 (the standby baseline test:
-# 95 s against 50 s), so a test whose own jitted work is compute-bound compiles it with
-# ``compiler_options={"xla_backend_optimization_level": 2}``. The level changes no test's
+# 95 s against 50 s), so a test whose jitted work is compute-bound compiles it with
+# ``compiler_options={"xla_backend_optimization_level": 2}`` (`evaluate_policy` takes them). The level changes no test's
 # outcome; RELAY_MJX_TEST_XLA_OPT=N picks another level, =default XLA's own.
 if (os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0") != "default"
     and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")):

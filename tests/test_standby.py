@@ -47,8 +47,11 @@ def test_reward_ranks_a_robot_on_the_path_below_one_beside_the_zone(env):
 
 def test_the_baseline_waits_where_the_zero_policy_does_not(env):
   key = jax.random.PRNGKey(1)
-  base = evaluate_policy(env, make_standby_heuristic(env), key, 32)
-  idle = evaluate_policy(env, lambda o: jnp.zeros(o.shape[:-1] + (2,)), key, 32)
+  # runtime-bound 400-step rollouts: XLA's default level, not the suite's 0 (tests/conftest.py)
+  fast = {"xla_backend_optimization_level": 2}
+  base = evaluate_policy(env, make_standby_heuristic(env), key, 32, compiler_options=fast)
+  idle = evaluate_policy(env, lambda o: jnp.zeros(o.shape[:-1] + (2,)), key, 32,
+                         compiler_options=fast)
   # the handover happens in every episode (the pusher is not blocked) ...
   assert np.all(base["length"] < env.config.episode_length)
   # ... and the baseline is ready for it far more often than a robot that stays where it starts

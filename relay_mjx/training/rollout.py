@@ -13,7 +13,7 @@ import numpy as np
 
 def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
                     episode_length: int | None = None, batch: int | None = None,
-                    params: Any = None) -> dict:
+                    params: Any = None, compiler_options: dict | None = None) -> dict:
   """Runs ``episodes`` episodes of ``policy(obs) -> action`` (batched, deterministic given key).
 
   With ``params`` given, ``policy`` is ``policy(params, obs) -> action`` and the params are an
@@ -23,16 +23,18 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   rollout at every call: tens of seconds per eval for the MJX envs.)
 
   Each episode runs to its first ``done`` or ``episode_length`` steps. Returns numpy arrays per
-  episode: ``success``, ``return``, ``length``, and ``nonfinite``.
+  episode: ``success``, ``return``, ``length``, and ``nonfinite``. ``compiler_options`` go to
+  the rollout's `jax.jit` (e.g. XLA's optimisation level; they change speed, not results).
   """
+  opts = tuple(sorted((compiler_options or {}).items()))  # hashable: part of the cache key
   episode_length = int(episode_length or env.config.episode_length)
   batch = int(batch or episodes)
   if params is None:
     closed = policy
-    run = functools.partial(_batched_rollout(env, lambda _, obs: closed(obs), episode_length),
-                            params=None)
+    run = functools.partial(_batched_rollout(env, lambda _, obs: closed(obs), episode_length,
+                                             opts), params=None)
   else:
-    run = functools.partial(_cached_rollout(env, policy, episode_length), params=params)
+    run = functools.partial(_cached_rollout(env, policy, episode_length, opts), params=params)
   out = []
   keys = jax.random.split(key, episodes)
   for i in range(0, episodes, batch):
@@ -75,8 +77,8 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
   return jax.tree.map(np.asarray, jax.device_get(run(jax.random.split(key, episodes))))
 
 
-def _batched_rollout(env, policy, episode_length):
-  @jax.jit
+def _batched_rollout(env, policy, episode_length, opts=()):
+  @functools.partial(jax.jit, compiler_options=dict(opts) or None)
   def run(keys, params):
     state = jax.vmap(env.reset)(keys)
     b = keys.shape[0]
