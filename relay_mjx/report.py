@@ -20,8 +20,8 @@ PAPER = dict(room=(0.8, 0.9), corridor=[(0.8, "paper, with affordance (about 0.8
                                         (0.5, "paper, without (below 0.5)")])
 # (panel title, [(label, result name)], reference): each run's curve is results/<name>_curve.csv
 CURVES = (
-    ("Room Pushing (lessons 2, 3: steps after their warm start)", [("lesson 1", "room_l1"), ("lesson 2", "room_l2"), ("lesson 3", "room_l3")],
-     PAPER["room"]),
+    ("Room Pushing (lessons 2, 3: steps after their warm start)",
+     [("lesson 1", "room_l1"), ("lesson 2", "room_l2"), ("lesson 3", "room_l3")], PAPER["room"]),
     ("Corridor Helper Pushing, lesson 2", [("with the affordance net", "corridor_l2"),
                                            ("without", "corridor_l2_noaff")], PAPER["corridor"]),
     ("Standby", [("standby", "standby")], None),
@@ -243,18 +243,18 @@ def learning_curves(res: str) -> str | None:
   from relay_mjx import provenance, render
   panels, sources = [], {}
   for title, runs, ref in CURVES:
-    have = [(label, os.path.join(res, f"{name}_curve.csv")) for label, name in runs
-            if os.path.exists(os.path.join(res, f"{name}_curve.csv"))]
-    if not have:
-      continue
-    panels.append((title, have, ref))
+    have = []
     for label, name in runs:
-      meta = os.path.join(res, f"{name}.json")
-      if os.path.exists(os.path.join(res, f"{name}_curve.csv")):
-        r = _load(meta) if os.path.exists(meta) else {}
-        sources[name] = dict(curve=f"results/{name}_curve.csv", result=f"results/{name}.json",
-                             device=r.get("device"), commit=r.get("commit"),
-                             command=r.get("command"))
+      curve, meta = os.path.join(res, f"{name}_curve.csv"), os.path.join(res, f"{name}.json")
+      if not os.path.exists(curve):
+        continue
+      have.append((label, curve))
+      r = _load(meta) if os.path.exists(meta) else {}
+      sources[name] = dict(curve=f"results/{name}_curve.csv", result=f"results/{name}.json",
+                           device=r.get("device"), commit=r.get("commit"),
+                           command=r.get("command"))
+    if have:
+      panels.append((title, have, ref))
   if not panels:
     return None
   png = os.path.join(res, CURVES_PNG)
