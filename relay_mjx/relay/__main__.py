@@ -60,10 +60,15 @@ def main(argv=None) -> int:
     derive_route(layout)  # a map with no valid relay fails here, before anything compiles
     skills = heuristic_skills() if a.heuristic else trained_skills(
         a.runs, dict(room=a.room, corridor=a.corridor, standby=a.standby), sample=not a.mean)
+    def on_row(rep, pending):  # the file after each row: a run cut short keeps what it finished
+      if a.out and pending:
+        provenance.write_json(a.out, dict(name="relay", map=a.map, seeds=[a.seed], **rep,
+                                          rows_pending=pending, **prov))
+
     rep = relay_report(layout, skills, a.episodes, a.seed, a.steps,
                        baselines=() if a.no_baselines else [
                            b for b in a.baselines.split(",") if b],
-                       log=(lambda *_: None) if a.json else print)
+                       log=(lambda *_: None) if a.json else print, on_row=on_row)
   except NoRelay as e:
     print(f"relay_mjx.relay: no valid relay: {e}", file=sys.stderr)
     return 2

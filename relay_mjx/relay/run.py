@@ -144,9 +144,12 @@ def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
 
 
 def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
-                 steps: int | None = None, baselines=BASELINES, log=print) -> dict[str, Any]:
+                 steps: int | None = None, baselines=BASELINES, log=print,
+                 on_row=None) -> dict[str, Any]:
   """The relay with ``skills`` and the ``baselines`` (a subset of `BASELINES`; True: all of
-  them, False: none) on the same episode starts."""
+  them, False: none) on the same episode starts. ``on_row(report, pending)``, if given, is
+  called after each row with the report so far and the names of the rows still to run (the
+  CLI writes its file then, so a run cut short keeps the rows it finished)."""
   baselines = BASELINES if baselines is True else () if not baselines else tuple(baselines)
   unknown = sorted(set(baselines) - set(BASELINES))
   if unknown:
@@ -164,7 +167,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   if "single_robot_room" in baselines:
     runs.append(("single_robot_room", skills, Route(
         legs=(Leg(ROOM, START, TARGET, route.legs[0].robot),), zones=(), path=route.path)))
-  for name, sk, rt in runs:
+  for i, (name, sk, rt) in enumerate(runs):
     t = time.time()
     env = RelayEnv(layout, rt, sk.configs, relay_config())
     sk = _bind_heuristics(env, sk)
@@ -179,6 +182,8 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
         f"{res['success_ci95'][1]:.3f}), {res['episodes']} episodes, delivery "
         f"{res['time_to_delivery_steps'] or float('nan'):.0f} steps, handovers "
         f"{res['handovers']:.2f} ({time.time() - t:.0f} s)")
+    if on_row is not None:
+      on_row(out, [n for n, _, _ in runs[i + 1:]])
   return out
 
 
