@@ -53,6 +53,8 @@ def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
   cfg = cfg.copy_and_resolve_references()
   if map_file is not None:
     cfg.env.map = map_file
+    if cfg.env.get("maps", ""):  # a policy trained on a batch of maps, on this one map
+      cfg.env.maps = ""
   env = make_env(cfg.env_kind, config=cfg.env).for_evaluation()  # the task's own starts
   r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
                       params=policy.params)

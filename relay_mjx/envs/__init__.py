@@ -67,9 +67,16 @@ def make_env(kind: str, map: str | Layout | None = None, lesson: int | None = No
     layout = map
   elif map is not None:
     cfg.map = map
+  if map is not None and overrides.get("maps"):
+    raise ValueError("give one map (map=) or a batch of maps (maps=), not both")
+  if map is not None and cfg.get("maps", ""):
+    cfg.maps = ""  # the map given, not the config's batch of maps
   cfg.lock()
   _check_keys(kind, cfg, overrides)
   cfg.update(overrides)
+  if layout is None and cfg.get("maps", ""):
+    from relay_mjx.maps.sets import load_maps
+    return _KINDS[kind][0](cfg, layouts=load_maps(cfg.maps))
   if layout is None:
     layout = load_map(cfg.map)
   return _KINDS[kind][0](cfg, layout)

@@ -50,6 +50,9 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
   # > 0: the goal is the band of room cells this far past the goal zone, not the zone (the
   # relay's handover into the room; see relay_mjx/envs/relay.py)
   c.goal_beyond = 0.0
+  # True: every map gives one task per corridor leg of its relay route, zones ignored (maps of
+  # a batch, issue 14)
+  c.relay_legs = False
   c.num_candidates = 8  # candidate push positions evaluated by the affordance map
   # the affordance net's occupancy patch: a polar grid around the parcel, world frame
   c.aff_angles = 16  # angles (a multiple of num_candidates keeps candidates on grid rows)
@@ -71,40 +74,58 @@ def default_config(lesson: int = 1) -> ml_collections.ConfigDict:
 class CorridorEnv(PushEnv):
   kind = "corridor"
 
-  def _goal_cells(self):
-    zone = self.layout.zone_cells(self.config.goal_zone)
+  def _tasks(self, layout):
+    """One task per map, (start_zone, goal_zone) of the config; with ``relay_legs``, one per
+    corridor leg of the map's relay route (`relay_mjx.relay.route.derive_route`)."""
+    if not self.config.get("relay_legs", False):
+      _check_zones(self.config, layout)
+      return [(int(self.config.start_zone), int(self.config.goal_zone))]
+    from relay_mjx.relay.route import CORRIDOR as CORRIDOR_LEG, derive_route
+    legs = [(leg.start, leg.goal) for leg in derive_route(layout).legs
+            if leg.skill == CORRIDOR_LEG]
+    if not legs:
+      raise ValueError(f"{layout.source}: the relay route has no corridor leg")
+    return legs
+
+  def _goal_cells(self, layout, task):
+    zone = layout.zone_cells(task[1])
     beyond = float(self.config.get("goal_beyond", 0.0))  # absent in older policies' configs
     if beyond <= 0.0:
       return [zone]
-    return [beyond_zone(self.layout, zone, beyond)]
+    return [beyond_zone(layout, zone, beyond)]
 
-  def __init__(self, config, layout=None):
-    layout = layout if layout is not None else load_map(config.map)
-    _check_zones(config, layout)
-    super().__init__(config, layout)
-    self._start_xy = jnp.asarray(self.layout.zone_center(config.start_zone), jnp.float32)
-    ang = 2 * np.pi * np.arange(config.aff_angles) / config.aff_angles
-    rad = np.asarray(config.aff_radii, np.float64)
-    polar = np.stack([np.cos(ang)[:, None] * rad, np.sin(ang)[:, None] * rad], -1)
-    self._polar = jnp.asarray(polar.reshape(-1, 2), jnp.float32)  # (A * R, 2), angle-major
+  def __init__(self, config, layout=None, layouts=None):
     st = config.start
     if not 0.0 <= st.spread <= 1.0 or not 0.0 <= st.robot_anywhere <= 1.0:
       raise ValueError(f"corridor env start.spread={st.spread} and start.robot_anywhere="
                        f"{st.robot_anywhere} must lie in [0, 1]")
-    self._path = jnp.asarray(self.start_path(), jnp.float32)  # (n, 2) start -> goal
+    super().__init__(config, layout, layouts)
+    self._start_xy = self._pool["start"][0, 0]  # map 0's (the single-map env's)
+    ang = 2 * np.pi * np.arange(config.aff_angles) / config.aff_angles
+    rad = np.asarray(config.aff_radii, np.float64)
+    polar = np.stack([np.cos(ang)[:, None] * rad, np.sin(ang)[:, None] * rad], -1)
+    self._polar = jnp.asarray(polar.reshape(-1, 2), jnp.float32)  # (A * R, 2), angle-major
+    self._path = self._pool["path"][0, :int(self._pool_len["path"][0])]  # (n, 2) start -> goal
 
-  def start_path(self) -> np.ndarray:
-    """(n, 2) cell centres of the descent of the goal's field from the start zone's centre, the
-    goal zone's cells (and the last ``success_radius`` + 0.3 m before them) left out: where
-    spread training starts are drawn."""
-    dist = np.asarray(self.fields.dist[0])
-    path = F.descent_path(dist, self.layout, np.asarray(self._start_xy))
-    d = np.asarray([dist[tuple(q)] for q in self.layout.xy_to_cell(path)])
+  def _map_starts(self, layout, task, fields):
+    start_xy = np.asarray(layout.zone_center(task[0]), np.float32)
+    return dict(start=start_xy[None], path=self._start_path(layout, task, fields, start_xy))
+
+  def _start_path(self, layout, task, fields, start_xy) -> np.ndarray:
+    dist = np.asarray(fields.dist[0])
+    path = F.descent_path(dist, layout, start_xy)
+    d = np.asarray([dist[tuple(q)] for q in layout.xy_to_cell(path)])
     keep = path[d > self.config.success_radius + 0.3]
     if d[0] >= 0.5 * F.UNREACHABLE or not len(keep):
-      raise ValueError(f"{self.layout.source}: no path from zone {self.config.start_zone} to "
-                       f"zone {self.config.goal_zone} at the parcel's clearance")
+      raise ValueError(f"{layout.source}: no path from zone {task[0]} to zone {task[1]} at the "
+                       "parcel's clearance")
     return keep
+
+  def start_path(self, m: int = 0) -> np.ndarray:
+    """(n, 2) cell centres of the descent of the goal's field from the start zone's centre
+    (of map ``m``), the goal zone's cells (and the last ``success_radius`` + 0.3 m before them)
+    left out: where spread training starts are drawn."""
+    return np.asarray(self._pool["path"][m, :int(self._pool_len["path"][m])], np.float64)
 
   def for_evaluation(self):
     """The env of the task itself: the parcel starts at the start zone (no spread)."""
@@ -112,20 +133,24 @@ class CorridorEnv(PushEnv):
       return self
     cfg = self.config.copy_and_resolve_references()
     cfg.start.spread = 0.0
-    return type(self)(cfg, self.layout)
+    if self.num_maps == 1:
+      return type(self)(cfg, self.layout)
+    return type(self)(cfg, layouts=self.layouts)
 
-  def _sample_start(self, key):
+  def _sample_start(self, key, m=0):
     st = self.config.start
     kp, ky, kb, ks, ka, kc = jax.random.split(key, 6)
-    centre = self._start_xy
+    centre = self._pool["start"][m, 0]
     if st.spread > 0.0:
-      n = self._path.shape[0]
-      i = jax.random.randint(ks, (), 0, max(1, int(round(st.spread * n))))
-      centre = self._path[i]
+      paths, n = self.pool("path", m)
+      hi = (max(1, int(round(st.spread * n))) if isinstance(n, int)
+            else jnp.maximum(1, jnp.round(st.spread * n).astype(jnp.int32)))
+      i = jax.random.randint(ks, (), 0, hi)
+      centre = paths[m, i]
     parcel = centre + jax.random.uniform(kp, (2,), minval=-st.jitter, maxval=st.jitter)
     yaw = jax.random.uniform(ky, (), minval=-st.max_yaw, maxval=st.max_yaw)
     half, rad = self.spec.parcel_half, self.spec.robot_radius
-    u = F.direction(self.fields.dist[0], self.fields.cell, parcel)
+    u = self.field_dir(0, parcel, m)
     back = jax.random.uniform(kb, (8,), minval=st.backoff_min, maxval=st.backoff_max)
     behind = jax.vmap(lambda b: geo.push_point(parcel, yaw, half, u, rad, b))(back)  # (8, 2)
     if st.spread == 0.0:
@@ -139,7 +164,7 @@ class CorridorEnv(PushEnv):
     anywhere = jax.random.uniform(ka, ()) < st.robot_anywhere
     cand = jnp.where(anywhere, jnp.concatenate([around, behind]),
                      jnp.concatenate([behind, around]))
-    clear = F.lookup(self.fields.clearance, self.fields.cell, cand)
+    clear = self.clearance_at(cand, m)
     ok = clear >= rad + 0.02
     robot = cand[jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(clear))]
     return parcel, yaw, robot
@@ -150,7 +175,7 @@ class CorridorEnv(PushEnv):
     the order of the observation's candidates and so of the affordance map). Pure jnp: jit and
     vmap it over parcel poses."""
     spec = self.spec
-    u = F.direction(self.fields.dist[0], self.fields.cell, parcel_xy)
+    u = self.field_dir(0, parcel_xy)
     robot = geo.push_point(parcel_xy, parcel_yaw, spec.parcel_half, u, spec.robot_radius,
                            self.config.push_gap)
     data = self.make_data(parcel_xy, parcel_yaw, self._park.at[self.active].set(robot))
@@ -163,11 +188,11 @@ class CorridorEnv(PushEnv):
     cand = geo.candidate_push_points(g["parcel"], g["yaw"], self.spec.parcel_half,
                                      self.spec.robot_radius, self.config.num_candidates,
                                      self.config.push_gap)
-    clear = F.lookup(self.fields.clearance, self.fields.cell, cand)
+    m = g["map"]
+    clear = self.clearance_at(cand, m)
     # the polar patch: angle 0 along the frame's x-axis
-    occ = F.lookup(self.fields.occupancy, self.fields.cell,
-                   g["parcel"] + geo.from_frame(frame, self._polar))
-    robot_clear = F.lookup(self.fields.clearance, self.fields.cell, g["robot"])
+    occ = self.occupancy_at(g["parcel"] + geo.from_frame(frame, self._polar), m)
+    robot_clear = self.clearance_at(g["robot"], m)
     to = lambda v: geo.to_frame(frame, v)
     return dict(candidates=jnp.concatenate(
         [to(cand - g["robot"]), to(cand - g["parcel"]), clear[:, None]], -1),

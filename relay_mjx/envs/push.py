@@ -10,6 +10,8 @@ scene, so the relay (relay_mjx.envs.relay) reads every robot's observation from 
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import jax
 import jax.numpy as jnp
 import ml_collections
@@ -18,10 +20,11 @@ from scipy import ndimage
 
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.base import Env, State
-from relay_mjx.envs.world import World
+from relay_mjx.envs.world import World, parking_spots
+from relay_mjx.maps.boxes import wall_boxes
 from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import ROOM, Layout, load_map
-from relay_mjx.sim.scene import SceneSpec, step_physics_guarded
+from relay_mjx.sim.scene import SceneSpec, padded_walls, step_physics_guarded, wall_geoms
 from mujoco import mjx
 
 
@@ -29,6 +32,9 @@ def base_config() -> ml_collections.ConfigDict:
   """Defaults shared by every pushing env; each field's comment says what it is."""
   return ml_collections.ConfigDict(dict(
       map="room",  # shipped map name or path of a map file
+      # a batch of maps instead of `map` (relay_mjx.maps.sets.load_maps): "gen:FIRST-LAST"
+      # (generated seeds), a folder of maps, or "a,b,..."; each reset draws one of them
+      maps="",
       lesson=1,
       ctrl_dt=0.1,  # seconds per env step (action repeat = ctrl_dt / scene.timestep)
       episode_length=250,  # env steps before truncation (applied by the training wrapper)
@@ -80,32 +86,103 @@ class PushEnv(Env):
   kind = "push"
   active = 0
 
-  def __init__(self, config: ml_collections.ConfigDict, layout: Layout | None = None):
+  def __init__(self, config: ml_collections.ConfigDict, layout: Layout | None = None,
+               layouts: Sequence[Layout] | None = None):
+    """One map (``layout``, default ``config.map``) or a batch of maps (``layouts``, see
+    `relay_mjx.envs.maps`): every array that depends on the map has a leading map axis, walls
+    are a pool of boxes set into the physics model per env, and the env state holds each env's
+    map index (``info['map']``), drawn at every reset. A batch of one map is the single-map env."""
     self.config = config
-    self.layout = layout if layout is not None else load_map(config.map)
-    # the map's world: its one scene (every robot of the scene config) and its fields, shared
-    # with every other env on the same map and scene (relay_mjx.envs.world)
-    self.world = World.of(self.layout, SceneSpec(**config.scene.to_dict()))
-    self.spec, self.scene = self.world.spec, self.world.scene
-    self._substeps = int(round(config.ctrl_dt / self.spec.timestep))
-    if self._substeps < 1 or abs(self._substeps * self.spec.timestep - config.ctrl_dt) > 1e-9:
+    if layouts is None:
+      layouts = [layout if layout is not None else load_map(config.map)]
+    elif layout is not None:
+      raise ValueError("give one map (layout) or a batch of maps (layouts), not both")
+    layouts = list(layouts)
+    if not layouts:
+      raise ValueError("a batch of maps needs at least one map")
+    cells = sorted({float(l.cell) for l in layouts})
+    if len(cells) > 1:
+      raise ValueError(f"the maps of one batch must share their cell size, got {cells} m")
+    spec = SceneSpec(**config.scene.to_dict())
+    self._substeps = int(round(config.ctrl_dt / spec.timestep))
+    if self._substeps < 1 or abs(self._substeps * spec.timestep - config.ctrl_dt) > 1e-9:
       raise ValueError(f"ctrl_dt={config.ctrl_dt} is not a multiple of the physics timestep "
-                       f"{self.spec.timestep}")
-    self.goal_cells = self._goal_cells()  # list of (n, 2) int arrays, one per field
-    self.fields = self.world.fields(self.goal_cells, config.field_clearance, config.field_slope)
-    self._goal_xy = jnp.asarray(np.stack([self.layout.cell_center(g).mean(0)
-                                          for g in self.goal_cells]), jnp.float32)
+                       f"{spec.timestep}")
+    h, w = (max(l.shape[i] for l in layouts) for i in (0, 1))
+    layouts = [l.padded(h, w) for l in layouts]  # one grid; world coordinates unchanged
+    # the batch's entries: (map, task), a map giving one entry per task of `_tasks` (one by
+    # default; a room map gives one per room leg of its relay with ``relay_legs``)
+    entries = [(i, t) for i, l in enumerate(layouts) for t in self._tasks(l)]
+    self.layouts = layouts
+    self.map_layouts = [layouts[i] for i, _ in entries]
+    self.map_tasks = [t for _, t in entries]
+    self.num_maps = len(entries)
+    self.layout = self.map_layouts[0]
+    if self.num_maps == 1:
+      # the map's world: its one scene (every robot of the scene config) and its fields,
+      # shared with every other env on the same map and scene (relay_mjx.envs.world)
+      self.world = World.of(self.layout, spec)
+    else:
+      boxes = [wall_boxes(l, max_cells=spec.wall_max_cells) for l in layouts]
+      slots = max(len(b) for b in boxes)
+      self.world = World(self.layout, spec, walls=padded_walls(boxes[entries[0][0]], slots))
+      pools = [wall_geoms(padded_walls(boxes[i], slots), spec) for i, _ in entries]
+      self._walls = {k: jnp.asarray(np.stack([p[k] for p in pools]), jnp.float32)
+                     for k in pools[0]}  # (M, slots, ...): the wall geoms come first
+      self._wall_slots = slots
+    self.spec, self.scene = self.world.spec, self.world.scene
+    goals = [self._goal_cells(l, t) for l, t in zip(self.map_layouts, self.map_tasks)]
+    if len({len(g) for g in goals}) > 1:
+      raise ValueError("every map of a batch needs the same number of goals")
+    self.goal_cells = goals[0]  # list of (n, 2) int arrays, one per field (map 0's)
+    if self.num_maps == 1:
+      fields = [self.world.fields(goals[0], config.field_clearance, config.field_slope)]
+    else:
+      fields = [F.make_fields(l, g, config.field_clearance, config.field_slope)
+                for l, g in zip(self.map_layouts, goals)]
+    self.fields = fields[0]  # map 0's fields (a single-map env's fields)
+    # every map's fields stacked: dist (M, G, H, W), clearance and occupancy (M, H, W); the
+    # lookups index (map, goal) in the same gather as the grid corners (`F.lookup`'s idx)
+    self.bank = F.MapFields(dist=jnp.stack([f.dist for f in fields]),
+                            clearance=jnp.stack([f.clearance for f in fields]),
+                            occupancy=jnp.stack([f.occupancy for f in fields]),
+                            cell=fields[0].cell)
+    self._goal_xy_all = jnp.asarray(np.stack([np.stack([l.cell_center(c).mean(0) for c in g])
+                                              for l, g in zip(self.map_layouts, goals)]),
+                                    jnp.float32)  # (M, G, 2)
+    self._goal_xy = self._goal_xy_all[0]
     self._data0 = self.world.data0
     s = config.patch_spacing * (np.arange(config.patch_size) - (config.patch_size - 1) / 2)
     self._patch = jnp.asarray(np.stack(np.meshgrid(s, s[::-1]), -1).reshape(-1, 2), jnp.float32)
-    self._park = self.world.park  # (R, 2) idle robots' starts
+    self._park_all = (self.world.park[None] if self.num_maps == 1 else jnp.asarray(
+        np.stack([parking_spots(l, spec) for l in self.map_layouts]), jnp.float32))
+    self._park = self._park_all[0]  # (R, 2) idle robots' starts (map 0's)
+    # each map's start pools (`_map_starts`), cycled to one length, with their true lengths
+    starts = [self._map_starts(l, t, f) for l, t, f in zip(self.map_layouts, self.map_tasks,
+                                                          fields)]
+    self._pool, self._pool_n, self._pool_len = {}, {}, {}
+    for name in starts[0]:
+      arrs = [np.asarray(st[name], np.float32) for st in starts]
+      n = max(len(a) for a in arrs)
+      self._pool[name] = jnp.asarray(np.stack([np.resize(a, (n,) + a.shape[1:]) for a in arrs]))
+      self._pool_len[name] = np.asarray([len(a) for a in arrs])  # numpy: static lengths
+      self._pool_n[name] = jnp.asarray(self._pool_len[name], jnp.int32)
 
   # ---- things subclasses define ----
-  def _goal_cells(self) -> list[np.ndarray]:
+  def _tasks(self, layout: Layout) -> list:
+    """The tasks of one map of a batch (each an entry of the batch, with its own goal and
+    starts); the default: one task, the config's."""
+    return [None]
+
+  def _goal_cells(self, layout: Layout, task) -> list[np.ndarray]:
     raise NotImplementedError
 
-  def _sample_start(self, key) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """-> parcel xy (2,), parcel yaw (), active robot xy (2,)."""
+  def _map_starts(self, layout: Layout, task, fields: F.MapFields) -> dict[str, np.ndarray]:
+    """Named pools of start points (n, 2) of one map and task (n may differ between maps)."""
+    return {}
+
+  def _sample_start(self, key, m) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """-> parcel xy (2,), parcel yaw (), active robot xy (2,) in map ``m``."""
     raise NotImplementedError
 
   def _success(self, g: dict[str, jax.Array]) -> jax.Array:
@@ -115,40 +192,78 @@ class PushEnv(Env):
     """Extra observation blocks, vectors in ``frame`` (see `observe`)."""
     return {}
 
+  # ---- per-map lookups (``m``: the map index, 0 in a single-map env) ----
+  def field_at(self, goal, xy, m=0):
+    """Distance down field ``goal`` of map ``m`` at points ``xy`` (..., 2)."""
+    return F.lookup(self.bank.dist, self.bank.cell, xy, (m, goal))
+
+  def field_dir(self, goal, xy, m=0):
+    """Unit descent direction of field ``goal`` of map ``m`` at points ``xy`` (..., 2)."""
+    return F.direction(self.bank.dist, self.bank.cell, xy, idx=(m, goal))
+
+  def clearance_at(self, xy, m=0):
+    return F.lookup(self.bank.clearance, self.bank.cell, xy, (m,))
+
+  def occupancy_at(self, xy, m=0):
+    return F.lookup(self.bank.occupancy, self.bank.cell, xy, (m,))
+
+  def pool(self, name: str, m=0) -> tuple[jax.Array, jax.Array | int]:
+    """Start pool ``name`` of map ``m`` -> (the batch's pools (M, N, ...), map m's length: a
+    Python int in a single-map env)."""
+    n = self._pool_n[name][m] if self.num_maps > 1 else int(self._pool_len[name][0])
+    return self._pool[name], n
+
+  def physics_model(self, m=0) -> mjx.Model:
+    """The MJX model of map ``m``: the scene's, with map m's wall boxes in the wall pool."""
+    model = self.scene.mjx_model
+    if self.num_maps == 1:
+      return model
+    s = self._wall_slots
+    return model.replace(**{k: getattr(model, k).at[:s].set(v[m])
+                            for k, v in self._walls.items()})
+
   # ---- helpers for start sampling ----
-  def room_component(self, xy) -> np.ndarray:
+  @staticmethod
+  def room_component(layout: Layout, xy) -> np.ndarray:
     """(H, W) bool: the room cells 4-connected to the cell holding ``xy``."""
-    lab, _ = ndimage.label((self.layout.region == ROOM) & ~self.layout.walls)
-    r, c = self.layout.xy_to_cell(xy)
+    lab, _ = ndimage.label((layout.region == ROOM) & ~layout.walls)
+    r, c = layout.xy_to_cell(xy)
     if lab[r, c] == 0:
-      raise ValueError(f"{self.layout.source}: point {xy} is not in a room")
+      raise ValueError(f"{layout.source}: point {xy} is not in a room")
     return lab == lab[r, c]
 
-  def cells_xy(self, mask: np.ndarray, clearance: float) -> jax.Array:
+  def cells_xy(self, layout: Layout, mask: np.ndarray, clearance: float) -> np.ndarray:
     """(n, 2) centres of cells of ``mask`` with at least ``clearance`` to walls."""
-    ok = mask & (self.layout.clearance() >= clearance - 1e-9)
+    ok = mask & (layout.clearance() >= clearance - 1e-9)
     if not ok.any():
-      raise ValueError(f"{self.layout.source}: no cell has {clearance} m clearance here")
-    return jnp.asarray(self.layout.cell_center(np.argwhere(ok)), jnp.float32)
+      raise ValueError(f"{layout.source}: no cell has {clearance} m clearance here")
+    return layout.cell_center(np.argwhere(ok)).astype(np.float32)
 
-  def pick(self, key, cells: jax.Array, valid_fn, num: int = 64, jitter: float = 0.25):
-    """A random cell centre (+ uniform jitter of ``jitter`` cells) satisfying ``valid_fn``.
+  def pick(self, key, name: str, valid_fn, m=0, num: int = 64, jitter: float = 0.25,
+           cells=None):
+    """A random point of start pool ``name`` of map ``m`` (+ uniform jitter of ``jitter``
+    cells) satisfying ``valid_fn``; ``cells`` instead: a (n, 2) array of points.
 
     Draws ``num`` candidates at once and takes the first valid one (the first candidate if none
     is), so it is a fixed-shape, jit-friendly rejection sampler.
     """
     k1, k2 = jax.random.split(key)
-    idx = jax.random.randint(k1, (num,), 0, cells.shape[0])
+    if cells is None:
+      pools, n = self.pool(name, m)
+      idx = jax.random.randint(k1, (num,), 0, n)
+      base = pools[m, idx]
+    else:
+      base = cells[jax.random.randint(k1, (num,), 0, cells.shape[0])]
     j = jax.random.uniform(k2, (num, 2), minval=-jitter, maxval=jitter) * self.layout.cell
-    cand = cells[idx] + j
+    cand = base + j
     ok = valid_fn(cand)
     return cand[jnp.argmax(ok)]
 
   # ---- geometry of a physics state ----
-  def geometry(self, data: mjx.Data, goal: jax.Array,
-               robot: int | None = None) -> dict[str, jax.Array]:
+  def geometry(self, data: mjx.Data, goal: jax.Array, robot: int | None = None,
+               m=0) -> dict[str, jax.Array]:
     """The pushing geometry of robot ``robot`` (default: the driven one, ``active``) towards the
-    cells of field ``goal``: the parcel, the push point, contact, collision."""
+    cells of field ``goal`` of map ``m``: the parcel, the push point, contact, collision."""
     sc, cfg = self.scene, self.config
     me = self.active if robot is None else int(robot)
     q = data.qpos
@@ -156,14 +271,13 @@ class PushEnv(Env):
     yaw = q[sc.parcel_qpos[2]]
     robots = q[sc.robot_qpos]  # (R, 2)
     r = robots[me]
-    field = self.fields.dist[goal]
-    dist = F.lookup(field, self.fields.cell, p)
-    u = F.direction(field, self.fields.cell, p)
+    dist = self.field_at(goal, p, m)
+    u = self.field_dir(goal, p, m)
     half, rad = self.spec.parcel_half, self.spec.robot_radius
     push = geo.push_point(p, yaw, half, u, rad, cfg.push_gap)
     touching, gap, normal = geo.robot_parcel_contact(r, rad, p, yaw, half, cfg.contact_tol)
     effective = touching & (jnp.dot(normal, -u) >= cfg.effective_cos)
-    wall_clear = F.lookup(self.fields.clearance, self.fields.cell, robots)  # (R,)
+    wall_clear = self.clearance_at(robots, m)  # (R,)
     hits_wall = wall_clear[me] <= rad + cfg.contact_tol
     others = jnp.arange(robots.shape[0]) != me
     rr = geo.safe_norm(robots - r)
@@ -174,7 +288,7 @@ class PushEnv(Env):
                 reach=geo.safe_norm(push - r),
                 parcel_vel=data.qvel[sc.parcel_qvel[:2]], parcel_angvel=data.qvel[sc.parcel_qvel[2]],
                 robot_vel=data.qvel[sc.robot_qvel[me]],
-                goal_xy=self._goal_xy[goal])
+                goal_xy=self._goal_xy_all[m, goal], map=jnp.asarray(m, jnp.int32))
 
   def frame(self, g: dict[str, jax.Array]) -> jax.Array:
     """(2,) unit x-axis of the observation frame in world coordinates (see ``obs_frame``)."""
@@ -191,8 +305,7 @@ class PushEnv(Env):
     vmax = self.spec.max_speed
     f = self.frame(g)
     to = lambda v: geo.to_frame(f, v)  # world vectors (..., 2) -> frame
-    occ = F.lookup(self.fields.occupancy, self.fields.cell, g["robot"] + geo.from_frame(
-        f, self._patch))
+    occ = self.occupancy_at(g["robot"] + geo.from_frame(f, self._patch), g["map"])
     rel_yaw = g["yaw"] - jnp.arctan2(f[1], f[0])
     blocks = dict(
         robot_vel=to(g["robot_vel"]) / vmax,
@@ -248,11 +361,15 @@ class PushEnv(Env):
     return self.world.make_data(parcel_xy, parcel_yaw, robots_xy)
 
   def reset(self, key: jax.Array) -> State:
-    parcel_xy, parcel_yaw, robot_xy = self._sample_start(key)
-    robots = self._park.at[self.active].set(robot_xy)
+    m = 0
+    if self.num_maps > 1:  # each reset draws its map
+      key, km = jax.random.split(key)
+      m = jax.random.randint(km, (), 0, self.num_maps)
+    parcel_xy, parcel_yaw, robot_xy = self._sample_start(key, m)
+    robots = self._park_all[m].at[self.active].set(robot_xy)
     data = self.make_data(parcel_xy, parcel_yaw, robots)
     goal = jnp.int32(0)
-    g = self.geometry(data, goal)
+    g = self.geometry(data, goal, m=m)
     prev_action = jnp.zeros(2, jnp.float32)
     obs = self.flatten(self.observe(g, prev_action))
     zero = jnp.float32(0.0)
@@ -260,10 +377,13 @@ class PushEnv(Env):
     metrics.update(success=zero, nonfinite=zero, dist_to_goal=g["dist"])
     info = dict(goal=goal, prev_action=prev_action, prev_dist=g["dist"], prev_reach=g["reach"],
                 start_dist=g["dist"], frame=self.frame(g))
+    if self.num_maps > 1:
+      info["map"] = m
     return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self.config
+    m = state.info.get("map", 0)
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
     # the action is in the frame the last observation was in
@@ -271,9 +391,9 @@ class PushEnv(Env):
     ctrl = ctrl.at[2 * self.active:2 * self.active + 2].set(a_world * self.spec.max_speed)
     # A non-finite physics state ends the episode with zero reward; the geometry is computed on
     # the last finite state so nothing non-finite reaches the observation or the replay buffer.
-    data, finite = step_physics_guarded(self.scene.mjx_model, state.data, ctrl, self._substeps)
+    data, finite = step_physics_guarded(self.physics_model(m), state.data, ctrl, self._substeps)
     goal = state.info["goal"]
-    g = self.geometry(data, goal)
+    g = self.geometry(data, goal, m=m)
     success = self._success(g)
     clip = cfg.reward.progress_clip
     terms = dict(

@@ -104,6 +104,9 @@ class RelayEnv:
     cfg = skills[leg.skill].copy_and_resolve_references()
     with cfg.unlocked():
       cfg.scene.num_robots = self.num_robots
+      # this leg of this map: a skill trained on a batch of maps (or on every relay leg of
+      # each) runs here on the relay's one map and leg
+      cfg.maps, cfg.relay_legs = "", False
       if leg.skill == ROOM:
         cfg.goal = -1 if leg.goal == TARGET else int(leg.goal)
         cfg.lesson = 3

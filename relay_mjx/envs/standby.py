@@ -83,7 +83,7 @@ class StandbyEnv(PushEnv):
   kind = "standby"
   active = 1  # the standby robot; robot 0 pushes
 
-  def _tasks(self):
+  def _standby_tasks(self):
     lay = self.layout
     tasks = [tuple(int(v) for v in t) for t in self.config.tasks]
     if not tasks:
@@ -103,14 +103,17 @@ class StandbyEnv(PushEnv):
         raise ValueError(f"{lay.source}: standby task {t} needs the map's 'P' and 'T'")
     return tasks
 
-  def _goal_cells(self):
+  def _goal_cells(self, layout, task):
     goals = []
-    for _, wait, nxt in self._tasks():  # per task: its wait zone (the pusher's goal), next leg
+    for _, wait, nxt in self._standby_tasks():  # per task: its wait zone (the pusher's goal), next leg
       goals += [self.world.goal_cells(wait), self.world.goal_cells(nxt)]
     return goals
 
-  def __init__(self, config, layout=None):
-    super().__init__(config, layout)
+  def __init__(self, config, layout=None, layouts=None):
+    if layouts is not None and len(layouts) != 1:
+      raise ValueError("the standby env runs on one map (a batch of maps is for the room and "
+                       "corridor envs)")
+    super().__init__(config, layout if layouts is None else layouts[0])
     if self.spec.num_robots < 2:
       raise ValueError("standby env needs scene.num_robots >= 2 (a pusher and a waiting robot)")
     for k in ("radius", "path_margin", "active_margin"):
@@ -119,7 +122,7 @@ class StandbyEnv(PushEnv):
     lay, rad = self.layout, self.spec.robot_radius
     dist = [np.asarray(d) for d in self.fields.dist]
     zone_xy, zone_field, start_xy, routes, cells = [], [], [], [], []
-    for t, (start, wait, _) in enumerate(self._tasks()):
+    for t, (start, wait, _) in enumerate(self._standby_tasks()):
       zone = lay.zone_cells(wait)
       zone_xy.append(lay.cell_center(zone).mean(0))
       zone_field.append(self.world.zone_field(wait, config.field_slope))
@@ -129,8 +132,8 @@ class StandbyEnv(PushEnv):
       leg2 = F.descent_path(dist[2 * t + 1], lay, np.asarray(zone_xy[-1], np.float32))
       routes.append(np.concatenate([leg1, leg2]))
       # where the standby robot starts: the room it waits in (see the module docstring)
-      room = self.room_component(p0 if start < 0 else leg2[-1])
-      cells.append(np.asarray(self.cells_xy(room, rad + 0.02)))
+      room = self.room_component(lay, p0 if start < 0 else leg2[-1])
+      cells.append(self.cells_xy(lay, room, rad + 0.02))
     n_max = lambda xs: max(map(len, xs))
     # routes repeat their last point; cell lists repeat themselves (uniform draws stay uniform
     # up to one cell)
@@ -174,8 +177,8 @@ class StandbyEnv(PushEnv):
     pusher = geo.push_point(parcel, yaw, self.spec.parcel_half, u, self.spec.robot_radius, back)
     # the waiting robot: clear of the parcel and the pusher where it starts
     clear = self.spec.parcel_half * 1.5 + 3 * self.spec.robot_radius
-    waiter = self.pick(kr, self._robot_cells[task], lambda c: (
-        geo.safe_norm(c - parcel) > clear) & (geo.safe_norm(c - pusher) > clear))
+    waiter = self.pick(kr, None, lambda c: (geo.safe_norm(c - parcel) > clear)
+                       & (geo.safe_norm(c - pusher) > clear), cells=self._robot_cells[task])
     return task, parcel, yaw, pusher, waiter
 
   def reset(self, key: jax.Array) -> State:

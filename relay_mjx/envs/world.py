@@ -53,15 +53,28 @@ def parking_spots(layout: Layout, spec: SceneSpec) -> np.ndarray:
   return np.asarray(spots).reshape(spec.num_robots, 2)
 
 
+def goal_cells(lay: Layout, goal: int) -> np.ndarray:
+  """(n, 2) the cells of goal ``goal`` of map ``lay``: `TARGET` (-1) the target 'T', k >= 0
+  handover zone k."""
+  if goal == TARGET:
+    if lay.target is None:
+      raise ValueError(f"{lay.source}: no target 'T' (set goal=<zone> to push to a zone)")
+    return lay.xy_to_cell(lay.target)[None]
+  if not 0 <= goal < lay.num_zones:
+    raise ValueError(f"{lay.source}: no handover zone {goal} (the map has {lay.num_zones})")
+  return lay.zone_cells(goal)
+
+
 class World:
   """A map and one MJX scene with every robot of it (see the module docstring)."""
 
   _cache: "collections.OrderedDict[tuple, World]" = collections.OrderedDict()
   CACHE_SIZE = 16  # worlds kept by `of` (a map generator's stream would grow it without bound)
 
-  def __init__(self, layout: Layout, spec: SceneSpec):
+  def __init__(self, layout: Layout, spec: SceneSpec, walls: np.ndarray | None = None):
+    """``walls``: the scene's wall boxes (default: the layout's; a map batch passes a pool)."""
     self.layout, self.spec = layout, spec
-    self.scene = build_scene(layout, spec)
+    self.scene = build_scene(layout, spec, walls)
     self.data0 = strong_types(mjx.make_data(self.scene.mjx_model))
     self.park = jnp.asarray(parking_spots(layout, spec), jnp.float32)
     self._fields: dict[tuple, F.MapFields] = {}
@@ -85,14 +98,7 @@ class World:
 
   def goal_cells(self, goal: int) -> np.ndarray:
     """(n, 2) the cells of goal ``goal``: `TARGET` (-1) the target 'T', k >= 0 zone k."""
-    lay = self.layout
-    if goal == TARGET:
-      if lay.target is None:
-        raise ValueError(f"{lay.source}: no target 'T' (set goal=<zone> to push to a zone)")
-      return lay.xy_to_cell(lay.target)[None]
-    if not 0 <= goal < lay.num_zones:
-      raise ValueError(f"{lay.source}: no handover zone {goal} (the map has {lay.num_zones})")
-    return lay.zone_cells(goal)
+    return goal_cells(self.layout, goal)
 
   def fields(self, goals: Sequence[np.ndarray], clearance: float, slope: float) -> F.MapFields:
     """The distance fields to each of ``goals`` (arrays of goal cells, e.g. from `goal_cells`)

@@ -140,36 +140,41 @@ def _signed_clearance(layout: Layout) -> np.ndarray:
   return np.where(layout.walls, -(depth - 0.5 * layout.cell), out)
 
 
-def lookup(grid: jax.Array, cell: jax.Array, xy: jax.Array) -> jax.Array:
+def lookup(grid: jax.Array, cell: jax.Array, xy: jax.Array, idx: tuple = ()) -> jax.Array:
   """Bilinear interpolation of a cell-centred ``grid`` (H, W) at world points ``xy`` (..., 2).
 
-  Points outside the grid take the value at the nearest edge (the clamp makes the gradient zero
-  there, never NaN).
+  ``idx`` indexes leading axes of a stacked grid (``grid[idx]`` is (H, W), e.g. ``(map, goal)``
+  into a (M, G, H, W) map batch); it is applied in the same gather as the four corners, so a
+  batch of maps is never sliced into per-env copies. Points outside the grid take the value at
+  the nearest edge (the clamp makes the gradient zero there, never NaN).
   """
-  h, w = grid.shape
+  h, w = grid.shape[-2:]
   if h < 2 or w < 2:
-    grid = jnp.pad(grid, ((0, max(0, 2 - h)), (0, max(0, 2 - w))), mode="edge")
-    h, w = grid.shape
+    lead = [(0, 0)] * (grid.ndim - 2)
+    grid = jnp.pad(grid, lead + [(0, max(0, 2 - h)), (0, max(0, 2 - w))], mode="edge")
+    h, w = grid.shape[-2:]
   u = jnp.clip(xy[..., 0] / cell - 0.5, 0.0, w - 1.0)
   v = jnp.clip((h - 0.5) - xy[..., 1] / cell, 0.0, h - 1.0)
   c0 = jnp.clip(jnp.floor(u), 0, w - 2).astype(jnp.int32)
   r0 = jnp.clip(jnp.floor(v), 0, h - 2).astype(jnp.int32)
   fu, fv = u - c0, v - r0
-  g00, g01 = grid[r0, c0], grid[r0, c0 + 1]
-  g10, g11 = grid[r0 + 1, c0], grid[r0 + 1, c0 + 1]
+  idx = tuple(idx)
+  g00, g01 = grid[idx + (r0, c0)], grid[idx + (r0, c0 + 1)]
+  g10, g11 = grid[idx + (r0 + 1, c0)], grid[idx + (r0 + 1, c0 + 1)]
   return (g00 * (1 - fu) * (1 - fv) + g01 * fu * (1 - fv) + g10 * (1 - fu) * fv + g11 * fu * fv)
 
 
-def gradient(grid: jax.Array, cell: jax.Array, xy: jax.Array) -> jax.Array:
-  """d lookup / d xy at points ``xy`` (..., 2), via ``jax.grad``."""
+def gradient(grid: jax.Array, cell: jax.Array, xy: jax.Array, idx: tuple = ()) -> jax.Array:
+  """d lookup / d xy at points ``xy`` (..., 2), via ``jax.grad`` (``idx`` as in `lookup`)."""
   flat = xy.reshape(-1, 2)
-  g = jax.vmap(jax.grad(lambda p: lookup(grid, cell, p)))(flat)
+  g = jax.vmap(jax.grad(lambda p: lookup(grid, cell, p, idx)))(flat)
   return g.reshape(xy.shape)
 
 
-def direction(grid: jax.Array, cell: jax.Array, xy: jax.Array, eps: float = 1e-6) -> jax.Array:
+def direction(grid: jax.Array, cell: jax.Array, xy: jax.Array, eps: float = 1e-6,
+              idx: tuple = ()) -> jax.Array:
   """Unit move direction ``-grad`` (zero where the field is flat), shape (..., 2)."""
-  g = -gradient(grid, cell, xy)
+  g = -gradient(grid, cell, xy, idx)
   n2 = jnp.sum(g * g, -1, keepdims=True)
   safe = jnp.where(n2 > eps * eps, n2, 1.0)
   return jnp.where(n2 > eps * eps, g / jnp.sqrt(safe), 0.0)

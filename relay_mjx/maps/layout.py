@@ -121,6 +121,24 @@ class Layout:
       ok &= self.region == region
     return np.argwhere(ok)
 
+  def padded(self, height: int, width: int) -> "Layout":
+    """The same map on a ``height`` x ``width`` grid: wall rows added at the top and wall
+    columns at the right, so every world point keeps its place (the origin is the lower-left
+    corner). Maps of different sizes padded to one grid share array shapes (a map batch)."""
+    h, w = self.shape
+    if height < h or width < w:
+      raise ValueError(f"{self.source}: cannot pad a {h}x{w} map to {height}x{width}")
+    if (height, width) == (h, w):
+      return self
+    pad = ((height - h, 0), (0, width - w))
+    return dataclasses.replace(
+        self, walls=np.pad(self.walls, pad, constant_values=True),
+        region=np.pad(self.region, pad, constant_values=WALL),
+        chars=np.pad(self.chars, pad, constant_values="#"),
+        handover_cells=self.handover_cells + np.array([height - h, 0]),
+        handover_zone=np.pad(self.handover_zone, pad, constant_values=-1),
+        line_of_row=np.pad(self.line_of_row, (height - h, 0), constant_values=0))
+
   def to_text(self) -> str:
     """The map in the text format (round-trips through `parse_map` to the same grid)."""
     lines = [f"cell {self.cell!r}"] if self.cell != DEFAULT_CELL else []

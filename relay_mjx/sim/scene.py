@@ -58,10 +58,37 @@ class SceneSpec:
     return float(np.sqrt(2.0) * self.parcel_half)
 
 
-def build_mjcf(layout: Layout, spec: SceneSpec) -> str:
-  """The MJCF text of the scene for ``layout``."""
+UNUSED_WALL_XY = 1.0e3  # where the unused boxes of a wall pool stand: far out of everyone's reach
+
+
+def padded_walls(boxes: np.ndarray, slots: int) -> np.ndarray:
+  """(slots, 4) wall boxes ``(cx, cy, half_x, half_y)``: ``boxes`` and then unused boxes, each
+  a 1 cm box far away (kilometres apart, out of reach and out of every broadphase's top-k)."""
+  boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
+  if len(boxes) > slots:
+    raise ValueError(f"{len(boxes)} wall boxes do not fit a pool of {slots}")
+  k = np.arange(slots - len(boxes))
+  unused = np.stack([UNUSED_WALL_XY * (2 + k), np.full(k.shape, UNUSED_WALL_XY),
+                     np.full(k.shape, 0.01), np.full(k.shape, 0.01)], -1).reshape(-1, 4)
+  return np.concatenate([boxes, unused])
+
+
+def wall_geoms(boxes: np.ndarray, spec: SceneSpec) -> dict[str, np.ndarray]:
+  """The MJX model fields of wall boxes ``(cx, cy, half_x, half_y)`` as the MJCF compiles them
+  (geom_pos, geom_size, geom_rbound): what a map batch sets into the model per env."""
+  boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
   z = spec.height
-  walls = wall_boxes(layout, max_cells=spec.wall_max_cells)
+  size = np.stack([boxes[:, 2], boxes[:, 3], np.full(len(boxes), 2 * z)], -1)
+  return dict(geom_pos=np.stack([boxes[:, 0], boxes[:, 1], np.full(len(boxes), z)], -1),
+              geom_size=size, geom_rbound=np.linalg.norm(size, axis=-1))
+
+
+def build_mjcf(layout: Layout, spec: SceneSpec, walls: np.ndarray | None = None) -> str:
+  """The MJCF text of the scene for ``layout`` (``walls``: its wall boxes, default
+  `wall_boxes` of the layout; a map batch passes a padded pool, see `padded_walls`)."""
+  z = spec.height
+  if walls is None:
+    walls = wall_boxes(layout, max_cells=spec.wall_max_cells)
   wall_xml = "\n".join(
       f'    <geom name="wall{i}" type="box" pos="{cx:.6g} {cy:.6g} {z:.6g}" '
       f'size="{hx:.6g} {hy:.6g} {2 * z:.6g}" contype="1" conaffinity="0" rgba=".35 .35 .4 1"/>'
@@ -132,8 +159,8 @@ class Scene:
     return self.mj_model.nq
 
 
-def build_scene(layout: Layout, spec: SceneSpec) -> Scene:
-  xml = build_mjcf(layout, spec)
+def build_scene(layout: Layout, spec: SceneSpec, walls: np.ndarray | None = None) -> Scene:
+  xml = build_mjcf(layout, spec, walls)
   mj_model = mujoco.MjModel.from_xml_string(xml)
 
   def adr(name):

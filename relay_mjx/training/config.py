@@ -44,6 +44,9 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           # a lucky eval_episodes eval does not end the run
           confirm_at_target=True,
           publish=False,  # write results/NAME.json, curves and results/policies/NAME/
+          # with env.maps = "gen:A-B": every this many env steps the batch moves on to the next
+          # block of as many fresh generated maps (relay_mjx.maps.sets.map_block; 0: never)
+          map_refresh_every=0,
           progress_bar=True,
       )),
       checkpoint=ml_collections.ConfigDict(dict(
@@ -194,6 +197,7 @@ _CHECKS = {
     "train.eval_episodes": (lambda v: v > 0, _POSITIVE),
     "train.final_eval_episodes": (lambda v: v > 0, _POSITIVE),
     "train.target_success": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "train.map_refresh_every": (lambda v: v >= 0, "an integer >= 0 (env steps; 0: never)"),
     "curriculum.advance_at": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "checkpoint.keep": (lambda v: v > 0, _POSITIVE),
     "checkpoint.every_s": (lambda v: v >= 0, ">= 0 (seconds; 0: off)"),

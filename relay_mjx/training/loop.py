@@ -42,6 +42,7 @@ import numpy as np
 from relay_mjx import provenance
 from relay_mjx.agents.sac import SAC, make_mesh, relayout_replay
 from relay_mjx.envs import lesson_config, make_env
+from relay_mjx.maps.sets import generated_seeds, map_block
 from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.training import checkpoint as ckpt
 from relay_mjx.training import config as C
@@ -61,11 +62,25 @@ CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s"
               "nonfinite", "confirm"]  # confirm: 1 on the eval that checks a reached target
 
 
-def build(cfg: ml_collections.ConfigDict, lesson: int | None = None):
+def map_block_at(cfg: ml_collections.ConfigDict, env_steps: int) -> int:
+  """The block of generated maps a run trains on at ``env_steps`` (``train.map_refresh_every``;
+  0 without a refresh or a ``gen:`` batch): a function of the step, so a resumed run picks up
+  the block it was on."""
+  every = int(cfg.train.get("map_refresh_every", 0) or 0)
+  if not every or generated_seeds(cfg.env.get("maps", "") or "") is None:
+    return 0
+  return int(env_steps) // every
+
+
+def build(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int = 0):
   """-> (env, training env, SAC learner) for ``cfg`` (at ``lesson`` if given: the env's lesson
-  table decides what else that lesson changes, `relay_mjx.envs.lesson_config`)."""
+  table decides what else that lesson changes, `relay_mjx.envs.lesson_config`; on block
+  ``block`` of its stream of generated maps, `map_block_at`)."""
   from relay_mjx.agents.policy import make_affordance
   env_cfg = cfg.env if lesson is None else lesson_config(cfg.env_kind, cfg.env, lesson)
+  if block:
+    env_cfg = env_cfg.copy_and_resolve_references()
+    env_cfg.maps = map_block(env_cfg.maps, block)
   train_env = make_env(cfg.env_kind, config=env_cfg)
   tenv = TrainingEnv(train_env, env_cfg.episode_length)
   env = train_env.for_evaluation()  # evaluations (and the published policy) face the task
@@ -202,6 +217,7 @@ def _train(cfg, workdir, resume, command, stop):
   budgets = tuple(cfg.curriculum.budget_s) or tuple(
       cfg.train.max_wall_time_s / len(lessons) for _ in lessons)
   key = jax.random.PRNGKey(cfg.seed)
+  block = 0  # the block of generated maps trained on (map_block_at)
   env, tenv, agent = build(cfg, lessons[0])
   ts, env_state, buffer_state = agent.init(key)
   lesson_idx, restored_from, need_fill, train_time0, lesson_wall0 = 0, None, True, 0.0, 0.0
@@ -219,8 +235,9 @@ def _train(cfg, workdir, resume, command, stop):
       t_start -= float(meta.get("wall_time_s", 0.0))
       train_time0 = float(meta.get("train_time_s", 0.0))
       lesson_wall0 = float(meta.get("lesson_wall_s", 0.0))
-      if lesson_idx != 0:
-        env, tenv, agent = build(cfg, lessons[lesson_idx])
+      block = map_block_at(cfg, int(meta.get("env_steps", 0)))
+      if lesson_idx != 0 or block != 0:
+        env, tenv, agent = build(cfg, lessons[lesson_idx], block)
       ts = jax.tree.map(jnp.asarray, payload["ts"])
       if "buffer" in payload:
         env_state = jax.tree.map(jnp.asarray, payload["env"])
@@ -250,6 +267,7 @@ def _train(cfg, workdir, resume, command, stop):
   log = _Logger(workdir, upto=restored_from)
   prov = provenance.provenance(command)
   history: list[dict[str, Any]] = []
+  blocks = [map_block(cfg.env.maps, block)] if cfg.env.get("maps", "") else []
   train_time = train_time0
   compile_s = None
   # start-up, per phase (seconds; each first call includes its compile): building the envs and
@@ -298,6 +316,12 @@ def _train(cfg, workdir, resume, command, stop):
       ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call)
       m = jax.device_get(m)
       dt = time.time() - t0
+      if map_block_at(cfg, int(ts.env_steps)) != block:  # fresh maps: a new batch, new starts
+        block = map_block_at(cfg, int(ts.env_steps))
+        env, tenv, agent = build(cfg, lesson, block)
+        env_state = agent.reset_envs(jax.random.fold_in(ts.key, 7919 + block))
+        blocks.append(map_block(cfg.env.maps, block))
+        say(f"[maps] env step {int(ts.env_steps):,}: fresh maps {blocks[-1]}")
       if compile_s is None:
         compile_s = startup["first_train_call_s"] = dt
       train_time += dt
@@ -347,7 +371,7 @@ def _train(cfg, workdir, resume, command, stop):
     bar.close()
     lesson_idx += 1
     if lesson_idx < len(lessons):
-      env, tenv, agent = build(cfg, lessons[lesson_idx])
+      env, tenv, agent = build(cfg, lessons[lesson_idx], block)
       env_state = agent.reset_envs(jax.random.fold_in(ts.key, lesson_idx))
       t_lesson = time.time()
       save()
@@ -361,6 +385,8 @@ def _train(cfg, workdir, resume, command, stop):
                                                bool(cfg.train.confirm_at_target)),
       lesson=lessons[-1], seeds=[int(cfg.seed)], resumed_from_step=restored_from,
       stopped_by=stopped_by, config=json.loads(cfg.to_json_best_effort()), **prov)
+  if blocks:  # the batches of maps trained on, in order (this process's)
+    final["maps_trained_on"] = blocks
   provenance.write_json(os.path.join(workdir, "eval.json"), final)
   _save_policy(workdir, ts, cfg, lessons[-1], prov, env)
   if cfg.train.publish:

@@ -1,0 +1,198 @@
+"""Maps as data: one env over a batch of maps (padded fields, a wall pool, the map in the state)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import relay_mjx
+from relay_mjx.envs import default_config
+from relay_mjx.envs.corridor import CorridorEnv
+from relay_mjx.envs.room import RoomEnv
+from relay_mjx.envs.standby import StandbyEnv
+from relay_mjx.maps.layout import parse_map
+from relay_mjx.maps.sets import load_maps
+
+# Two rooms of different sizes. In OPEN the row of robot 0 is free to the right; in WALLED a
+# wall block stands 1 m to the right of robot 0, on the same row.
+OPEN = """\
+##########################
+#........................#
+#........................#
+#........................#
+#....P..............T....#
+#........................#
+#........................#
+#........................#
+#..0.....................#
+#........................#
+#........................#
+##########################
+"""
+WALLED = """\
+####################
+#..................#
+#..................#
+#..................#
+#....P.........T...#
+#..................#
+#..................#
+#..................#
+#..................#
+#.........###......#
+#..0......###......#
+#.........###......#
+#..................#
+####################
+"""
+
+
+def _room_cfg(lesson=1):
+  cfg = default_config("room", lesson)
+  cfg.lesson = lesson
+  return cfg
+
+
+@pytest.fixture(scope="module")
+def pair():
+  maps = [parse_map(OPEN, "open"), parse_map(WALLED, "walled")]
+  batch = RoomEnv(_room_cfg(), layouts=maps)
+  singles = [RoomEnv(_room_cfg(), m) for m in maps]
+  return maps, batch, singles
+
+
+def test_each_map_of_a_batch_sees_its_own_fields_and_goal(pair):
+  maps, batch, singles = pair
+  assert batch.num_maps == 2 and batch.layout.shape == (14, 26)  # one padded grid
+  rng = np.random.default_rng(0)
+  for k, single in enumerate(singles):
+    for _ in range(4):
+      cells = np.asarray(single._robot_cells)
+      robot = cells[rng.integers(len(cells))]
+      parcel = np.asarray(single._parcel_cells)[rng.integers(len(single._parcel_cells))]
+      data = single.make_data(jnp.asarray(parcel), jnp.float32(0.3), single._park.at[0].set(
+          jnp.asarray(robot)))
+      want = single.flatten(single.observe(single.geometry(data, jnp.int32(0)), jnp.zeros(2)))
+      got = batch.flatten(batch.observe(batch.geometry(data, jnp.int32(0), m=k), jnp.zeros(2)))
+      np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-5)
+  # the two maps' goals differ, and each is its own map's T
+  np.testing.assert_allclose(np.asarray(batch._goal_xy_all[:, 0]),
+                             np.stack([m.target for m in maps]), atol=1e-6)
+
+
+def test_a_robot_driven_into_a_wall_of_one_map_stops_while_in_the_other_it_runs_on(pair):
+  maps, batch, _ = pair
+  start = maps[0].robot_starts[0]
+  assert np.allclose(start, maps[1].robot_starts[0])  # the same spot in both maps
+  parcel = jnp.asarray(maps[0].parcel_start, jnp.float32)
+
+  def run(m):
+    state = batch.reset(jax.random.PRNGKey(0))
+    data = batch.make_data(parcel, jnp.float32(0.0), batch._park_all[m].at[0].set(
+        jnp.asarray(start, jnp.float32)))
+    state = state.replace(data=data, info=dict(state.info, map=jnp.int32(m),
+                                               frame=jnp.asarray([1.0, 0.0])))
+    step = jax.jit(batch.step)
+    for _ in range(30):  # 3 s at full speed to the right: 1.5 m
+      state = step(state, jnp.asarray([1.0, 0.0]))
+    return float(state.data.qpos[batch.scene.robot_qpos[0, 0]])
+
+  x_open, x_walled = run(0), run(1)
+  wall_face = 1.0  # WALLED's block starts at column 10: x = 1.0 m
+  assert x_open > start[0] + 1.2  # ran on
+  assert x_walled < wall_face - batch.spec.robot_radius + 0.02  # stopped at the block's face
+  assert x_walled > start[0] + 0.4  # and got there
+
+
+def test_resets_draw_every_map_and_start_in_it(pair):
+  maps, batch, _ = pair
+  states = jax.jit(jax.vmap(batch.reset))(jax.random.split(jax.random.PRNGKey(1), 128))
+  m = np.asarray(states.info["map"])
+  assert set(m.tolist()) == {0, 1} and 30 < (m == 1).sum() < 98
+  robot = states.data.qpos[:, batch.scene.robot_qpos[0]]
+  clear = np.asarray(jax.vmap(batch.clearance_at)(robot, states.info["map"]))
+  assert (clear >= batch.spec.robot_radius).all()  # clear of its own map's walls
+  # WALLED's block (x 1.0-1.3 m, y 0.2-0.5 m) is wall: no robot of map 1 starts in it, while
+  # in OPEN that place is floor like any other
+  block = np.asarray((robot[:, 0] > 0.95) & (robot[:, 0] < 1.35) & (robot[:, 1] > 0.15)
+                     & (robot[:, 1] < 0.55))
+  assert not (block & (m == 1)).any()
+
+
+def test_relay_legs_give_one_task_per_room_leg_of_the_route():
+  maze = relay_mjx.load_map("maze")
+  cfg = _room_cfg(3)
+  cfg.relay_legs = True
+  env = RoomEnv(cfg, maze)
+  assert env.num_maps == 2  # P -> zone 0, zone 3 -> T
+  assert env.map_tasks == [(-1, 0), (3, -1)]
+  np.testing.assert_allclose(np.asarray(env._goal_xy_all[1, 0]), maze.target, atol=1e-6)
+  # the second leg's starts lie in T's room, not P's
+  lab = env._room(maze, (3, -1))
+  assert lab[tuple(maze.xy_to_cell(maze.target))] and not lab[tuple(maze.xy_to_cell(
+      maze.parcel_start))]
+  corr = default_config("corridor", 2)
+  corr.relay_legs = True
+  c = CorridorEnv(corr, maze)
+  assert c.map_tasks == [(0, 3)]
+
+
+def test_bad_batches_are_refused_clearly():
+  with pytest.raises(ValueError, match="held out"):
+    load_maps("gen:8990-9010")
+  with pytest.raises(ValueError, match="gen:FIRST-LAST"):
+    load_maps("gen:7")
+  with pytest.raises(ValueError, match="share their cell size"):
+    RoomEnv(_room_cfg(), layouts=[parse_map(OPEN), parse_map("cell 0.2\n" + OPEN)])
+  with pytest.raises(ValueError, match="one map"):
+    StandbyEnv(default_config("standby"), layouts=[relay_mjx.load_map("corridor")] * 2)
+  # a map given explicitly wins over the config's batch (evaluate --map, the relay's legs)
+  cfg = _room_cfg()
+  cfg.maps = "gen:0-3"
+  env = relay_mjx.make_env("room", map="room", config=cfg)
+  assert env.num_maps == 1 and env.config.maps == ""
+  with pytest.raises(ValueError, match="not both"):
+    relay_mjx.make_env("room", map="room", maps="gen:0-3")
+
+
+def test_map_blocks_step_past_the_held_out_seeds_and_never_repeat():
+  from relay_mjx.maps.generate import HELDOUT_SEEDS
+  from relay_mjx.maps.sets import generated_seeds, map_block
+  assert map_block("gen:0-255", 0) == "gen:0-255" and map_block("maps/heldout", 3) == "maps/heldout"
+  seen = set()
+  for k in range(60):  # 60 blocks of 256 seeds: across the held-out range
+    seeds = set(generated_seeds(map_block("gen:0-255", k)))
+    assert len(seeds) == 256 and not seeds & seen and not seeds & set(HELDOUT_SEEDS)
+    seen |= seeds
+
+
+def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
+  """A run on a stream of generated maps (train.map_refresh_every) trains on the next block of
+  seeds once the env steps pass the refresh point, and says which blocks in eval.json. Training
+  is real (on 2 maps a block); evaluations are faked."""
+  from relay_mjx.training import loop
+  from relay_mjx.training.config import apply_cpu_profile, apply_overrides, load
+  cfg = load("room_l3_gen")
+  cfg.unlock()
+  apply_cpu_profile(cfg)
+  apply_overrides(cfg, [
+      "sac.num_envs=4", "sac.batch_size=16", "sac.hidden_sizes=(16,16)", "sac.min_replay_size=8",
+      "sac.max_replay_size=400", "env.episode_length=20", "train.steps_per_call=4",
+      "train.eval_every=100000", "train.num_timesteps=24", "train.progress_bar=False",
+      "train.map_refresh_every=16", "train.final_eval_episodes=4", "env.maps=gen:0-1",
+      "init_from=", "train.stop_at_target=False"])
+  built = []
+  real_build = loop.build
+
+  def build(cfg, lesson=None, block=0):
+    out = real_build(cfg, lesson, block)
+    built.append({l.chars.tobytes() for l in out[0].layouts})
+    return out
+  monkeypatch.setattr(loop, "build", build)
+  monkeypatch.setattr(loop, "_evaluate", lambda env, agent, ts, key, episodes: dict(
+      success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0, nonfinite=0,
+      **{"return": 0.0}))
+  final = loop.train(cfg, str(tmp_path / "run"))
+  assert final["maps_trained_on"] == ["gen:0-1", "gen:2-3"]
+  assert len(built) == 2 and not built[0] & built[1]  # the second batch: other maps
+  assert final["env_steps"] == 24
