@@ -25,6 +25,7 @@ def _prepare(run: str, lesson: int | None, overrides: list[str]):
   import ml_collections
 
   from relay_mjx.agents.policy import load_policy
+  from relay_mjx.envs import default_config as env_default_config
   from relay_mjx.envs import lesson_config
   from relay_mjx.sim.scene import SceneSpec
   from relay_mjx.training.config import ConfigError, apply_overrides
@@ -36,6 +37,12 @@ def _prepare(run: str, lesson: int | None, overrides: list[str]):
   for f in dataclasses.fields(SceneSpec):
     if f.name not in cfg.env.scene:
       cfg.env.scene[f.name] = f.default
+  # likewise env options added since (maps, relay_legs, ...): at their defaults, which build
+  # what the run was trained on
+  defaults = env_default_config(cfg.env_kind, cfg.env.get("lesson"))
+  for k in defaults:
+    if k not in cfg.env:
+      cfg.env[k] = defaults[k]
   bad = [o for o in overrides if not o.strip().startswith("env.")]
   if bad:
     raise ConfigError(f"only env.* settings can be changed at evaluation, not {bad}")
@@ -77,31 +84,57 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
                   seed: int = 0, overrides: list[str] = (), log=print) -> dict:
   """``run`` on every ``*.txt`` map of ``maps_dir``: per map and pooled (all maps' episodes
   together), each with its 95% CI. A map that fails to load or build is listed under
-  ``errors`` by file name with its one-line error, and the others are evaluated."""
+  ``errors`` by file name with its one-line error, and the others are evaluated.
+
+  The maps are evaluated as one batch of maps (`relay_mjx.envs.push.PushEnv`: one compiled
+  rollout for all of them), ``episodes`` per task of each map: one task, or with
+  ``env.relay_legs`` one per leg of the map's relay that the skill serves."""
   import glob
   import os
 
+  import numpy as np
+
   from relay_mjx import provenance
+  from relay_mjx.envs import make_env
   from relay_mjx.maps.layout import MapError
-  from relay_mjx.training.rollout import wilson_ci
+  from relay_mjx.training.rollout import evaluate_policy, wilson_ci
   if not os.path.isdir(maps_dir):
     raise FileNotFoundError(f"{maps_dir}: no such folder of maps")
   files = sorted(glob.glob(os.path.join(maps_dir, "*.txt")))
   if not files:
     raise FileNotFoundError(f"{maps_dir}: holds no *.txt map")
   policy, cfg, lesson = _prepare(run, lesson, list(overrides))
-  per_map, errors = {}, {}
-  for path in files:
+  ok, errors = [], {}
+  for path in files:  # each map alone first (nothing compiles): a bad one is named, not fatal
     name = os.path.basename(path)
     try:
-      per_map[name] = _evaluate(policy, cfg, path, episodes, seed)
+      make_env(cfg.env_kind, map=path, config=cfg.env)
+      ok.append(path)
     except (MapError, ValueError) as e:
       errors[name] = str(e).splitlines()[0]
       log(f"[evaluate] {name}: error: {errors[name]}")
-      continue
-    r = per_map[name]
-    log(f"[evaluate] {name}: success {r['success']:.3f} ({r['success_ci95'][0]:.3f}-"
-        f"{r['success_ci95'][1]:.3f})")
+  per_map = {}
+  if ok:
+    env_cfg = cfg.env.copy_and_resolve_references()
+    env_cfg.maps = ",".join(ok)
+    env = make_env(cfg.env_kind, config=env_cfg).for_evaluation()
+    entries = getattr(env, "num_maps", 1)
+    n = episodes * entries
+    which = np.repeat(np.arange(entries), episodes)
+    r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), n, params=policy.params,
+                        batch=min(n, 4096), maps=which if entries > 1 else None)
+    of_map = (np.asarray(env.map_index)[which] if entries > 1 else np.zeros(n, int))
+    for i, path in enumerate(ok):
+      sel = of_map == i
+      k = int(sel.sum())
+      lo, hi = wilson_ci(float(r["success"][sel].sum()), k)
+      name = os.path.basename(path)
+      per_map[name] = dict(map=path, episodes=k, success=float(r["success"][sel].mean()),
+                           success_ci95=[lo, hi], **{"return": float(r["return"][sel].mean())},
+                           length=float(r["length"][sel].mean()),
+                           nonfinite=int(r["nonfinite"][sel].sum()))
+      log(f"[evaluate] {name}: success {per_map[name]['success']:.3f} ({lo:.3f}-{hi:.3f}), "
+          f"{k} episodes")
   wins = sum(round(r["success"] * r["episodes"]) for r in per_map.values())
   n = sum(r["episodes"] for r in per_map.values())
   pooled = None
@@ -109,7 +142,7 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
     lo, hi = wilson_ci(float(wins), n)
     pooled = dict(success=wins / n, success_ci95=[lo, hi], episodes=n, maps=len(per_map))
   return dict(run=run, maps_dir=maps_dir, lesson=lesson, overrides=list(overrides),
-              episodes_per_map=episodes, seed=seed, pooled=pooled, maps=per_map, errors=errors,
+              episodes_per_task=episodes, seed=seed, pooled=pooled, maps=per_map, errors=errors,
               **provenance.provenance())
 
 

@@ -116,6 +116,7 @@ class PushEnv(Env):
     self.layouts = layouts
     self.map_layouts = [layouts[i] for i, _ in entries]
     self.map_tasks = [t for _, t in entries]
+    self.map_index = np.asarray([i for i, _ in entries])  # entry -> its map in ``layouts``
     self.num_maps = len(entries)
     self.layout = self.map_layouts[0]
     if self.num_maps == 1:
@@ -360,11 +361,15 @@ class PushEnv(Env):
   def make_data(self, parcel_xy, parcel_yaw, robots_xy) -> mjx.Data:
     return self.world.make_data(parcel_xy, parcel_yaw, robots_xy)
 
-  def reset(self, key: jax.Array) -> State:
-    m = 0
+  def reset(self, key: jax.Array, m=None) -> State:
+    """A fresh episode; in a batch of maps on map ``m`` (default: drawn from ``key``)."""
     if self.num_maps > 1:  # each reset draws its map
       key, km = jax.random.split(key)
-      m = jax.random.randint(km, (), 0, self.num_maps)
+      if m is None:
+        m = jax.random.randint(km, (), 0, self.num_maps)
+      m = jnp.asarray(m, jnp.int32)
+    else:
+      m = 0
     parcel_xy, parcel_yaw, robot_xy = self._sample_start(key, m)
     robots = self._park_all[m].at[self.active].set(robot_xy)
     data = self.make_data(parcel_xy, parcel_yaw, robots)

@@ -166,9 +166,12 @@ CPU_PROFILE = (
 
 
 def apply_cpu_profile(cfg: ml_collections.ConfigDict) -> list[str]:
-  """Applies `CPU_PROFILE` to ``cfg`` (in place); -> the overrides applied."""
-  apply_overrides(cfg, list(CPU_PROFILE))
-  return list(CPU_PROFILE)
+  """Applies `CPU_PROFILE` to ``cfg`` (in place); -> the overrides applied. A warm start
+  (``init_from``) keeps the network sizes of the policy it starts from."""
+  items = [o for o in CPU_PROFILE
+           if not (cfg.get("init_from") and o.startswith("sac.hidden_sizes="))]
+  apply_overrides(cfg, items)
+  return items
 
 
 # ---- range checks -----------------------------------------------------------------------------

@@ -257,6 +257,7 @@ def _train(cfg, workdir, resume, command, stop):
             + ("" if not need_fill else "; the replay buffer was not saved: refilling it"),
             flush=True)
   elif cfg.init_from:
+    _check_warm_start(cfg)
     params, _ = load_policy_dir(_resolve(cfg.init_from), agent)
     ts = ts.replace(policy_params=params["policy_params"], q_params=params["q_params"],
                     target_q_params=params["q_params"],
@@ -439,6 +440,23 @@ def _first_at_target(history, target, confirmed):
       return dict(env_steps=row["env_steps"], wall_time_s=row["wall_time_s"],
                   episodes=row["episodes"])
   return None
+
+
+def _check_warm_start(cfg) -> None:
+  """A warm start needs the networks of the policy it starts from: a clear error otherwise."""
+  path = _resolve(cfg.init_from)
+  meta_path = os.path.join(path, "policy", "relay_mjx.json")
+  if not os.path.exists(meta_path):
+    meta_path = os.path.join(path, "relay_mjx.json")
+  if not os.path.exists(meta_path):
+    return  # load_policy_dir names what is missing
+  with open(meta_path, encoding="utf-8") as f:
+    theirs = json.load(f).get("config", {}).get("sac", {}).get("hidden_sizes")
+  ours = list(cfg.sac.hidden_sizes)
+  if theirs is not None and list(theirs) != ours:
+    raise C.ConfigError(f"init_from={cfg.init_from} has networks of hidden_sizes {tuple(theirs)}"
+                        f", this config {tuple(ours)}: set sac.hidden_sizes="
+                        f"{tuple(theirs)} (or drop init_from)")
 
 
 def _resolve(path: str) -> str:

@@ -13,7 +13,8 @@ import numpy as np
 
 def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
                     episode_length: int | None = None, batch: int | None = None,
-                    params: Any = None, compiler_options: dict | None = None) -> dict:
+                    params: Any = None, compiler_options: dict | None = None,
+                    maps: np.ndarray | None = None) -> dict:
   """Runs ``episodes`` episodes of ``policy(obs) -> action`` (batched, deterministic given key).
 
   With ``params`` given, ``policy`` is ``policy(params, obs) -> action`` and the params are an
@@ -25,6 +26,8 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   Each episode runs to its first ``done`` or ``episode_length`` steps. Returns numpy arrays per
   episode: ``success``, ``return``, ``length``, and ``nonfinite``. ``compiler_options`` go to
   the rollout's `jax.jit` (e.g. XLA's optimisation level; they change speed, not results).
+  ``maps`` (episodes,), for an env on a batch of maps: the map of each episode (default: each
+  reset draws one); such an env's results also hold ``map``, each episode's map.
   """
   opts = tuple(sorted((compiler_options or {}).items()))  # hashable: part of the cache key
   episode_length = int(episode_length or env.config.episode_length)
@@ -37,11 +40,14 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
     run = functools.partial(_cached_rollout(env, policy, episode_length, opts), params=params)
   out = []
   keys = jax.random.split(key, episodes)
+  ms = None if maps is None else jnp.asarray(np.asarray(maps).reshape(episodes), jnp.int32)
   for i in range(0, episodes, batch):
     k = keys[i:i + batch]
+    m = None if ms is None else ms[i:i + batch]
     if k.shape[0] < batch:  # pad the last batch so the jitted rollout keeps one shape
       k = jnp.concatenate([k, keys[:batch - k.shape[0]]])
-    out.append(jax.device_get(run(k)))
+      m = None if m is None else jnp.concatenate([m, ms[:batch - m.shape[0]]])
+    out.append(jax.device_get(run(k, maps=m)))
   res = {name: np.concatenate([o[name] for o in out])[:episodes] for name in out[0]}
   return res
 
@@ -79,8 +85,9 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
 
 def _batched_rollout(env, policy, episode_length, opts=()):
   @functools.partial(jax.jit, compiler_options=dict(opts) or None)
-  def run(keys, params):
-    state = jax.vmap(env.reset)(keys)
+  def run(keys, params, maps=None):
+    state = (jax.vmap(env.reset)(keys) if maps is None
+             else jax.vmap(lambda k, m: env.reset(k, m))(keys, maps))
     b = keys.shape[0]
     z = jnp.zeros(b, jnp.float32)
 
@@ -96,7 +103,10 @@ def _batched_rollout(env, policy, episode_length, opts=()):
 
     init = (state, jnp.ones(b, jnp.float32), z, z, z, z)
     (_, _, ret, length, succ, bad), _ = jax.lax.scan(body, init, None, length=episode_length)
-    return {"success": succ, "return": ret, "length": length, "nonfinite": bad}
+    out = {"success": succ, "return": ret, "length": length, "nonfinite": bad}
+    if "map" in state.info:  # a batch of maps: which map each episode ran on
+      out["map"] = state.info["map"]
+    return out
   return run
 
 
