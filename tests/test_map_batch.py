@@ -168,8 +168,10 @@ def test_map_blocks_step_past_the_held_out_seeds_and_never_repeat():
 
 def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   """A run on a stream of generated maps (train.map_refresh_every) trains on the next block of
-  seeds once the env steps pass the refresh point, and says which blocks in eval.json. Training
-  is real (on 2 maps a block); evaluations are faked."""
+  seeds once the env steps pass the refresh point, and says which blocks in eval.json. The
+  envs, the learner and the loop are real; its SGD and acting steps only count env steps (real
+  training is tested in test_training.py), and evaluations are faked."""
+  from relay_mjx.agents.sac import SAC
   from relay_mjx.training import loop
   from relay_mjx.training.config import apply_cpu_profile, apply_overrides, load
   cfg = load("room_l3_gen")
@@ -188,7 +190,14 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
     out = real_build(cfg, lesson, block)
     built.append({l.chars.tobytes() for l in out[0].layouts})
     return out
+
+  def steps(self, ts, env_state, buffer_state, n, *_):  # acting / SGD: the env steps counted
+    m = dict(episodes=0.0, episode_return_sum=0.0, episode_success_sum=0.0,
+             episode_length_sum=0.0)
+    return ts.replace(env_steps=ts.env_steps + n * 4), env_state, buffer_state, m
   monkeypatch.setattr(loop, "build", build)
+  monkeypatch.setattr(SAC, "train_steps", steps)
+  monkeypatch.setattr(SAC, "collect", steps)
   monkeypatch.setattr(loop, "_evaluate", lambda env, agent, ts, key, episodes: dict(
       success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0, nonfinite=0,
       **{"return": 0.0}))

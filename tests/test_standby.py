@@ -49,9 +49,11 @@ def test_the_baseline_waits_where_the_zero_policy_does_not(env):
   key = jax.random.PRNGKey(1)
   # runtime-bound 400-step rollouts: XLA's default level, not the suite's 0 (tests/conftest.py)
   fast = {"xla_backend_optimization_level": 2}
-  base = evaluate_policy(env, make_standby_heuristic(env), key, 32, compiler_options=fast)
-  idle = evaluate_policy(env, lambda o: jnp.zeros(o.shape[:-1] + (2,)), key, 32,
+  heuristic = make_standby_heuristic(env)
+  # one rollout (one compile): the first 32 episodes run the baseline, the last 32 stay still
+  both = evaluate_policy(env, lambda o: heuristic(o).at[32:].set(0.0), key, 64,
                          compiler_options=fast)
+  base, idle = ({k: v[:32] for k, v in both.items()}, {k: v[32:] for k, v in both.items()})
   # the handover happens in every episode (the pusher is not blocked) ...
   assert np.all(base["length"] < env.config.episode_length)
   # ... and the baseline is ready for it far more often than a robot that stays where it starts
