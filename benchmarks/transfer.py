@@ -14,7 +14,8 @@ same seed for every policy), on two sets:
   skill: its one leg is P -> T).
 
 The file holds per policy and set the pooled success with its 95% CI and per-map results, and is
-rewritten after every row.
+rewritten after every row. ``--picture N`` (default 4) draws the first N held-out maps with one
+episode of each policy on each (``results/transfer_<kind>_<device>.png``).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ def main(argv=None) -> dict:
   p.add_argument("--heldout-seeds", default="9200-9299")
   p.add_argument("--episodes", type=int, default=16, help="episodes per task of each map")
   p.add_argument("--out", default=None)
+  p.add_argument("--picture", type=int, default=4, help="held-out maps drawn (0: none)")
   a = p.parse_args(argv)
   seeds = generated_seeds(f"gen:{a.heldout_seeds}")
   if any(s not in HELDOUT_SEEDS for s in seeds):
@@ -95,7 +97,53 @@ def main(argv=None) -> dict:
               f"episodes on {pl['maps']} maps, {len(r['errors'])} map(s) without the task "
               f"({time.time() - t:.0f} s)", flush=True)
         provenance.write_json(out, payload)  # after every row
+    if a.picture:
+      maps = sorted(os.listdir(sets["heldout"]))[:a.picture]
+      payload["picture"] = picture([os.path.join(sets["heldout"], m) for m in maps],
+                                   [os.path.join(pol_dir, n) for n in names],
+                                   os.path.splitext(out)[0] + ".png")
+      provenance.write_json(out, payload)
   return payload
+
+
+def picture(map_paths, runs, png: str) -> dict:
+  """One episode of each policy (columns) on each map (rows), every relay leg of its skill:
+  the map from above, the parcel's path (orange) and the robot's (blue dashes)."""
+  import jax
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  import numpy as np
+
+  from relay_mjx import render
+  from relay_mjx.envs import make_env
+  from relay_mjx.evaluate import _prepare
+  from relay_mjx.training.rollout import trace_policy
+  fig, axes = plt.subplots(len(map_paths), len(runs), figsize=(4 * len(runs),
+                                                                3.6 * len(map_paths)),
+                           squeeze=False)
+  drawn = []
+  for j, run in enumerate(runs):
+    policy, cfg, _ = _prepare(run, None, ["env.relay_legs=True"])
+    act = lambda o, policy=policy: policy.apply(policy.params, o)
+    for i, path in enumerate(map_paths):
+      env = make_env(cfg.env_kind, map=path, config=cfg.env).for_evaluation()
+      tr = trace_policy(env, act, jax.random.PRNGKey(i), 1)
+      done = np.asarray(tr["done"][0])
+      t = int(np.argmax(done)) + 1 if done.any() else done.shape[0]
+      ax = axes[i, j]
+      render.plot_layout(env.layout, ax)
+      render.plot_trajectory(ax, np.asarray(tr["parcel_xy"][0, :t]),
+                             np.asarray(tr["robot_xy"][0, :t]))
+      ok = bool(tr["success"][0])
+      ax.set_title(f"{os.path.basename(run)} on {os.path.basename(path)}: "
+                   f"{'delivered' if ok else 'not delivered'} ({t} steps)", fontsize=8)
+      drawn.append(dict(policy=os.path.basename(run), map=os.path.basename(path), success=ok,
+                        steps=t))
+  fig.tight_layout()
+  fig.savefig(png, dpi=80)
+  plt.close(fig)
+  return dict(file=os.path.relpath(png, REPO), episodes=drawn)
 
 
 if __name__ == "__main__":

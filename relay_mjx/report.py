@@ -147,6 +147,9 @@ def table() -> str:
             f"notebook at full size {n['notebook_s']:.0f} s; {n['total_s']:.0f} s in all, "
             f"{'with' if n['video_shown'] else 'without'} the video of a trained policy "
             f"(the bar: {n['bar_s']:.0f} s).")
+  transfer = _transfer_table(res)
+  if transfer:
+    out += "\n\n" + transfer
   relay = _relay_table(res)
   if relay:
     out += "\n\n" + relay
@@ -155,6 +158,37 @@ def table() -> str:
             "C MuJoCo, one thread | file |\n|---|---|---|---|---|---|---|\n" + "\n".join(thr)
             + "\n\n" + _reproduce_list(thr_again))
   return out
+
+
+def _transfer_table(res: str) -> str:
+  """benchmarks/transfer.py: each policy's pooled success on held-out generated maps and on the
+  shipped maps, every relay leg of its skill."""
+  files = sorted(glob.glob(os.path.join(res, "transfer_*_*.json")))
+  rows, again = [], []
+  for path in files:
+    r = _load(path)
+    if "policies" not in r:
+      continue
+    again.append((f"`results/{os.path.basename(path)}`", r.get("command")))
+    for name, sets in r["policies"].items():
+      for split, row in sets.items():
+        pl = row.get("pooled")
+        if not pl:
+          continue
+        lo, hi = pl["success_ci95"]
+        where = (f"{pl['maps']} held-out generated maps (seeds {r['heldout_seeds'][0]}-"
+                 f"{r['heldout_seeds'][1]})" if split == "heldout" else
+                 f"shipped: {', '.join(r['shipped'])}")
+        rows.append(f"| {r['kind']} | {name} | {where} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f})"
+                    f" | {pl['episodes']} | {r['device']} | {_commit(r)} | "
+                    f"`results/{os.path.basename(path)}` |")
+  if not rows:
+    return ""
+  return ("Skills on maps they never saw (every relay leg of the skill on each map; "
+          "`benchmarks/transfer.py`; the bars: room >= 0.9, corridor >= 0.85 pooled):\n\n"
+          "| skill | policy | maps | pooled success (95% CI) | episodes | device | commit | file |"
+          "\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+          + _reproduce_list(again))
 
 
 RELAY_ROWS = ("relay", "relay_policy_mean", "relay_heuristic", "single_robot_room")
