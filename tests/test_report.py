@@ -89,3 +89,18 @@ def test_the_newcomer_line_copies_its_file(tmp_path, monkeypatch):
   text = readme.read_text()
   assert "`pip install -e .` 61 s, the quickstart notebook at full size 97 s; 162 s in all" in text
   assert "with the video of a trained policy (the bar: 600 s)" in text
+
+
+def test_the_transfer_table_shows_each_policy_on_held_out_and_shipped_maps(tmp_path, monkeypatch):
+  pooled = lambda s, n: dict(success=s, success_ci95=[s - 0.1, s + 0.05], episodes=n, maps=3)
+  readme = _repo(tmp_path, {"transfer_room_cpu.json": dict(
+      name="transfer_room", kind="room", heldout_seeds=[9200, 9299], shipped=["room", "maze"],
+      device="cpu", commit="e" * 40, command="python benchmarks/transfer.py --kind room",
+      policies=dict(room_l3=dict(heldout=dict(pooled=pooled(0.23, 3200)),
+                                 shipped=dict(pooled=None))))})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert ("| room | room_l3 | 3 held-out generated maps (seeds 9200-9299) | 0.230 (0.130-0.280) "
+          "| 3200 | cpu | eeeeeeeeee | `results/transfer_room_cpu.json` |") in text
+  assert "shipped: room, maze" not in text  # a set with no episodes has no row
