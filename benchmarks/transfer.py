@@ -55,6 +55,9 @@ def main(argv=None) -> dict:
   p.add_argument("--episodes", type=int, default=16, help="episodes per task of each map")
   p.add_argument("--out", default=None)
   p.add_argument("--picture", type=int, default=4, help="held-out maps drawn (0: none)")
+  p.add_argument("--picture-only", action="store_true",
+                 help="only draw the picture into the existing --out file's results (its "
+                      "'picture' entry gets its own provenance)")
   a = p.parse_args(argv)
   seeds = generated_seeds(f"gen:{a.heldout_seeds}")
   if any(s not in HELDOUT_SEEDS for s in seeds):
@@ -82,7 +85,12 @@ def main(argv=None) -> dict:
       with open(os.path.join(REPO, "maps", m + ".txt"), encoding="utf-8") as f, open(
           os.path.join(sets["shipped"], m + ".txt"), "w", encoding="utf-8") as g:
         g.write(f.read())
-    for name in names:
+    if a.picture_only:
+      import json
+      with open(out, encoding="utf-8") as f:
+        payload = json.load(f)
+      names = list(payload["policies"])
+    for name in names if not a.picture_only else ():
       payload["policies"][name] = {}
       for split, folder in sets.items():
         t = time.time()
@@ -102,6 +110,8 @@ def main(argv=None) -> dict:
       payload["picture"] = picture([os.path.join(sets["heldout"], m) for m in maps],
                                    [os.path.join(pol_dir, n) for n in names],
                                    os.path.splitext(out)[0] + ".png")
+      if a.picture_only:
+        payload["picture"]["provenance"] = prov
       provenance.write_json(out, payload)
   return payload
 
