@@ -150,6 +150,9 @@ def table() -> str:
   transfer = _transfer_table(res)
   if transfer:
     out += "\n\n" + transfer
+  mb = _map_batch_table(res)
+  if mb:
+    out += "\n\n" + mb
   relay = _relay_table(res)
   if relay:
     out += "\n\n" + relay
@@ -188,6 +191,27 @@ def _transfer_table(res: str) -> str:
           "`benchmarks/transfer.py`; the bars: room >= 0.9, corridor >= 0.85 pooled):\n\n"
           "| skill | policy | maps | pooled success (95% CI) | episodes | device | commit | file |"
           "\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+          + _reproduce_list(again))
+
+
+def _map_batch_table(res: str) -> str:
+  """benchmarks/map_batch_throughput.py: the step of a batch of maps against the single-map
+  env's, at the same batch size."""
+  rows, again = [], []
+  for path in sorted(glob.glob(os.path.join(res, "map_batch_throughput_*.json"))):
+    r = _load(path)
+    again.append((f"`results/{os.path.basename(path)}`", r.get("command")))
+    for row in r.get("rows", []):
+      rows.append(f"| {r['kind']} | {r['num_maps']} ({r['maps']}) | {row['batch']} | "
+                  f"{row['single_map']['env_steps_per_s']:,.0f} | "
+                  f"{row['map_batch']['env_steps_per_s']:,.0f} | {row['ratio']:.2f} | "
+                  f"{r['device']} | {_commit(r)} | `results/{os.path.basename(path)}` |")
+  if not rows:
+    return ""
+  return ("The cost of maps as data (`benchmarks/map_batch_throughput.py`; the bar: a step at "
+          "most 1.5x the single-map step):\n\n| env | maps in the batch | batch | single map, "
+          "env steps/s | batch of maps, env steps/s | step time ratio | device | commit | file |"
+          "\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))
 
 

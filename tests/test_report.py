@@ -104,3 +104,16 @@ def test_the_transfer_table_shows_each_policy_on_held_out_and_shipped_maps(tmp_p
   assert ("| room | room_l3 | 3 held-out generated maps (seeds 9200-9299) | 0.230 (0.130-0.280) "
           "| 3200 | cpu | eeeeeeeeee | `results/transfer_room_cpu.json` |") in text
   assert "shipped: room, maze" not in text  # a set with no episodes has no row
+
+
+def test_the_map_batch_table_shows_the_step_ratio(tmp_path, monkeypatch):
+  row = lambda b, single, batch: dict(batch=b, single_map=dict(env_steps_per_s=single),
+                                      map_batch=dict(env_steps_per_s=batch), ratio=single / batch)
+  readme = _repo(tmp_path, {"map_batch_throughput_cpu_room.json": dict(
+      name="map_batch_throughput", kind="room", maps="gen:0-255", num_maps=512, device="cpu",
+      commit="a" * 40, command="python benchmarks/map_batch_throughput.py",
+      rows=[row(64, 3000.0, 2500.0)])})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  assert ("| room | 512 (gen:0-255) | 64 | 3,000 | 2,500 | 1.20 | cpu | aaaaaaaaaa | "
+          "`results/map_batch_throughput_cpu_room.json` |") in readme.read_text()
