@@ -123,7 +123,8 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
     which = np.repeat(np.arange(entries), episodes)
     r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), n, params=policy.params,
                         batch=min(n, 4096), maps=which if entries > 1 else None)
-    of_map = (np.asarray(env.map_index)[which] if entries > 1 else np.zeros(n, int))
+    # each episode's map, as the rollout reports it (one map: no "map")
+    of_map = np.asarray(env.map_index)[r["map"]] if "map" in r else np.zeros(n, int)
     for i, path in enumerate(ok):
       sel = of_map == i
       k = int(sel.sum())

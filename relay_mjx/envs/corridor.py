@@ -105,7 +105,7 @@ class CorridorEnv(PushEnv):
     rad = np.asarray(config.aff_radii, np.float64)
     polar = np.stack([np.cos(ang)[:, None] * rad, np.sin(ang)[:, None] * rad], -1)
     self._polar = jnp.asarray(polar.reshape(-1, 2), jnp.float32)  # (A * R, 2), angle-major
-    self._path = self._pool["path"][0, :int(self._pool_len["path"][0])]  # (n, 2) start -> goal
+    self._path = self.pool_points("path")  # (n, 2) start -> goal
 
   def _map_starts(self, layout, task, fields):
     start_xy = np.asarray(layout.zone_center(task[0]), np.float32)
@@ -125,7 +125,7 @@ class CorridorEnv(PushEnv):
     """(n, 2) cell centres of the descent of the goal's field from the start zone's centre
     (of map ``m``), the goal zone's cells (and the last ``success_radius`` + 0.3 m before them)
     left out: where spread training starts are drawn."""
-    return np.asarray(self._pool["path"][m, :int(self._pool_len["path"][m])], np.float64)
+    return np.asarray(self.pool_points("path", m), np.float64)
 
   def for_evaluation(self):
     """The env of the task itself: the parcel starts at the start zone (no spread)."""

@@ -89,7 +89,7 @@ class PushEnv(Env):
   def __init__(self, config: ml_collections.ConfigDict, layout: Layout | None = None,
                layouts: Sequence[Layout] | None = None):
     """One map (``layout``, default ``config.map``) or a batch of maps (``layouts``, see
-    `relay_mjx.envs.maps`): every array that depends on the map has a leading map axis, walls
+    `relay_mjx.maps.sets`): every array that depends on the map has a leading map axis, walls
     are a pool of boxes set into the physics model per env, and the env state holds each env's
     map index (``info['map']``), drawn at every reset. A batch of one map is the single-map env."""
     self.config = config
@@ -213,6 +213,10 @@ class PushEnv(Env):
     Python int in a single-map env)."""
     n = self._pool_n[name][m] if self.num_maps > 1 else int(self._pool_len[name][0])
     return self._pool[name], n
+
+  def pool_points(self, name: str, m: int = 0) -> jax.Array:
+    """(n, ...) start pool ``name`` of map ``m`` alone (without the cycled padding)."""
+    return self._pool[name][m, :int(self._pool_len[name][m])]
 
   def physics_model(self, m=0) -> mjx.Model:
     """The MJX model of map ``m``: the scene's, with map m's wall boxes in the wall pool."""

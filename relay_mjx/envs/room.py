@@ -61,9 +61,9 @@ class RoomEnv(PushEnv):
     self.room_mask = self._room(self.layout, self.map_tasks[0])
     self._p0 = jnp.asarray(self.layout.parcel_start, jnp.float32)
     # map 0's pools (the single-map env's)
-    self._parcel_cells = self._pool["parcel"][0, :int(self._pool_len["parcel"][0])]
-    self._parcel_near = self._pool["near"][0, :int(self._pool_len["near"][0])]
-    self._robot_cells = self._pool["robot"][0, :int(self._pool_len["robot"][0])]
+    self._parcel_cells = self.pool_points("parcel")
+    self._parcel_near = self.pool_points("near")
+    self._robot_cells = self.pool_points("robot")
 
   def _tasks(self, layout):
     """One task per map, (start, goal) = ('P', config.goal); with ``relay_legs``, one per room

@@ -98,6 +98,15 @@ def policy_payload(ts) -> dict[str, Any]:
 def load_policy_dir(run: str, agent: SAC) -> tuple[dict[str, Any], dict[str, Any]]:
   """Loads the policy of ``run`` (a workdir or results/policies/NAME) for ``agent``'s networks."""
   path = os.path.join(run, "policy") if os.path.isdir(os.path.join(run, "policy")) else run
+  marker = os.path.join(path, ckpt.MARKER)
+  if os.path.exists(marker):  # networks of other sizes: one clear line, not orbax's shape error
+    with open(marker, encoding="utf-8") as f:
+      theirs = json.load(f).get("config", {}).get("sac", {}).get("hidden_sizes")
+    ours = list(agent.config.hidden_sizes)
+    if theirs is not None and list(theirs) != ours:
+      raise C.ConfigError(f"{run} has networks of hidden_sizes {tuple(theirs)}, this config "
+                          f"{tuple(ours)}: set sac.hidden_sizes={tuple(theirs)} (a warm start "
+                          "needs the networks it starts from)")
   ts, _, _ = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
   target = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), policy_payload(ts))
   return ckpt.load_policy(path, target)
@@ -257,7 +266,6 @@ def _train(cfg, workdir, resume, command, stop):
             + ("" if not need_fill else "; the replay buffer was not saved: refilling it"),
             flush=True)
   elif cfg.init_from:
-    _check_warm_start(cfg)
     params, _ = load_policy_dir(_resolve(cfg.init_from), agent)
     ts = ts.replace(policy_params=params["policy_params"], q_params=params["q_params"],
                     target_q_params=params["q_params"],
@@ -317,8 +325,9 @@ def _train(cfg, workdir, resume, command, stop):
       ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call)
       m = jax.device_get(m)
       dt = time.time() - t0
-      if map_block_at(cfg, int(ts.env_steps)) != block:  # fresh maps: a new batch, new starts
-        block = map_block_at(cfg, int(ts.env_steps))
+      now = map_block_at(cfg, int(ts.env_steps))
+      if now != block:  # fresh maps: a new batch, new starts
+        block = now
         env, tenv, agent = build(cfg, lesson, block)
         env_state = agent.reset_envs(jax.random.fold_in(ts.key, 7919 + block))
         blocks.append(map_block(cfg.env.maps, block))
@@ -440,23 +449,6 @@ def _first_at_target(history, target, confirmed):
       return dict(env_steps=row["env_steps"], wall_time_s=row["wall_time_s"],
                   episodes=row["episodes"])
   return None
-
-
-def _check_warm_start(cfg) -> None:
-  """A warm start needs the networks of the policy it starts from: a clear error otherwise."""
-  path = _resolve(cfg.init_from)
-  meta_path = os.path.join(path, "policy", "relay_mjx.json")
-  if not os.path.exists(meta_path):
-    meta_path = os.path.join(path, "relay_mjx.json")
-  if not os.path.exists(meta_path):
-    return  # load_policy_dir names what is missing
-  with open(meta_path, encoding="utf-8") as f:
-    theirs = json.load(f).get("config", {}).get("sac", {}).get("hidden_sizes")
-  ours = list(cfg.sac.hidden_sizes)
-  if theirs is not None and list(theirs) != ours:
-    raise C.ConfigError(f"init_from={cfg.init_from} has networks of hidden_sizes {tuple(theirs)}"
-                        f", this config {tuple(ours)}: set sac.hidden_sizes="
-                        f"{tuple(theirs)} (or drop init_from)")
 
 
 def _resolve(path: str) -> str:
