@@ -4,6 +4,7 @@ single-skill envs, a heuristic relay that delivers, and the CLI's report of a ma
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jnp
@@ -148,3 +149,25 @@ def test_trained_skills_sample_and_the_mean_is_the_policy_itself():
   np.testing.assert_allclose(mean.act("room", obs, k1), sk.policies["room"](obs), atol=1e-6)
   np.testing.assert_allclose(mean.act("room", obs, k1), mean.act("room", obs, k2))
   assert np.all(np.abs(np.asarray(a1)) <= 1.0)
+
+
+def test_the_cli_resumes_a_report_cut_short(tmp_path, capsys):
+  """--resume keeps the rows an earlier run of the same settings finished (not run again: no
+  compile here) and names their commit; a report of other settings is refused in one line."""
+  out = tmp_path / "r.json"
+  row = dict(success=0.5, episodes=2, wall_time_s=-1.0)  # -1: a mark no fresh row has
+  out.write_text(json.dumps(dict(
+      name="relay", map="corridor", seeds=[0], episode_steps=3, commit="abc", device="gpu",
+      skills=heuristic_skills().sources, relay=row, relay_heuristic=row,
+      rows_pending=["single_robot_room"])))
+  args = ["--map", "corridor", "--heuristic", "--steps", "3", "--out", str(out), "--resume",
+          "--baselines", "relay_heuristic"]
+  assert relay_main(args + ["--episodes", "2"]) == 0
+  rep = json.loads(out.read_text())
+  for name in ("relay", "relay_heuristic"):
+    assert rep[name]["wall_time_s"] == -1.0 and rep[name]["commit"] == "abc"
+  assert "rows_pending" not in rep and rep["commit"] != "abc"
+  capsys.readouterr()
+  assert relay_main(args + ["--episodes", "3"]) == 2
+  err = capsys.readouterr().err.strip()
+  assert "--resume" in err and "this run 3" in err and len(err.splitlines()) == 1

@@ -15,6 +15,40 @@ import sys
 from relay_mjx.relay import BASELINES
 
 
+class ResumeError(Exception):
+  """--resume found a report that is not of this run."""
+
+
+def _earlier_rows(a, sources: dict) -> dict:
+  """The finished rows of ``a.out`` when it is a report of this very run (map, skills, seed,
+  episodes, episode length); none when there is no file yet; `ResumeError` otherwise."""
+  import os
+  from relay_mjx.envs.relay import default_config
+  if not os.path.exists(a.out):
+    return {}
+  try:
+    with open(a.out, encoding="utf-8") as f:
+      old = json.load(f)
+  except (OSError, json.JSONDecodeError) as e:
+    raise ResumeError(f"--resume: {a.out} is not a readable report ({e}); move it away or "
+                      "drop --resume") from None
+  want = dict(map=a.map, skills=sources, seeds=[a.seed],
+              episode_steps=int(a.steps or default_config().episode_length))
+  for k, v in want.items():
+    if old.get(k) != v:
+      raise ResumeError(f"--resume: {a.out} is of another run ({k} {old.get(k)!r}, this run "
+                        f"{v!r}); choose another --out or drop --resume")
+  rows = {k: v for k, v in old.items() if isinstance(v, dict) and "success" in v}
+  for k, v in rows.items():
+    if v.get("episodes") != a.episodes:
+      raise ResumeError(f"--resume: {a.out}'s {k} row has {v.get('episodes')} episodes, this "
+                        f"run {a.episodes}; choose another --out or drop --resume")
+  for v in rows.values():  # a kept row names the code that ran it
+    v.setdefault("commit", old.get("commit"))
+    v.setdefault("device", old.get("device"))
+  return rows
+
+
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(prog="python -m relay_mjx.relay",
                               description=__doc__.split("\n\n", 1)[1].strip())
@@ -39,6 +73,9 @@ def main(argv=None) -> int:
                       f"{','.join(BASELINES)})")
   p.add_argument("--json", action="store_true", help="print the report as JSON")
   p.add_argument("--out", default=None, help="also write the report here, with provenance")
+  p.add_argument("--resume", action="store_true",
+                 help="with --out: keep the rows an earlier run of the same map, skills, seed, "
+                      "episodes and length wrote there (a run cut short), run the rest")
   p.add_argument("--video", default=None, metavar="OUT",
                  help="also draw the relay's first episode: OUT.png from above (paths by robot "
                       "and skill, handovers marked) and OUT.gif (MuJoCo frames; set "
@@ -46,6 +83,8 @@ def main(argv=None) -> int:
   a = p.parse_args(argv)
   if a.episodes < 1:
     p.error("--episodes must be at least 1")
+  if a.resume and not a.out:
+    p.error("--resume needs --out (the report to continue)")
   from relay_mjx import compile_cache, provenance
   compile_cache.enable()
   from relay_mjx.maps.layout import MapError, load_map
@@ -60,6 +99,8 @@ def main(argv=None) -> int:
     derive_route(layout)  # a map with no valid relay fails here, before anything compiles
     skills = heuristic_skills() if a.heuristic else trained_skills(
         a.runs, dict(room=a.room, corridor=a.corridor, standby=a.standby), sample=not a.mean)
+    done = _earlier_rows(a, skills.sources) if a.resume else None
+
     def on_row(rep, pending):  # the file after each row: a run cut short keeps what it finished
       if a.out and pending:
         provenance.write_json(a.out, dict(name="relay", map=a.map, seeds=[a.seed], **rep,
@@ -68,11 +109,11 @@ def main(argv=None) -> int:
     rep = relay_report(layout, skills, a.episodes, a.seed, a.steps,
                        baselines=() if a.no_baselines else [
                            b for b in a.baselines.split(",") if b],
-                       log=(lambda *_: None) if a.json else print, on_row=on_row)
+                       log=(lambda *_: None) if a.json else print, on_row=on_row, done=done)
   except NoRelay as e:
     print(f"relay_mjx.relay: no valid relay: {e}", file=sys.stderr)
     return 2
-  except (MapError, FileNotFoundError, CheckpointError, ValueError) as e:
+  except (MapError, FileNotFoundError, CheckpointError, ValueError, ResumeError) as e:
     print(f"relay_mjx.relay: error: {e}", file=sys.stderr)
     return 2
   if a.video:

@@ -145,11 +145,13 @@ def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
 
 def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
                  steps: int | None = None, baselines=BASELINES, log=print,
-                 on_row=None) -> dict[str, Any]:
+                 on_row=None, done: dict[str, Any] | None = None) -> dict[str, Any]:
   """The relay with ``skills`` and the ``baselines`` (a subset of `BASELINES`; True: all of
   them, False: none) on the same episode starts. ``on_row(report, pending)``, if given, is
   called after each row with the report so far and the names of the rows still to run (the
-  CLI writes its file then, so a run cut short keeps the rows it finished)."""
+  CLI writes its file then, so a run cut short keeps the rows it finished). Rows named in
+  ``done`` (name -> row, from an earlier report of the same map, skills, seed, episodes and
+  length: the caller checks that) are kept as they are, not run again."""
   baselines = BASELINES if baselines is True else () if not baselines else tuple(baselines)
   unknown = sorted(set(baselines) - set(BASELINES))
   if unknown:
@@ -157,7 +159,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   route = derive_route(layout)
   key = jax.random.PRNGKey(seed)
   out = dict(route=route.describe(), legs=[dataclasses.asdict(l) for l in route.legs],
-             skills=skills.sources)
+             skills=skills.sources, episode_steps=int(steps or relay_config().episode_length))
   runs = [("relay", skills, route)]
   trained = any(v != "heuristic" for v in skills.sources.values())
   if "relay_policy_mean" in baselines and trained and skills.sample:  # their mean actions
@@ -168,6 +170,10 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
     runs.append(("single_robot_room", skills, Route(
         legs=(Leg(ROOM, START, TARGET, route.legs[0].robot),), zones=(), path=route.path)))
   for i, (name, sk, rt) in enumerate(runs):
+    if name in (done or {}):
+      out[name] = done[name]
+      log(f"[relay] {name}: kept from the earlier report (success {done[name]['success']:.3f})")
+      continue
     t = time.time()
     env = RelayEnv(layout, rt, sk.configs, relay_config())
     sk = _bind_heuristics(env, sk)
