@@ -88,7 +88,7 @@ from mujoco import mjx, rollout
 
 from relay_mjx.envs import make_env
 from relay_mjx.provenance import provenance, write_json
-from relay_mjx.sim.scene import step_physics
+from relay_mjx.sim.scene import step_physics, warp_sizes
 
 ENV_SPECS = {"room": ("room", 3), "corridor": ("corridor", 2)}
 
@@ -183,6 +183,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
   p.add_argument("--scene", action="append", default=[], metavar="KEY=VALUE",
                  help="override a scene setting of every env (e.g. max_geom_pairs=4 "
                       "wall_max_cells=6); repeatable")
+  p.add_argument("--impl", default="jax", choices=("jax", "warp"),
+                 help="MJX implementation of every env (scene.impl; warp needs warp-lang). With "
+                      "warp the contact buffer is sized for the largest batch measured unless "
+                      "--scene warp_batch=N says otherwise; --profile times MJX-JAX's stage "
+                      "functions and refuses warp")
   p.add_argument("--quick", action="store_true",
                  help="tiny smoke run: batches 1,8, 2 env steps; profile batch 4, 2 physics "
                       "steps; scale batch 4 (for tests)")
@@ -211,10 +216,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
   scene = {}
   for item in a.scene:
     k, _, v = item.partition("=")
-    try:
-      scene[k] = int(v)
-    except ValueError:
-      scene[k] = float(v)
+    for cast in (int, float, str):
+      try:
+        scene[k] = cast(v)
+        break
+      except ValueError:
+        continue
+  if a.impl != "jax":
+    scene["impl"] = a.impl
   a.scene = scene
   plat = platform_name()
   d = QUICK if a.quick else DEFAULTS.get(plat, DEFAULTS["gpu"])
@@ -229,8 +238,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
   a.scale_batch = a.scale_batch or d["scale_batch"]
   a.sweep = a.sweep or not (a.profile or a.scale)
   a.phases = [ph for ph in ("sweep", "profile", "scale") if getattr(a, ph)]
+  if scene.get("impl", "jax") == "warp":
+    if a.profile:
+      p.error("--profile times MJX-JAX's stage functions: it does not run with --impl warp")
+    scene.setdefault("warp_batch", max(list(a.batches) + [a.scale_batch]))
   tag = "" if a.sweep else "_" + "_".join(a.phases)  # don't overwrite the sweep's file
-  a.out = a.out or os.path.join("results", f"env_throughput_{plat}{tag}.json")
+  impl_tag = "_warp" if scene.get("impl", "jax") == "warp" else ""
+  a.out = a.out or os.path.join("results", f"env_throughput_{plat}{impl_tag}{tag}.json")
   a.env_list = []
   for name in (x.strip() for x in a.envs.split(",") if x.strip()):
     if ":" in name:
@@ -638,7 +652,7 @@ SCALE_METHOD = (
 
 def make_physics_rollout(env, steps: int):
   m = env.scene.mjx_model
-  phys = jax.vmap(lambda d, c: step_physics(m, d, c, env._substeps))
+  phys = jax.vmap(lambda d, c: step_physics(m, d, c, env._substeps, env.scene.warp_data))
 
   def run(data, ctrl):
     def body(d, _):
@@ -654,9 +668,13 @@ def scale_case(row, env, args):
   t0 = time.perf_counter()
   try:
     m = env.scene.mjx_model
+    if env.scene.warp_data is None:  # MJX-JAX: contact slots and rows evaluated every step
+      sizes = dict(ncon=int(env._data0._impl.ncon), nefc=int(env._data0._impl.nefc))
+    else:  # MJX-Warp: the buffers' capacity (contacts over the batch, rows per env)
+      naconmax, njmax = warp_sizes(env.spec, m.nv)
+      sizes = dict(ncon=naconmax // max(env.spec.warp_batch, 1), naconmax=naconmax, njmax=njmax)
     row.update(map=env.config.map, num_walls=env.scene.num_walls,
-               num_robots=env.spec.num_robots, ngeom=m.ngeom, nv=m.nv,
-               ncon=int(env._data0._impl.ncon), nefc=int(env._data0._impl.nefc),
+               num_robots=env.spec.num_robots, ngeom=m.ngeom, nv=m.nv, **sizes,
                substeps=env._substeps)
     b = args.scale_batch
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(args.seed), b))
@@ -746,7 +764,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
   payload = dict(name=os.path.splitext(os.path.basename(args.out))[0],
                  **provenance(command=command),
                  platform=args.platform, mujoco=mujoco.__version__,
-                 mjx=_version("mujoco-mjx"), c_threads=args.c_threads,
+                 mjx=_version("mujoco-mjx"), warp=_version("warp-lang"),
+                 impl=args.scene.get("impl", "jax"), c_threads=args.c_threads,
                  seeds=[args.seed], cpu_count=os.cpu_count(), load_avg_start=_loadavg(),
                  settings=dict(envs=[n for n, _, _ in args.env_list], batches=list(args.batches),
                                steps=args.steps, max_seconds=args.max_seconds,

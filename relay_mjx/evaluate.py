@@ -53,6 +53,15 @@ def _prepare(run: str, lesson: int | None, overrides: list[str]):
   return policy, cfg, lesson
 
 
+MAPS_BATCH = 4096  # evaluate --maps runs its episodes in batches of at most this many
+
+
+def _size_warp(env_cfg, batch: int):
+  """MJX-Warp's contact buffer holds one batch: sized for this evaluation's unless set."""
+  if env_cfg.scene.get("impl", "jax") == "warp" and not env_cfg.scene.get("warp_batch", 0):
+    env_cfg.scene.warp_batch = int(batch)
+
+
 def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
   from relay_mjx.envs import make_env
   from relay_mjx.training.rollout import evaluate_policy, wilson_ci
@@ -62,6 +71,7 @@ def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
     cfg.env.map = map_file
     if cfg.env.get("maps", ""):  # a policy trained on a batch of maps, on this one map
       cfg.env.maps = ""
+  _size_warp(cfg.env, episodes)
   env = make_env(cfg.env_kind, config=cfg.env).for_evaluation()  # the task's own starts
   r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
                       params=policy.params)
@@ -117,12 +127,13 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
   if ok:
     env_cfg = cfg.env.copy_and_resolve_references()
     env_cfg.maps = ",".join(ok)
+    _size_warp(env_cfg, MAPS_BATCH)
     env = make_env(cfg.env_kind, config=env_cfg).for_evaluation()
     entries = getattr(env, "num_maps", 1)
     n = episodes * entries
     which = np.repeat(np.arange(entries), episodes)
     r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), n, params=policy.params,
-                        batch=min(n, 4096), maps=which if entries > 1 else None)
+                        batch=min(n, MAPS_BATCH), maps=which if entries > 1 else None)
     # each episode's map, as the rollout reports it (one map: no "map")
     of_map = np.asarray(env.map_index)[r["map"]] if "map" in r else np.zeros(n, int)
     for i, path in enumerate(ok):

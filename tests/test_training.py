@@ -430,6 +430,28 @@ def test_resume_may_train_longer_but_names_any_other_change(tmp_path):
   assert "train.num_timesteps:" not in msg and "parallel.devices:" not in msg, msg
 
 
+def test_resume_of_a_run_saved_before_an_env_option_existed(tmp_path):
+  """A run saved by older code lacks env options added since: at their defaults they build what
+  it was built with, so it resumes; set to anything else, the change is named."""
+  import json
+  from relay_mjx.training import config as C
+  cfg = C.load("room_l1")
+  old = json.loads(cfg.to_json_best_effort())
+  for k in ("impl", "warp_batch", "naconmax", "njmax"):
+    del old["env"]["scene"][k]
+  del old["env"]["relay_legs"]
+  path = tmp_path / "config.json"
+  path.write_text(json.dumps(old))
+  loop._check_resume_config(str(path), cfg)
+  C.apply_overrides(cfg, ["env.scene.impl=warp"])
+  with pytest.raises(loop.RunError, match=r"env.scene.impl: saved '\(none\)', now 'warp'"):
+    loop._check_resume_config(str(path), cfg)
+  del old["sac"]["tau"]  # not an env option: a key the run never had is a change
+  path.write_text(json.dumps(old))
+  with pytest.raises(loop.RunError, match=r"sac.tau: saved '\(none\)'"):
+    loop._check_resume_config(str(path), C.load("room_l1"))
+
+
 # ---------------------------------------------------------------------------------------------
 # train.py / evaluate end to end (subprocesses)
 

@@ -65,7 +65,13 @@ def base_config() -> ml_collections.ConfigDict:
           # (tests/test_envs.py::test_geom_pair_cap_keeps_every_wall_contact). The published
           # room policies succeed exactly as often on merged uncapped walls as in this scene,
           # whichever of the two they were trained in (results/scene_transfer.json).
-          max_geom_pairs=4, wall_max_cells=6)),
+          max_geom_pairs=4, wall_max_cells=6,
+          # the MJX implementation: "jax" (MJX-JAX) or "warp" (MJX-Warp, NVIDIA GPUs and CPU;
+          # needs warp-lang: pip install -e '.[warp]'). Warp sizes its contact buffer for a
+          # whole batch: naconmax contacts over all envs (0: contacts_per_env(spec) x
+          # warp_batch, warp_batch 0: 16,384 envs) and njmax constraint rows per env (0:
+          # derived from the scene); relay_mjx.sim.scene says how
+          impl="jax", warp_batch=0, naconmax=0, njmax=0)),
       reward=ml_collections.ConfigDict(dict(
           scales=ml_collections.ConfigDict(dict(
               progress=10.0,  # per metre the parcel moves down the distance field
@@ -400,7 +406,8 @@ class PushEnv(Env):
     ctrl = ctrl.at[2 * self.active:2 * self.active + 2].set(a_world * self.spec.max_speed)
     # A non-finite physics state ends the episode with zero reward; the geometry is computed on
     # the last finite state so nothing non-finite reaches the observation or the replay buffer.
-    data, finite = step_physics_guarded(self.physics_model(m), state.data, ctrl, self._substeps)
+    data, finite = step_physics_guarded(self.physics_model(m), state.data, ctrl, self._substeps,
+                                        self.scene.warp_data)
     goal = state.info["goal"]
     g = self.geometry(data, goal, m=m)
     success = self._success(g)

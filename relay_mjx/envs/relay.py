@@ -197,7 +197,8 @@ class RelayEnv:
     world = jnp.where(delivered, 0.0, world)
     ctrl = world.reshape(-1) * self.spec.max_speed
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32).at[:2 * r_all].set(ctrl)
-    new, _ = step_physics_guarded(self.scene.mjx_model, data, ctrl, self._substeps)
+    new, _ = step_physics_guarded(self.scene.mjx_model, data, ctrl, self._substeps,
+                                  self.scene.warp_data)
     given = jnp.where(is_active[:, None], push_raw[k][None], sb_a)
     live = ~state.delivered
     return state.replace(

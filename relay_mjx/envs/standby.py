@@ -206,7 +206,8 @@ class StandbyEnv(PushEnv):
     vmax = self.spec.max_speed
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
     ctrl = ctrl.at[0:2].set(a0 * vmax).at[2 * self.active:2 * self.active + 2].set(a * vmax)
-    data, finite = step_physics_guarded(self.scene.mjx_model, state.data, ctrl, self._substeps)
+    data, finite = step_physics_guarded(self.scene.mjx_model, state.data, ctrl, self._substeps,
+                                        self.scene.warp_data)
     g = self.standby_geometry(data, task)
     handover = g["dist"] <= cfg.success_radius
     success = handover & g["ready"]

@@ -33,7 +33,7 @@ import numpy as np
 from relay_mjx.envs.base import strong_types
 from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import Layout
-from relay_mjx.sim.scene import SceneSpec, build_scene
+from relay_mjx.sim.scene import SceneSpec, WarpState, build_scene
 from mujoco import mjx
 
 TARGET = -1  # the goal index of the map's target 'T'
@@ -65,6 +65,12 @@ def goal_cells(lay: Layout, goal: int) -> np.ndarray:
   return lay.zone_cells(goal)
 
 
+def _warp_state0(scene) -> WarpState:
+  d = scene.warp_data
+  return WarpState(qpos=jnp.asarray(d.qpos), qvel=jnp.zeros_like(d.qvel),
+                   qacc_warmstart=jnp.zeros_like(d.qacc_warmstart), time=jnp.zeros_like(d.time))
+
+
 class World:
   """A map and one MJX scene with every robot of it (see the module docstring)."""
 
@@ -75,7 +81,9 @@ class World:
     """``walls``: the scene's wall boxes (default: the layout's; a map batch passes a pool)."""
     self.layout, self.spec = layout, spec
     self.scene = build_scene(layout, spec, walls)
-    self.data0 = strong_types(mjx.make_data(self.scene.mjx_model))
+    # the state at rest: an mjx.Data (MJX-JAX), or the WarpState that MJX-Warp carries
+    self.data0 = strong_types(mjx.make_data(self.scene.mjx_model) if spec.impl == "jax" else
+                              _warp_state0(self.scene))
     self.park = jnp.asarray(parking_spots(layout, spec), jnp.float32)
     self._fields: dict[tuple, F.MapFields] = {}
     self._zone_fields: dict[tuple, jax.Array] = {}
@@ -124,4 +132,6 @@ class World:
     qpos = jnp.zeros(sc.nq, jnp.float32)
     qpos = qpos.at[sc.parcel_qpos].set(jnp.concatenate([parcel_xy, parcel_yaw[None]]))
     qpos = qpos.at[sc.robot_qpos.reshape(-1)].set(robots_xy.reshape(-1))
+    if isinstance(d0, WarpState):
+      return d0.replace(qpos=qpos)
     return d0.replace(qpos=qpos, qvel=jnp.zeros_like(d0.qvel), ctrl=jnp.zeros_like(d0.ctrl))

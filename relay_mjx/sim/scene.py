@@ -51,11 +51,67 @@ class SceneSpec:
   # Wall boxes of at most this many cells a side (0: merge freely). Use with max_geom_pairs: its
   # broadphase ranks pairs by bounding-sphere distance, which a long wall box defeats.
   wall_max_cells: int = 0
+  # The MJX implementation (`IMPLS`): "jax" or "warp" (see `check_impl`, `warp_sizes`).
+  impl: str = "jax"
+  warp_batch: int = 0  # Warp: the most envs stepped at once the contact buffer holds (0: 16,384)
+  naconmax: int = 0  # Warp: contacts over all envs of a batch (0: per-env bound x warp_batch)
+  njmax: int = 0  # Warp: constraint rows per env (0: derived from the per-env contact bound)
 
   @property
   def parcel_radius(self) -> float:
     """Circumscribed radius of the parcel footprint (m)."""
     return float(np.sqrt(2.0) * self.parcel_half)
+
+
+IMPLS = ("jax", "warp")
+WARP_BATCH = 16_384  # envs the Warp contact buffer is sized for when warp_batch is 0
+
+
+def check_impl(spec: SceneSpec) -> None:
+  """Raises a one-line ValueError for an unknown ``spec.impl``, or for "warp" on a machine
+  without warp-lang (naming the fix), before anything is built."""
+  if spec.impl not in IMPLS:
+    raise ValueError(f"scene.impl={spec.impl!r}: choose one of {', '.join(map(repr, IMPLS))}")
+  if spec.impl == "warp":
+    import importlib.util
+    if importlib.util.find_spec("warp") is None:
+      raise ValueError("scene.impl='warp' needs warp-lang, which is not installed: pip install "
+                       "-e '.[warp]' (or keep scene.impl='jax')")
+  for k in ("warp_batch", "naconmax", "njmax"):
+    if getattr(spec, k) < 0:
+      raise ValueError(f"scene.{k}={getattr(spec, k)}: must be >= 0 (0: derived)")
+
+
+def contacts_per_env(spec: SceneSpec) -> int:
+  """An upper bound on one env's contacts: the parcel's box against at most two wall boxes (up
+  to 8 points each, MuJoCo's box-box maximum), and each robot's sphere against two walls, the
+  parcel and one other robot."""
+  return 16 + 4 * spec.num_robots
+
+
+def warp_sizes(spec: SceneSpec, nv: int) -> tuple[int, int]:
+  """(naconmax, njmax) of the Warp data: contacts over the whole batch, constraint rows per env
+  (pyramidal friction of condim 3: 4 rows a contact, plus one frictionloss row per dof)."""
+  naconmax = spec.naconmax or contacts_per_env(spec) * (spec.warp_batch or WARP_BATCH)
+  njmax = spec.njmax or 4 * contacts_per_env(spec) + nv
+  return int(naconmax), int(njmax)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class WarpState:
+  """The physics state an env keeps with MJX-Warp: what carries over between steps. Warp's
+  `mjx.Data` cannot be a vmapped value (its contact buffer is one array over the batch, not one
+  per env), so each step rebuilds the Data from the scene's unbatched template (`Scene.warp_data`)
+  and keeps only these; an env reads ``qpos`` and ``qvel`` as it does from a Data."""
+
+  qpos: jax.Array
+  qvel: jax.Array
+  qacc_warmstart: jax.Array  # the solver's warm start
+  time: jax.Array
+
+  def replace(self, **kw) -> "WarpState":
+    return dataclasses.replace(self, **kw)
 
 
 UNUSED_WALL_XY = 1.0e3  # where the unused boxes of a wall pool stand: far out of everyone's reach
@@ -153,6 +209,11 @@ class Scene:
   robot_qpos: np.ndarray  # (R, 2) qpos addresses of robot i's x, y
   robot_qvel: np.ndarray  # (R, 2)
   num_walls: int
+  warp_data: mjx.Data | None = None  # impl "warp": the unbatched Data template of every step
+
+  @property
+  def impl(self) -> str:
+    return self.spec.impl
 
   @property
   def nq(self) -> int:
@@ -160,6 +221,7 @@ class Scene:
 
 
 def build_scene(layout: Layout, spec: SceneSpec, walls: np.ndarray | None = None) -> Scene:
+  check_impl(spec)
   xml = build_mjcf(layout, spec, walls)
   mj_model = mujoco.MjModel.from_xml_string(xml)
 
@@ -169,16 +231,50 @@ def build_scene(layout: Layout, spec: SceneSpec, walls: np.ndarray | None = None
 
   p = [adr(f"parcel_{a}") for a in ("x", "y", "yaw")]
   r = [[adr(f"robot{i}_{a}") for a in "xy"] for i in range(spec.num_robots)]
+  warp_data = None
+  model = mjx.put_model(mj_model, impl=spec.impl)
+  if spec.impl == "warp":
+    naconmax, njmax = warp_sizes(spec, mj_model.nv)
+    warp_data = mjx.make_data(mj_model, impl="warp", naconmax=naconmax, njmax=njmax)
+    model = _quiet_iteration_caps(model)
   return Scene(
-      spec=spec, mj_model=mj_model, mjx_model=mjx.put_model(mj_model),
+      spec=spec, mj_model=mj_model, mjx_model=model,
+      warp_data=warp_data,
       parcel_qpos=np.array([a for a, _ in p]), parcel_qvel=np.array([b for _, b in p]),
       robot_qpos=np.array([[a for a, _ in rr] for rr in r]).reshape(-1, 2),
       robot_qvel=np.array([[b for _, b in rr] for rr in r]).reshape(-1, 2),
       num_walls=int(sum(mj_model.geom(i).name.startswith("wall") for i in range(mj_model.ngeom))))
 
 
-def step_physics(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, n_substeps: int) -> mjx.Data:
-  """Holds ``ctrl`` for ``n_substeps`` physics steps (action repeat as one `lax.scan`)."""
+# MJX-Warp's overflow warnings (mujoco_warp OverflowType): ITERATIONS (512) and LS_ITERATIONS
+# (1024) say the solver stopped at its iteration caps before its tolerance. The caps are this
+# scene's design (solver_iterations=4, ls_iterations=6: MJX-JAX runs the same fixed counts, with
+# no warning, and every published policy trained under them), so those two are dropped; every
+# other overflow (contacts beyond naconmax, rows beyond njmax, broadphase, a bad qacc) still warns.
+_ITERATION_CAPS = 512 | 1024
+
+
+def _quiet_iteration_caps(model: mjx.Model) -> mjx.Model:
+  o = model.opt._impl
+  return model.replace(opt=model.opt.replace(
+      _impl=o.replace(warn_overflow=int(o.warn_overflow) & ~_ITERATION_CAPS)))
+
+
+def step_physics(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, n_substeps: int,
+                 warp_data: mjx.Data | None = None) -> mjx.Data:
+  """Holds ``ctrl`` for ``n_substeps`` physics steps (action repeat as one `lax.scan`). With
+  MJX-Warp ``data`` is a `WarpState` and ``warp_data`` the scene's Data template."""
+  if isinstance(data, WarpState):
+    if warp_data is None:
+      raise ValueError("a WarpState steps with its scene's warp_data template")
+
+    def warp_body(s, _):
+      d = mjx.step(model, warp_data.replace(qpos=s.qpos, qvel=s.qvel, ctrl=ctrl, time=s.time,
+                                            qacc_warmstart=s.qacc_warmstart))
+      return WarpState(qpos=d.qpos, qvel=d.qvel, qacc_warmstart=d.qacc_warmstart,
+                       time=d.time), None
+
+    return jax.lax.scan(warp_body, data, None, length=n_substeps)[0]
   data = data.replace(ctrl=ctrl)
 
   def body(d, _):
@@ -189,9 +285,10 @@ def step_physics(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, n_substeps: 
 
 
 def step_physics_guarded(model: mjx.Model, data: mjx.Data, ctrl: jax.Array,
-                         n_substeps: int) -> tuple[mjx.Data, jax.Array]:
+                         n_substeps: int, warp_data: mjx.Data | None = None
+                         ) -> tuple[mjx.Data, jax.Array]:
   """`step_physics`, keeping ``data`` where the result is non-finite -> (data, finite): nothing
   non-finite reaches an observation or a replay buffer; the env ends such an episode."""
-  new = step_physics(model, data, ctrl, n_substeps)
+  new = step_physics(model, data, ctrl, n_substeps, warp_data)
   finite = jnp.all(jnp.isfinite(new.qpos)) & jnp.all(jnp.isfinite(new.qvel))
   return jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, data), finite

@@ -235,6 +235,16 @@ def validate(cfg: ml_collections.ConfigDict, num_devices: int | None = None) -> 
       if v % n:
         raise ConfigError(f"{key}={v} does not split evenly over {n} devices (make it a "
                           f"multiple of {n}, or set parallel.devices)")
+  scene = _get(cfg, "env.scene")
+  if scene is not None:
+    from relay_mjx.sim.scene import SceneSpec, check_impl
+    try:
+      check_impl(SceneSpec(**{k: v for k, v in scene.items()
+                              if k in SceneSpec.__dataclass_fields__}))
+    except ValueError as e:
+      raise ConfigError(f"env.{e}") from None
+    if scene.get("impl", "jax") == "warp" and (n or 1) > 1:
+      raise ConfigError("env.scene.impl='warp' runs on one device: set parallel.devices=1")
   if cfg.sac.max_replay_size < cfg.sac.num_envs:
     raise ConfigError(f"sac.max_replay_size={cfg.sac.max_replay_size} must be at least "
                       f"sac.num_envs={cfg.sac.num_envs} (one step of every env)")

@@ -81,6 +81,11 @@ def build(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int 
   if block:
     env_cfg = env_cfg.copy_and_resolve_references()
     env_cfg.maps = map_block(env_cfg.maps, block)
+  if env_cfg.scene.get("impl", "jax") == "warp" and not env_cfg.scene.get("warp_batch", 0):
+    # MJX-Warp's contact buffer is sized for a batch: the largest this run steps at once
+    env_cfg = env_cfg.copy_and_resolve_references()
+    env_cfg.scene.warp_batch = max(int(cfg.sac.num_envs), int(cfg.train.eval_episodes),
+                                   int(cfg.train.final_eval_episodes))
   train_env = make_env(cfg.env_kind, config=env_cfg)
   tenv = TrainingEnv(train_env, env_cfg.episode_length)
   env = train_env.for_evaluation()  # evaluations (and the published policy) face the task
@@ -626,9 +631,15 @@ def _check_resume_config(cfg_path: str, cfg) -> None:
   with open(cfg_path, encoding="utf-8") as f:
     saved = _flat(json.load(f))
   now = _flat(json.loads(cfg.to_json_best_effort()))
+  # env options added to the code since the run was saved, at their defaults, build what the
+  # run was built with: they are no change (the same rule as evaluating an older policy)
+  from relay_mjx.envs import default_config as env_default_config
+  added = _flat(json.loads(env_default_config(cfg.env_kind, cfg.env.get("lesson"))
+                           .to_json_best_effort()), "env.")
   missing = object()
   diff = [k for k in sorted(set(saved) | set(now))
-          if k not in RESUMABLE and saved.get(k, missing) != now.get(k, missing)]
+          if k not in RESUMABLE and saved.get(k, missing) != now.get(k, missing)
+          and not (k not in saved and k in added and now.get(k, missing) == added[k])]
   if diff:
     shown = "; ".join(f"{k}: saved {saved.get(k, '(none)')!r}, now {now.get(k, '(none)')!r}"
                       for k in diff[:5]) + ("; ..." if len(diff) > 5 else "")
