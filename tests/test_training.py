@@ -571,11 +571,18 @@ def work(tmp_path_factory):
   return tmp_path_factory.mktemp("runs")
 
 
+EARLY: dict = {}  # runs started at module start that later fixtures pick up
+
+
 @pytest.fixture(scope="module", autouse=True)
 def first_run(work, sub_env):
   """Starts the one-process run at module start: the in-process tests overlap its compiles
-  (which fill the XLA cache the later runs reuse). Kills what is left at the end."""
-  yield train_py(work / "one", ONE_RUN + REPLAY, sub_env)
+  (which fill the XLA cache the later runs reuse). The two-device run of the layouts tests needs
+  nothing else, so it starts now too. Kills what is left at the end."""
+  one = train_py(work / "one", ONE_RUN + REPLAY, sub_env)
+  EARLY["two_to_one"] = train_py(work / "two_to_one", SPLIT + REPLAY + ["parallel.devices=2"],
+                                 two_devices(sub_env))
+  yield one
   for proc in Proc.started:
     if proc.p.poll() is None:
       proc.p.kill()
@@ -890,12 +897,17 @@ def test_resume_without_replay_refills_and_keeps_counting(runs):
 TWO_DEVICES = "--xla_force_host_platform_device_count=2"
 
 
+def two_devices(sub_env):
+  """The subprocesses' environment with two forced CPU devices."""
+  return dict(sub_env, XLA_FLAGS=(sub_env.get("XLA_FLAGS", "") + " " + TWO_DEVICES).strip(),
+              JAX_PLATFORMS="cpu")
+
+
 @pytest.fixture(scope="module")
 def layouts(runs, work, sub_env):
-  two = dict(sub_env, XLA_FLAGS=(sub_env.get("XLA_FLAGS", "") + " " + TWO_DEVICES).strip(),
-             JAX_PLATFORMS="cpu")
+  two = two_devices(sub_env)
   a, b = work / "two_to_one", work / "one_to_two"
-  first = train_py(a, SPLIT + REPLAY + ["parallel.devices=2"], two)
+  first = EARLY["two_to_one"]  # started with the module (first_run)
   # 1 -> 2 starts from the one-device split run's checkpoint at K (its config and that alone)
   src = runs["dirs"]["split"]
   (b / "checkpoints").mkdir(parents=True)
