@@ -78,7 +78,7 @@ def table() -> str:
   for path in sorted(glob.glob(os.path.join(res, "*.json"))):
     r = _load(path)
     name = os.path.basename(path)
-    if name.startswith("env_throughput"):
+    if name.startswith(("env_throughput", "backend_agreement")):
       continue
     if "lessons" in r:  # a baseline over several lessons
       again.append((f"{r['name']} (its {len(r['lessons'])} rows)", r.get("command")))
@@ -102,7 +102,8 @@ def table() -> str:
     for env_name, e in r.get("envs", {}).items():
       best = e.get("best") or {}
       c = e.get("c_best") or {}  # a run may skip C MuJoCo (--c-max-batch below its batches)
-      thr.append(f"| {env_name} | {r['device']} | {best.get('batch', '-')} | "
+      impl = " (MJX-Warp)" if r.get("impl") == "warp" else ""
+      thr.append(f"| {env_name}{impl} | {r['device']} | {best.get('batch', '-')} | "
                  f"{best.get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"{c.get('all_threads', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
                  f"{c.get('one_thread', {}).get('physics_steps_per_s', float('nan')):,.0f} | "
@@ -153,6 +154,9 @@ def table() -> str:
   mb = _map_batch_table(res)
   if mb:
     out += "\n\n" + mb
+  backends = _backend_table(res)
+  if backends:
+    out += "\n\n" + backends
   relay = _relay_table(res)
   if relay:
     out += "\n\n" + relay
@@ -212,6 +216,31 @@ def _map_batch_table(res: str) -> str:
           "most 1.5x the single-map step):\n\n| env | maps in the batch | batch | single map, "
           "env steps/s | batch of maps, env steps/s | step time ratio | device | commit | file |"
           "\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+          + _reproduce_list(again))
+
+
+def _backend_table(res: str) -> str:
+  """benchmarks/backend_agreement.py: published policies under MJX-JAX and MJX-Warp, same
+  starts."""
+  rows, again = [], []
+  for path in sorted(glob.glob(os.path.join(res, "backend_agreement_*.json"))):
+    r = _load(path)
+    again.append((f"`results/{os.path.basename(path)}`", r.get("command")))
+    for name, p in r.get("policies", {}).items():
+      cells = []
+      for impl in ("jax", "warp"):
+        lo, hi = p[impl]["success_ci95"]
+        cells.append(f"{p[impl]['success']:.3f} ({lo:.3f}-{hi:.3f})")
+      rows.append(f"| {name} | {cells[0]} | {cells[1]} | {'yes' if p['cis_overlap'] else 'no'} "
+                  f"| {p['paired_agreement']:.3f} | {p['jax']['episodes']} | {r['device']} | "
+                  f"{_commit(r)} | `results/{os.path.basename(path)}` |")
+  if not rows:
+    return ""
+  return ("The physics backends on the same episode starts (`benchmarks/backend_agreement.py`; "
+          "Warp becomes a default only where success is unchanged within the CIs):\n\n"
+          "| policy | MJX-JAX success (95% CI) | MJX-Warp success (95% CI) | CIs overlap | "
+          "same outcome | episodes | device | commit | file |\n"
+          "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))
 
 

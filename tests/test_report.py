@@ -117,3 +117,18 @@ def test_the_map_batch_table_shows_the_step_ratio(tmp_path, monkeypatch):
   assert report.main() == 0
   assert ("| room | 512 (gen:0-255) | 64 | 3,000 | 2,500 | 1.20 | cpu | aaaaaaaaaa | "
           "`results/map_batch_throughput_cpu_room.json` |") in readme.read_text()
+
+
+def test_the_backend_table_shows_both_backends_per_policy(tmp_path, monkeypatch):
+  side = lambda s, lo, hi: dict(success=s, success_ci95=[lo, hi], episodes=256)
+  readme = _repo(tmp_path, {"backend_agreement_cpu.json": dict(
+      name="backend_agreement", device="cpu", commit="b" * 40,
+      command="python benchmarks/backend_agreement.py",
+      policies=dict(room_l3=dict(jax=side(0.887, 0.842, 0.920), warp=side(0.5, 0.44, 0.56),
+                                 cis_overlap=False, paired_agreement=0.61)))})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert ("| room_l3 | 0.887 (0.842-0.920) | 0.500 (0.440-0.560) | no | 0.610 | 256 | cpu | "
+          "bbbbbbbbbb | `results/backend_agreement_cpu.json` |") in text
+  assert "| backend_agreement |" not in text  # not a row of the main results table
