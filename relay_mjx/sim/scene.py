@@ -232,7 +232,8 @@ def build_scene(layout: Layout, spec: SceneSpec, walls: np.ndarray | None = None
   p = [adr(f"parcel_{a}") for a in ("x", "y", "yaw")]
   r = [[adr(f"robot{i}_{a}") for a in "xy"] for i in range(spec.num_robots)]
   warp_data = None
-  model = mjx.put_model(mj_model, impl=spec.impl)
+  # MJX-JAX exactly as before the switch (no impl argument: the default of every MJX version)
+  model = mjx.put_model(mj_model) if spec.impl == "jax" else mjx.put_model(mj_model, impl="warp")
   if spec.impl == "warp":
     naconmax, njmax = warp_sizes(spec, mj_model.nv)
     warp_data = mjx.make_data(mj_model, impl="warp", naconmax=naconmax, njmax=njmax)
@@ -255,7 +256,9 @@ _ITERATION_CAPS = 512 | 1024
 
 
 def _quiet_iteration_caps(model: mjx.Model) -> mjx.Model:
-  o = model.opt._impl
+  o = getattr(model.opt, "_impl", None)
+  if not hasattr(o, "warn_overflow"):  # an MJX whose Warp options have no such mask
+    return model
   return model.replace(opt=model.opt.replace(
       _impl=o.replace(warn_overflow=int(o.warn_overflow) & ~_ITERATION_CAPS)))
 
