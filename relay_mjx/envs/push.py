@@ -230,8 +230,10 @@ class PushEnv(Env):
     if self.num_maps == 1:
       return model
     s = self._wall_slots
-    return model.replace(**{k: getattr(model, k).at[:s].set(v[m])
-                            for k, v in self._walls.items()})
+    fields = {k: getattr(model, k) for k in self._walls}
+    # (geom_aabb is (ngeom, 6) in MJX-JAX's model and (ngeom, 2, 3) in MJX-Warp's: same numbers)
+    return model.replace(**{k: f.at[:s].set(self._walls[k][m].reshape((s,) + f.shape[1:]))
+                            for k, f in fields.items()})
 
   # ---- helpers for start sampling ----
   @staticmethod

@@ -131,12 +131,15 @@ def padded_walls(boxes: np.ndarray, slots: int) -> np.ndarray:
 
 def wall_geoms(boxes: np.ndarray, spec: SceneSpec) -> dict[str, np.ndarray]:
   """The MJX model fields of wall boxes ``(cx, cy, half_x, half_y)`` as the MJCF compiles them
-  (geom_pos, geom_size, geom_rbound): what a map batch sets into the model per env."""
+  (geom_pos, geom_size, geom_rbound, geom_aabb): what a map batch sets into the model per env."""
   boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
   z = spec.height
   size = np.stack([boxes[:, 2], boxes[:, 3], np.full(len(boxes), 2 * z)], -1)
+  # geom_aabb (centre, half extents) in the geom's frame: MJX-Warp's broadphase reads it, so a
+  # wall box resized without it keeps the template map's box for its collision tests
+  aabb = np.stack([np.zeros_like(size), size], 1)
   return dict(geom_pos=np.stack([boxes[:, 0], boxes[:, 1], np.full(len(boxes), z)], -1),
-              geom_size=size, geom_rbound=np.linalg.norm(size, axis=-1))
+              geom_size=size, geom_rbound=np.linalg.norm(size, axis=-1), geom_aabb=aabb)
 
 
 def build_mjcf(layout: Layout, spec: SceneSpec, walls: np.ndarray | None = None) -> str:
