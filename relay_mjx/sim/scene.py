@@ -275,8 +275,14 @@ def step_physics(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, n_substeps: 
       raise ValueError("a WarpState steps with its scene's warp_data template")
 
     def warp_body(s, _):
+      # geom_xpos from the model's geom_pos: MJX-Warp's kinematics does not move the world
+      # body's (static) geoms, it keeps their xpos from the Data; a map batch's walls are set
+      # into the model per env, so without this every env would collide with the template
+      # map's walls. Every body frame sits at the origin here, so geom_pos is each static
+      # geom's world position (and kinematics overwrites the moving geoms' xpos anyway).
       d = mjx.step(model, warp_data.replace(qpos=s.qpos, qvel=s.qvel, ctrl=ctrl, time=s.time,
-                                            qacc_warmstart=s.qacc_warmstart))
+                                            qacc_warmstart=s.qacc_warmstart,
+                                            geom_xpos=model.geom_pos))
       return WarpState(qpos=d.qpos, qvel=d.qvel, qacc_warmstart=d.qacc_warmstart,
                        time=d.time), None
 
