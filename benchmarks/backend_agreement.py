@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 import time
 
@@ -80,8 +81,8 @@ def main(argv=None) -> dict:
   out = a.out or os.path.join("results", f"backend_agreement_{platform_name()}.json")
   t0 = time.perf_counter()
   rep = dict(name="backend_agreement", episodes=a.episodes, seeds=[a.seed], policies={},
-             **provenance.provenance(" ".join(["python benchmarks/backend_agreement.py"]
-                                              + (argv if argv is not None else sys.argv[1:]))))
+             **provenance.provenance(shlex.join(["python", "benchmarks/backend_agreement.py"]
+                                                + (argv if argv is not None else sys.argv[1:]))))
   for name in [n for n in a.policies.split(",") if n]:
     rep["policies"][name] = evaluate_both(os.path.join(a.runs, name), a.episodes, a.seed)
     rep["all_within_cis"] = all(r["cis_overlap"] for r in rep["policies"].values())
