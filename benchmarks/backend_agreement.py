@@ -83,18 +83,15 @@ def main(argv=None) -> dict:
   rep = dict(name="backend_agreement", episodes=a.episodes, seeds=[a.seed], policies={},
              **provenance.provenance(shlex.join(["python", "benchmarks/backend_agreement.py"]
                                                 + (argv if argv is not None else sys.argv[1:]))))
-  for name in [n for n in a.policies.split(",") if n]:
-    rep["policies"][name] = evaluate_both(os.path.join(a.runs, name), a.episodes, a.seed)
+  jobs = [(name, name, ()) for name in a.policies.split(",") if name]
+  if a.maps:  # the same policies' skills on a batch of maps, every relay leg
+    jobs += [(f"{name}@{a.maps}", name, (f"env.maps={a.maps}", "env.relay_legs=True"))
+             for name in a.maps_policies.split(",") if name]
+  for label, name, extra in jobs:
+    rep["policies"][label] = evaluate_both(os.path.join(a.runs, name), a.episodes, a.seed, extra)
     rep["all_within_cis"] = all(r["cis_overlap"] for r in rep["policies"].values())
     rep["wall_time_s"] = time.perf_counter() - t0
     provenance.write_json(out, rep)  # after each policy: a run cut short keeps what it did
-  for name in [n for n in a.maps_policies.split(",") if n and a.maps]:
-    rep["policies"][f"{name}@{a.maps}"] = evaluate_both(
-        os.path.join(a.runs, name), a.episodes, a.seed,
-        [f"env.maps={a.maps}", "env.relay_legs=True"])
-    rep["all_within_cis"] = all(r["cis_overlap"] for r in rep["policies"].values())
-    rep["wall_time_s"] = time.perf_counter() - t0
-    provenance.write_json(out, rep)
   print(f"wrote {out}: success within the CIs on every policy: {rep.get('all_within_cis')}")
   return rep
 

@@ -58,7 +58,8 @@ MAPS_BATCH = 4096  # evaluate --maps runs its episodes in batches of at most thi
 
 def _size_warp(env_cfg, batch: int):
   """MJX-Warp's contact buffer holds one batch: sized for this evaluation's unless set."""
-  if env_cfg.scene.get("impl", "jax") == "warp" and not env_cfg.scene.get("warp_batch", 0):
+  from relay_mjx.sim.scene import needs_warp_batch
+  if needs_warp_batch(env_cfg.scene):
     env_cfg.scene.warp_batch = int(batch)
 
 

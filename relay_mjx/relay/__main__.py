@@ -43,8 +43,7 @@ def _earlier_rows(a, sources: dict) -> dict:
     if v.get("episodes") != a.episodes:
       raise ResumeError(f"--resume: {a.out}'s {k} row has {v.get('episodes')} episodes, this "
                         f"run {a.episodes}; choose another --out or drop --resume")
-  for v in rows.values():  # a kept row names the code that ran it
-    v.setdefault("commit", old.get("commit"))
+    v.setdefault("commit", old.get("commit"))  # a kept row names the code that ran it
     v.setdefault("device", old.get("device"))
   return rows
 

@@ -82,6 +82,11 @@ def check_impl(spec: SceneSpec) -> None:
       raise ValueError(f"scene.{k}={getattr(spec, k)}: must be >= 0 (0: derived)")
 
 
+def needs_warp_batch(scene_cfg) -> bool:
+  """Whether an env config's scene (a mapping) is MJX-Warp with its batch still to be sized."""
+  return scene_cfg.get("impl", "jax") == "warp" and not scene_cfg.get("warp_batch", 0)
+
+
 def contacts_per_env(spec: SceneSpec) -> int:
   """An upper bound on one env's contacts: the parcel's box against at most two wall boxes (up
   to 8 points each, MuJoCo's box-box maximum), and each robot's sphere against two walls, the
