@@ -26,14 +26,17 @@ def _load(name):
     return json.load(f), path
 
 
-# The targets of the performance issue (one H100/H200): (comparison, bound). Constants of the
-# spec, not measurements; `met` below is computed from the measured value.
+# The targets of the speed issue (one H100): (comparison, bound). Constants of the spec, not
+# measurements; `met` below is computed from the measured value. The time targets count from the
+# start of training (compiles included) to the first confirmed 0.9; room_l3 and corridor_l2 are
+# warm-started from the lesson before.
 TARGETS = {
     "corridor_physics_steps_per_s": (">=", 2_000_000),
-    "corridor_vs_mujoco_cpu_ratio": (">=", 20.0),
+    "corridor_vs_mujoco_cpu_ratio": (">=", 10.0),
     "sac_vs_brax_sps_ratio": (">=", 1.5),
-    "room_l1_time_to_success_s": ("<=", 300.0),
-    "room_l3_time_to_success_s": ("<=", 300.0),
+    "room_l1_time_to_success_s": ("<=", 60.0),
+    "room_l3_time_to_success_s": ("<=", 60.0),
+    "corridor_l2_time_to_success_s": ("<=", 300.0),
 }
 
 
@@ -67,32 +70,63 @@ def _sac_scaling() -> list[dict]:
   return sorted(rows, key=lambda row: (str(row["device"]), row["num_envs"]))
 
 
-def main() -> int:
-  out = {}
+def _throughput(out: dict) -> None:
+  """``{room,corridor}_physics_steps_per_s``: the best batch of each backend's latest GPU sweep
+  (the figure is the faster backend's; ``by_backend`` holds both, per batch), and
+  ``corridor_vs_mujoco_cpu_ratio`` from runs that stepped C MuJoCo on the same machine."""
   runs = []
   for path in glob.glob(os.path.join(RES, "env_throughput_gpu*.json")):
     r, _ = _load(os.path.basename(path))
-    if "corridor" in r.get("envs", {}):
+    if r.get("envs") and not r.get("profile"):
       runs.append((r.get("date", ""), path, r))
   runs.sort()
-  if runs:
-    _, p, thr = runs[-1]
-    e = thr["envs"]["corridor"]
-    out["corridor_physics_steps_per_s"] = dict(
-        value=e["best"]["physics_steps_per_s"], batch=e["best"]["batch"],
-        scene=thr.get("settings", {}).get("scene", {}), **_src(thr, p))
-    with_c = [(d, p, r) for d, p, r in runs if r["envs"]["corridor"].get("c_best")]
-    if with_c:  # the ratio only from a run that stepped C MuJoCo on the same machine
-      _, p, thr = with_c[-1]
-      e = thr["envs"]["corridor"]
-      out["corridor_vs_mujoco_cpu_ratio"] = dict(
-          value=e["mjx_over_c_all_threads"], c_threads=e["c_best"]["all_threads"]["threads"],
-          scene=thr.get("settings", {}).get("scene", {}), **_src(thr, p))
-    else:
-      out["corridor_vs_mujoco_cpu_ratio"] = dict(value=None, why="no GPU run stepped C MuJoCo")
+  for env in ("room", "corridor"):
+    latest = {}  # impl -> the latest run of it that measured this env
+    for _, p, r in runs:
+      if env in r["envs"] and r["envs"][env].get("best"):
+        latest[r.get("impl", "jax")] = (p, r)
+    key = f"{env}_physics_steps_per_s"
+    if not latest:
+      out[key] = dict(value=None, why="no GPU throughput run yet")
+      continue
+    by = {}
+    for impl, (p, r) in sorted(latest.items()):
+      e = r["envs"][env]
+      by[impl] = dict(best=e["best"]["physics_steps_per_s"], best_batch=e["best"]["batch"],
+                      rows={str(row["batch"]): row.get("physics_steps_per_s")
+                            for row in e["rows"]}, **_src(r, p))
+    top = max(by, key=lambda i: by[i]["best"])
+    out[key] = dict(value=by[top]["best"], impl=top, batch=by[top]["best_batch"],
+                    file=by[top]["file"], device=by[top]["device"], commit=by[top]["commit"],
+                    command=by[top]["command"], by_backend=by)
+  ratios = []
+  for _, p, r in runs:
+    e = r["envs"].get("corridor") or {}
+    if e.get("c_best") and e.get("mjx_over_c_all_threads"):
+      ratios.append((e["mjx_over_c_all_threads"], p, r))
+  if ratios:  # the best backend's ratio, each from a run that stepped C MuJoCo beside it
+    v, p, r = max(ratios, key=lambda t: t[0])
+    e = r["envs"]["corridor"]
+    out["corridor_vs_mujoco_cpu_ratio"] = dict(
+        value=v, impl=r.get("impl", "jax"), c_threads=e["c_best"]["all_threads"]["threads"],
+        scene=r.get("settings", {}).get("scene", {}), **_src(r, p))
   else:
-    out["corridor_physics_steps_per_s"] = dict(value=None, why="no GPU throughput run yet")
-    out["corridor_vs_mujoco_cpu_ratio"] = dict(value=None, why="no GPU throughput run yet")
+    out["corridor_vs_mujoco_cpu_ratio"] = dict(value=None, why="no GPU run stepped C MuJoCo")
+
+
+def _sweeps(out: dict) -> None:
+  """The learner-tuning sweeps (benchmarks/time_to_success.py) on a GPU: per config, its best
+  setting and the time to success of every setting."""
+  for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu.json"))):
+    r, _ = _load(os.path.basename(path))
+    out.setdefault("time_to_success_sweeps", []).append(dict(
+        config=r["config"], overrides=r["overrides"], budget_s=r["budget_s"], seeds=r["seeds"],
+        best=r["best"], settings=r["settings"], **_src(r, path)))
+
+
+def main() -> int:
+  out = {}
+  _throughput(out)
   sac = sorted(glob.glob(os.path.join(RES, "sac_throughput_gpu.json")))
   if sac:
     r, p = _load(os.path.basename(sac[0]))
@@ -123,7 +157,7 @@ def main() -> int:
         out.setdefault("step_profile", {})[tag] = dict(
             shares_at_largest_batch=rows[-1]["shares"], batch=rows[-1]["batch"], scene=scene,
             **_src(r, p))
-  for name in ("room_l1", "room_l3"):
+  for name in ("room_l1", "room_l3", "corridor_l2"):
     r, p = _load(f"{name}.json")
     key = f"{name}_time_to_success_s"
     if r is None:
@@ -139,6 +173,7 @@ def main() -> int:
   scal = _sac_scaling()
   if scal:
     out["sac_sps_by_num_envs"] = scal
+  _sweeps(out)
   for key, (op, bound) in TARGETS.items():
     fig = out.get(key)
     if fig is not None:

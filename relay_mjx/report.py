@@ -120,17 +120,27 @@ def table() -> str:
     figs = perf_r["figures"]
     perf = ["| figure (`results/perf.json`) | measured | target | met | device | commit | file |",
             "|---|---|---|---|---|---|---|"]
-    for key, f in figs.items():
-      if not isinstance(f, dict) or "target" not in f:
-        continue
+    shown_figs = {k: f for k, f in figs.items()
+                  if isinstance(f, dict) and ("target" in f or "by_backend" in f)}
+    for key, f in shown_figs.items():
       v = f.get("value")
       shown = "-" if v is None else (f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2f}")
+      if f.get("impl"):
+        shown += f" (MJX-{'Warp' if f['impl'] == 'warp' else 'JAX'})"
       met = "-" if f.get("met") is None else ("yes" if f["met"] else "no")
-      perf.append(f"| {key} | {shown} | {f['target']} | {met} | {f.get('device', '-')} | "
-                  f"{_commit(f) if f.get('commit') else '-'} | `{f.get('file', '-')}` |")
+      perf.append(f"| {key} | {shown} | {f.get('target', '-')} | {met} | {f.get('device', '-')} "
+                  f"| {_commit(f) if f.get('commit') else '-'} | `{f.get('file', '-')}` |")
     out += "\n\n" + "\n".join(perf)
-    files = sorted({f["file"] for f in figs.values() if isinstance(f, dict) and f.get("file")
-                    and "target" in f})
+    backends = _backend_throughput_table(figs)
+    if backends:
+      out += "\n\n" + backends
+    sweeps = _sweep_tables(figs)
+    if sweeps:
+      out += "\n\n" + sweeps
+    files = sorted({f["file"] for f in shown_figs.values() if f.get("file")}
+                   | {b["file"] for f in shown_figs.values()
+                      for b in f.get("by_backend", {}).values()}
+                   | {w["file"] for w in figs.get("time_to_success_sweeps", [])})
     perf_again = [("`results/perf.json`", perf_r.get("command"))]
     for f in files:
       path = os.path.join(REPO, f)
@@ -242,6 +252,42 @@ def _backend_table(res: str) -> str:
           "same outcome | episodes | device | commit | file |\n"
           "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))
+
+
+def _backend_throughput_table(figs) -> str:
+  """Physics steps/s per scene, backend and batch (perf.json's ``by_backend``)."""
+  rows = [(scene.split("_")[0], impl, b) for scene, f in figs.items()
+          if isinstance(f, dict) for impl, b in f.get("by_backend", {}).items()]
+  if not rows:
+    return ""
+  batches = sorted({int(k) for _, _, b in rows for k in b["rows"]})
+  lines = ["| scene | backend | " + " | ".join(f"batch {n:,}" for n in batches)
+           + " | device | file |", "|---|---|" + "---|" * len(batches) + "---|---|"]
+  for scene, impl, b in rows:
+    cells = [b["rows"].get(str(n)) for n in batches]
+    lines.append(f"| {scene} | MJX-{'Warp' if impl == 'warp' else 'JAX'} | " + " | ".join(
+        "-" if c is None else (f"{c / 1e6:.2f}M" if c >= 1e5 else f"{c / 1e3:.1f}k")
+        for c in cells)
+        + f" | {b.get('device', '-')} | `{b['file']}` |")
+  return "Physics steps/s by backend and batch (`results/perf.json`):\n\n" + "\n".join(lines)
+
+
+def _sweep_tables(figs) -> str:
+  """The learner-tuning sweeps (benchmarks/time_to_success.py): time to success per setting."""
+  out = []
+  for w in figs.get("time_to_success_sweeps", []):
+    lines = [f"Time to a confirmed {w['config']} success per setting (median over seeds "
+             f"{w['seeds']}, budget {w['budget_s']:.0f} s each, compiles included; "
+             f"`{w['file']}`, {w.get('device', '-')}):", "",
+             "| setting | seeds reached | median time to success |", "|---|---|---|"]
+    for r in w["settings"]:
+      t = r["median_time_to_success_s"]
+      best = " (best)" if w["best"] and r["setting"] == w["best"]["setting"] else ""
+      lines.append(f"| {' '.join(f'{k}={v}' for k, v in r['setting'].items()) or 'defaults'}"
+                   f"{best} | {r['seeds_reached']}/{r['seeds_run']} | "
+                   f"{'-' if t is None else f'{t:.0f} s'} |")
+    out.append("\n".join(lines))
+  return "\n\n".join(out)
 
 
 RELAY_ROWS = ("relay", "relay_policy_mean", "relay_heuristic", "single_robot_room")

@@ -200,3 +200,42 @@ def test_env_throughput_scale_quick(tmp_path, monkeypatch):
       assert _positive(row[k]), (k, row)
     assert row["physics_steps_per_s"] == pytest.approx(row["env_steps_per_s"] * row["substeps"])
     assert row["nonfinite"] == 0
+
+
+def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
+  """The learner-tuning sweep: every (setting, seed) of the grid runs once, the file is rewritten
+  after each, --resume keeps an earlier run's points and refuses another sweep's file, and the
+  best setting is the fastest one every seed of which reached the target (training injected)."""
+  tts = _load("time_to_success")
+  sweep = tts.parse_sweep(["sac.num_envs=512,2048", "sac.batch_size=256"])
+  settings = tts.grid(sweep)
+  assert settings == [{"sac.num_envs": "512", "sac.batch_size": "256"},
+                      {"sac.num_envs": "2048", "sac.batch_size": "256"}]
+  with pytest.raises(SystemExit, match="KEY=V1"):
+    tts.parse_sweep(["sac.num_envs"])
+  # 512 reaches the target in 100 s on seed 0 and never on seed 1; 2048 in 40 and 60 s
+  times = {("512", 0): 100.0, ("512", 1): None, ("2048", 0): 40.0, ("2048", 1): 60.0}
+  calls = []
+
+  def runner(config, setting, fixed, seed, budget):
+    calls.append((setting["sac.num_envs"], seed))
+    t = times[(setting["sac.num_envs"], seed)]
+    return dict(time_to_success_s=t, success=0.95 if t else 0.5, process_wall_s=budget)
+
+  out = str(tmp_path / "tts.json")
+  prov = dict(commit="abc", device="cpu", command="x")
+  r = tts.sweep("room_l1", settings[:1], [], [0, 1], 120.0, out, prov, [], runner=runner,
+                say=lambda *_: None)
+  assert calls == [("512", 0), ("512", 1)] and r["best"] is None  # seed 1 never reached it
+  kept = tts.earlier_points(out, "room_l1", [], 120.0, "abc")
+  assert len(kept) == 2
+  r = tts.sweep("room_l1", settings, [], [0, 1], 120.0, out, prov, kept, runner=runner,
+                say=lambda *_: None)
+  assert calls[2:] == [("2048", 0), ("2048", 1)]  # the kept points did not run again
+  rows = {row["setting"]["sac.num_envs"]: row for row in r["settings"]}
+  assert rows["512"]["seeds_reached"] == 1 and rows["512"]["median_time_to_success_s"] == 100.0
+  assert rows["2048"]["median_time_to_success_s"] == 50.0
+  assert r["best"]["setting"]["sac.num_envs"] == "2048"
+  assert json.loads(open(out).read())["points"] == r["points"]
+  with pytest.raises(SystemExit, match="another sweep"):
+    tts.earlier_points(out, "room_l1", [], 60.0, "abc")  # another budget

@@ -132,3 +132,44 @@ def test_the_backend_table_shows_both_backends_per_policy(tmp_path, monkeypatch)
   assert ("| room_l3 | 0.887 (0.842-0.920) | 0.500 (0.440-0.560) | no | 0.610 | 256 | cpu | "
           "bbbbbbbbbb | `results/backend_agreement_cpu.json` |") in text
   assert "| backend_agreement |" not in text  # not a row of the main results table
+
+
+def test_perf_figures_take_the_faster_backend_and_show_both(tmp_path, monkeypatch):
+  """perf_summary: each scene's figure is the faster backend's best, both backends' rows kept, the
+  C MuJoCo ratio from a run that stepped it; the README shows the per-backend batch table."""
+  import importlib.util
+  import os
+  spec = importlib.util.spec_from_file_location("perf_summary", os.path.join(
+      os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks",
+      "perf_summary.py"))
+  ps = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(ps)
+
+  def run(impl, sps, ratio, date):
+    rows = [dict(batch=512, physics_steps_per_s=sps / 4), dict(batch=4096, physics_steps_per_s=sps)]
+    env = dict(rows=rows, best=rows[-1], c_best=dict(all_threads=dict(threads=16)),
+               mjx_over_c_all_threads=ratio)
+    return dict(impl=impl, date=date, device="H100", commit="c" * 40, command=f"bench {impl}",
+                envs=dict(room=env, corridor=env))
+  res = tmp_path / "results"
+  res.mkdir()
+  (res / "env_throughput_gpu.json").write_text(json.dumps(run("jax", 2e6, 2.0, "2026-01-01")))
+  (res / "env_throughput_gpu_warp.json").write_text(json.dumps(run("warp", 9e6, 9.0, "2026-01-02")))
+  monkeypatch.setattr(ps, "RES", str(res))
+  out = {}
+  ps._throughput(out)
+  fig = out["corridor_physics_steps_per_s"]
+  assert fig["value"] == 9e6 and fig["impl"] == "warp" and fig["batch"] == 4096
+  assert set(fig["by_backend"]) == {"jax", "warp"} and fig["by_backend"]["jax"]["best"] == 2e6
+  assert out["corridor_vs_mujoco_cpu_ratio"]["value"] == 9.0
+  assert out["corridor_vs_mujoco_cpu_ratio"]["impl"] == "warp"
+  (res / "perf.json").write_text(json.dumps(dict(figures=out)))
+  readme = tmp_path / "README.md"
+  readme.write_text(f"# t\n\n{report.START}\n{report.END}\n")
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert "| corridor | MJX-Warp | 2.25M | 9.00M | H100 | `results/env_throughput_gpu_warp.json` |" \
+      in text
+  assert "| corridor | MJX-JAX | 0.50M | 2.00M |" in text
+  assert "| corridor_physics_steps_per_s | 9,000,000 (MJX-Warp) |" in text

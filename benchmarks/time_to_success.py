@@ -1,0 +1,243 @@
+"""Wall-clock time to a confirmed success, across learner settings: the learner-tuning sweep.
+
+    python benchmarks/time_to_success.py --config room_l1 --sweep sac.num_envs=512,2048,8192,16384
+        [--sweep sac.batch_size=512,2048 ...] [--set KEY=VALUE ...] [--seeds 0,1]
+        [--budget-s 240] [--out results/time_to_success_<config>_<device>.json] [--resume]
+
+Every point of the grid (the product of the ``--sweep`` lists, each with the ``--set`` options
+and each seed) is one fresh ``python train.py --config C`` process in its own work dir, with
+an empty persistent compilation cache, so the time includes every compile a first run pays
+(``train.max_wall_time_s`` = ``--budget-s``, stopping at the config's target once an eval of
+``final_eval_episodes`` confirms it). One point runs at a time: points sharing a GPU would time
+each other. Per point the file holds the loop's time to the first confirmed target
+(``time_to_success_s``: from the start of ``train()``, envs, compiles and evals included; None
+if the budget ran out first), the whole process's wall time, env steps to the target, the first
+train call (compile plus one call) and the final success. Per setting: the median over seeds
+that reached the target, and how many did. ``best`` is the setting with the smallest median
+among those where every seed reached it.
+
+The file is rewritten after every point. ``--resume`` keeps the points an earlier run of the same
+config, overrides, budget and commit wrote to ``--out`` and runs the rest (a call cut short goes
+on where it stopped). ``--plot`` draws time to success against the first ``--sweep`` key beside
+the file (``.png``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import shlex
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any, Callable
+
+CHILD_ENV = dict(os.environ)  # the training processes get the caller's environment
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from relay_mjx import compile_cache, provenance  # noqa: E402
+
+
+def parse_sweep(items: list[str]) -> list[tuple[str, list[str]]]:
+  """``["sac.num_envs=512,2048", ...]`` -> ``[("sac.num_envs", ["512", "2048"]), ...]``."""
+  out = []
+  for it in items:
+    key, sep, vals = it.partition("=")
+    values = [v for v in vals.split(",") if v]
+    if not sep or not key or not values:
+      raise SystemExit(f"--sweep {it!r}: expected KEY=V1,V2,...")
+    if key in dict(out):
+      raise SystemExit(f"--sweep {key} given twice")
+    out.append((key, values))
+  return out
+
+
+def grid(sweep: list[tuple[str, list[str]]]) -> list[dict[str, str]]:
+  """Every combination of the sweep's values, in the order given (the first key slowest)."""
+  keys = [k for k, _ in sweep]
+  return [dict(zip(keys, combo)) for combo in itertools.product(*(v for _, v in sweep))]
+
+
+def point_id(setting: dict[str, str], seed: int) -> str:
+  return " ".join(f"{k}={v}" for k, v in setting.items()) + f" seed={seed}"
+
+
+def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
+              budget_s: float) -> dict[str, Any]:
+  """One fresh training process (empty compile cache, its own work dir): its measurements."""
+  tmp = tempfile.mkdtemp(prefix="relay_mjx_tts_")
+  env = {k: v for k, v in CHILD_ENV.items() if not k.startswith("JAX_COMPILATION")}
+  env[compile_cache.ENV] = os.path.join(tmp, "xla")
+  wd = os.path.join(tmp, "run")
+  sets = [f"train.max_wall_time_s={budget_s}", "train.progress_bar=False",
+          "train.publish=False", "checkpoint.every_s=0", *fixed,
+          *(f"{k}={v}" for k, v in setting.items())]
+  cmd = [sys.executable, "train.py", "--config", config, "--workdir", wd, "--seed", str(seed)]
+  for s in sets:
+    cmd += ["--set", s]
+  t = time.time()
+  try:
+    p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+    wall = time.time() - t
+    if p.returncode != 0:
+      tail = (p.stderr or p.stdout).strip().splitlines()[-3:]
+      return dict(error=f"train.py exited {p.returncode}: " + " | ".join(tail),
+                  process_wall_s=round(wall, 1))
+    with open(os.path.join(wd, "eval.json"), encoding="utf-8") as f:
+      ev = json.load(f)
+  finally:
+    shutil.rmtree(tmp, ignore_errors=True)
+  first = ev.get("first_success_at_target")
+  return dict(
+      time_to_success_s=None if first is None else round(first["wall_time_s"], 1),
+      env_steps_to_success=None if first is None else first["env_steps"],
+      process_wall_s=round(wall, 1), wall_time_s=round(ev["wall_time_s"], 1),
+      first_train_call_s=None if ev.get("compile_s") is None else round(ev["compile_s"], 1),
+      startup=ev.get("startup"), success=ev["success"], success_ci95=ev.get("success_ci95"),
+      env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
+      target_success=ev["config"]["train"]["target_success"])
+
+
+def summarise(points: list[dict[str, Any]], settings: list[dict[str, str]],
+              seeds: list[int]) -> tuple[list[dict[str, Any]], dict[str, Any] | None]:
+  """Per setting: the median time over the seeds that reached the target, and how many did;
+  the best setting among those every seed of which reached it."""
+  rows, best = [], None
+  for s in settings:
+    mine = [p for p in points if p["setting"] == s and p["seed"] in seeds]
+    times = [p["time_to_success_s"] for p in mine if p.get("time_to_success_s") is not None]
+    row = dict(setting=s, seeds_run=len(mine), seeds_reached=len(times),
+               median_time_to_success_s=statistics.median(times) if times else None)
+    rows.append(row)
+    if (len(mine) == len(seeds) and len(times) == len(seeds)
+        and (best is None or row["median_time_to_success_s"]
+             < best["median_time_to_success_s"])):
+      best = row
+  return rows, best
+
+
+def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: list[int],
+          budget_s: float, out: str, prov: dict[str, Any], kept: list[dict[str, Any]],
+          runner: Callable[..., dict[str, Any]] = run_point, say=print) -> dict[str, Any]:
+  """Runs every (setting, seed) not in ``kept``, rewriting ``out`` after each."""
+  points = list(kept)
+  done = {point_id(p["setting"], p["seed"]) for p in points}
+
+  def write():
+    rows, best = summarise(points, settings, seeds)
+    return provenance.write_json(out, dict(
+        name="time_to_success", config=config, overrides=fixed, budget_s=budget_s,
+        seeds=seeds, sweep_keys=list(settings[0]) if settings else [], points=points,
+        settings=rows, best=best, method=__doc__.split("\n\n")[1], **prov))
+
+  for setting in settings:
+    for seed in seeds:
+      pid = point_id(setting, seed)
+      if pid in done:
+        continue
+      say(f"[tts] {config} {pid} ...")
+      r = runner(config, setting, fixed, seed, budget_s)
+      points.append(dict(setting=setting, seed=seed, **r))
+      say(f"[tts] {pid}: " + (r.get("error") or f"time to success {r['time_to_success_s']} s, "
+                               f"final {r['success']:.3f}, process {r['process_wall_s']} s"))
+      write()
+  write()
+  with open(out, encoding="utf-8") as f:
+    return json.load(f)
+
+
+def earlier_points(out: str, config: str, fixed: list[str], budget_s: float,
+                   commit: str) -> list[dict[str, Any]]:
+  """The points of an earlier run of the same config, overrides, budget and commit in ``out``
+  (errors dropped: they run again); a file of another run is refused, not overwritten."""
+  if not os.path.exists(out):
+    return []
+  try:
+    with open(out, encoding="utf-8") as f:
+      r = json.load(f)
+  except (OSError, json.JSONDecodeError) as e:
+    raise SystemExit(f"--resume: cannot read {out}: {e}")
+  mine = dict(config=config, overrides=fixed, budget_s=budget_s, commit=commit)
+  other = {k: (r.get(k), v) for k, v in mine.items() if r.get(k) != v}
+  if other:
+    raise SystemExit(f"--resume: {out} holds another sweep (" + ", ".join(
+        f"{k}: {a!r} there, {b!r} here" for k, (a, b) in other.items()) + "); choose another "
+                     "--out or run without --resume")
+  return [p for p in r.get("points", []) if "error" not in p]
+
+
+def plot(result: dict[str, Any], path: str) -> str | None:
+  keys = result["sweep_keys"]
+  if not keys:
+    return None
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  key = keys[0]
+  fig, ax = plt.subplots(figsize=(5, 3.4))
+  rest = sorted({tuple((k, v) for k, v in r["setting"].items() if k != key)
+                 for r in result["settings"]})
+  for other in rest:
+    rows = [r for r in result["settings"]
+            if tuple((k, v) for k, v in r["setting"].items() if k != key) == other]
+    xs = [float(r["setting"][key]) for r in rows if r["median_time_to_success_s"] is not None]
+    ys = [r["median_time_to_success_s"] for r in rows if r["median_time_to_success_s"] is not None]
+    ax.plot(xs, ys, "o-", label=" ".join(f"{k}={v}" for k, v in other) or None)
+  ax.set_xscale("log", base=2)
+  ax.set_xlabel(key)
+  ax.set_ylabel("time to confirmed success (s)")
+  ax.set_title(f"{result['config']} on {result['device']}", fontsize=9)
+  if rest and rest[0]:
+    ax.legend(fontsize=7)
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+  return path
+
+
+def main(argv=None) -> dict[str, Any]:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--config", default="room_l1")
+  p.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...")
+  p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                 help="an override every point shares")
+  p.add_argument("--seeds", default="0")
+  p.add_argument("--budget-s", type=float, default=240.0,
+                 help="train.max_wall_time_s of each point")
+  p.add_argument("--out", default=None)
+  p.add_argument("--resume", action="store_true")
+  p.add_argument("--plot", action="store_true")
+  a = p.parse_args(argv)
+  try:
+    seeds = [int(s) for s in a.seeds.split(",") if s]
+  except ValueError:
+    raise SystemExit(f"--seeds {a.seeds!r}: expected comma-separated integers")
+  if not seeds or a.budget_s <= 0:
+    raise SystemExit("--seeds needs at least one seed and --budget-s must be > 0")
+  settings = grid(parse_sweep(a.sweep))
+  # this process only starts the training processes and records the device: it must not take
+  # the GPU's memory from them (JAX preallocates most of it when it first starts a backend)
+  os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+  from env_throughput import platform_name
+  out = a.out or os.path.join(ROOT, "results",
+                              f"time_to_success_{a.config}_{platform_name()}.json")
+  cmd = shlex.join(["python", "benchmarks/time_to_success.py",
+                    *(argv if argv is not None else sys.argv[1:])])
+  prov = provenance.provenance(cmd)
+  kept = (earlier_points(out, a.config, a.set, a.budget_s, prov["commit"]) if a.resume else [])
+  r = sweep(a.config, settings, a.set, seeds, a.budget_s, out, prov, kept)
+  print(json.dumps(dict(settings=r["settings"], best=r["best"]), indent=1))
+  if a.plot:
+    print("plot:", plot(r, os.path.splitext(out)[0] + ".png"))
+  return r
+
+
+if __name__ == "__main__":
+  main()
