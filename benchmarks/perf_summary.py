@@ -94,11 +94,12 @@ def _throughput(out: dict) -> None:
       e = r["envs"][env]
       by[impl] = dict(best=e["best"]["physics_steps_per_s"], best_batch=e["best"]["batch"],
                       rows={str(row["batch"]): row.get("physics_steps_per_s")
-                            for row in e["rows"]}, **_src(r, p))
+                            for row in e["rows"]},
+                      scene=r.get("settings", {}).get("scene", {}), **_src(r, p))
     top = max(by, key=lambda i: by[i]["best"])
     out[key] = dict(value=by[top]["best"], impl=top, batch=by[top]["best_batch"],
                     file=by[top]["file"], device=by[top]["device"], commit=by[top]["commit"],
-                    command=by[top]["command"], by_backend=by)
+                    command=by[top]["command"], scene=by[top]["scene"], by_backend=by)
   ratios = []
   for _, p, r in runs:
     e = r["envs"].get("corridor") or {}
