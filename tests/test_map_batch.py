@@ -144,8 +144,6 @@ def test_bad_batches_are_refused_clearly():
     load_maps("gen:7")
   with pytest.raises(ValueError, match="share their cell size"):
     RoomEnv(_room_cfg(), layouts=[parse_map(OPEN), parse_map("cell 0.2\n" + OPEN)])
-  with pytest.raises(ValueError, match="one map"):
-    StandbyEnv(default_config("standby"), layouts=[relay_mjx.load_map("corridor")] * 2)
   # a map given explicitly wins over the config's batch (evaluate --map, the relay's legs)
   cfg = _room_cfg()
   cfg.maps = "gen:0-3"
@@ -205,3 +203,34 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   assert final["maps_trained_on"] == ["gen:0-1", "gen:2-3"]
   assert len(built) == 2 and not built[0] & built[1]  # the second batch: other maps
   assert final["env_steps"] == 24
+
+
+def test_standby_on_a_batch_of_maps_waits_at_each_maps_own_zone():
+  """Standby with relay_legs on two maps: one entry per handover of each map's relay (on the
+  corridor map they are the `standby` config's own two tasks), each entry's waiting robot starts
+  in its own map's waiting room, and its zone distance is to its own map's zone."""
+  from relay_mjx.envs.standby import relay_tasks
+  corridor, maze = relay_mjx.load_map("corridor"), relay_mjx.load_map("maze")
+  assert relay_tasks(corridor) == [(-1, 0, 1), (0, 1, -1)]
+  cfg = default_config("standby")
+  cfg.relay_legs = True
+  env = StandbyEnv(cfg, layouts=[corridor, maze])
+  assert env.map_tasks == [(-1, 0, 1), (0, 1, -1), (-1, 0, 3), (0, 3, -1)]
+  assert list(env.map_index) == [0, 0, 1, 1]
+  reset = jax.jit(env.reset)
+  rooms = {2: env.room_component(maze, maze.parcel_start),  # waits beside zone 0, in P's room
+           3: env.room_component(maze, maze.target)}  # waits beyond zone 3, in T's room
+  for m, room in rooms.items():
+    for k in range(4):
+      s = reset(jax.random.PRNGKey(k), m)
+      assert int(s.info["map"]) == m
+      xy = np.asarray(s.data.qpos[env.scene.robot_qpos[env.active]])
+      assert room[tuple(maze.xy_to_cell(xy))], (m, xy)
+  # the waiting robot put at maze's zone 3: at its zone in entry 3, far from corridor's zone 1
+  z3 = np.asarray(env._zone_xy[3])
+  np.testing.assert_allclose(z3, maze.cell_center(maze.zone_cells(3)).mean(0), atol=1e-6)
+  s = reset(jax.random.PRNGKey(0), 3)
+  q = s.data.qpos.at[env.scene.robot_qpos[env.active]].set(jnp.asarray(z3))
+  near = env.standby_geometry(s.data.replace(qpos=q), 3)["zone_dist"]
+  other = env.standby_geometry(s.data.replace(qpos=q), 1)["zone_dist"]
+  assert float(near) < 0.2 and float(other) > 1.0, (float(near), float(other))

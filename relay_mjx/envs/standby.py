@@ -21,7 +21,10 @@ that room to a corridor's entry (``start`` -1). It must reach, and hold, a spot 
 
 The relay uses the skill in both places: at a corridor's exit (the room beyond it) and at its
 entry (beside the mouth, while the parcel crosses the room). The config ``standby`` trains on
-both; `default_config` holds only the first.
+both; `default_config` holds only the first. With ``relay_legs`` the tasks are those of the
+map's relay instead (`relay_tasks`: every handover to another robot), and with ``maps`` the env
+runs on a batch of maps like the room and corridor envs: each (map, task) is one entry, drawn at
+every reset (config ``standby_gen``).
 
 The episode ends when the parcel reaches the wait zone (the handover); it is a success if the
 standby robot is in such a spot at that moment. The reward pays for closing in on the zone and
@@ -42,7 +45,9 @@ from relay_mjx.agents.heuristic import make_heuristic
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.base import State
 from relay_mjx.envs.push import PushEnv, base_config
+from relay_mjx.envs.world import ZONE_CLEARANCE_PAD, goal_cells
 from relay_mjx.maps import fields as F
+from relay_mjx.maps.layout import ROOM, Layout
 from relay_mjx.sim.scene import step_physics_guarded
 
 LESSONS = {1: {}}
@@ -58,6 +63,9 @@ def default_config() -> ml_collections.ConfigDict:
   # (start, wait, next): the pusher brings the parcel from zone `start` (-1: 'P') to zone
   # `wait`, where the standby robot takes over for its leg to `next` (-1: 'T', else a zone)
   c.tasks = ((0, 1, -1),)
+  # instead of `tasks`: every handover of each map's relay route to another robot
+  # (`relay_tasks`), for training across maps (`maps`)
+  c.relay_legs = False
   c.radius = 0.8  # metres (along free space) from the zone within which the robot is near it
   c.path_margin = 0.45  # metres from the route ahead of the parcel that count as in the way
   c.active_margin = 0.15  # gap to the pusher (beyond touching) that counts as in its way
@@ -79,68 +87,100 @@ def default_config() -> ml_collections.ConfigDict:
   return c
 
 
+def check_tasks(layout: Layout, tasks) -> list[tuple[int, int, int]]:
+  """``tasks`` as (start, wait, next) int triples, each checked against ``layout``'s zones."""
+  tasks = [tuple(int(v) for v in t) for t in tasks]
+  if not tasks:
+    raise ValueError("standby env tasks=(): needs at least one (start, wait, next) task")
+  n = layout.num_zones
+  for t in tasks:
+    if len(t) != 3:
+      raise ValueError(f"standby env task {t}: needs (start, wait, next)")
+    start, wait, nxt = t
+    bad = [f"{k}={v}" for k, v in (("start", start), ("wait", wait), ("next", nxt))
+           if not (-1 if k != "wait" else 0) <= v < n]
+    if bad or start == wait or nxt == wait:
+      raise ValueError(f"{layout.source}: standby task {t}: {', '.join(bad) or 'start, wait and next'}"
+                       f" must be different handover zones of the map's {n} (start, next: "
+                       f"-1 for P, T)")
+    if (start < 0 and layout.parcel_start is None) or (nxt < 0 and layout.target is None):
+      raise ValueError(f"{layout.source}: standby task {t} needs the map's 'P' and 'T'")
+  return tasks
+
+
+def relay_tasks(layout: Layout) -> list[tuple[int, int, int]]:
+  """The standby tasks of a map's relay (`relay_mjx.relay.route.derive_route`): for every leg
+  whose robot is not the previous leg's, (the previous leg's start, this leg's start zone, this
+  leg's goal): the parcel comes down the previous leg while this leg's robot waits at its zone.
+  A map whose route hands over to no other robot has none."""
+  from relay_mjx.relay.route import derive_route
+  legs = derive_route(layout).legs
+  return [(int(a.start), int(b.start), int(b.goal)) for a, b in zip(legs, legs[1:])
+          if b.robot != a.robot]
+
+
 class StandbyEnv(PushEnv):
   kind = "standby"
   active = 1  # the standby robot; robot 0 pushes
 
-  def _standby_tasks(self):
-    lay = self.layout
-    tasks = [tuple(int(v) for v in t) for t in self.config.tasks]
-    if not tasks:
-      raise ValueError("standby env tasks=(): needs at least one (start, wait, next) task")
-    n = lay.num_zones
-    for t in tasks:
-      if len(t) != 3:
-        raise ValueError(f"standby env task {t}: needs (start, wait, next)")
-      start, wait, nxt = t
-      bad = [f"{k}={v}" for k, v in (("start", start), ("wait", wait), ("next", nxt))
-             if not (-1 if k != "wait" else 0) <= v < n]
-      if bad or start == wait or nxt == wait:
-        raise ValueError(f"{lay.source}: standby task {t}: {', '.join(bad) or 'start, wait and next'}"
-                         f" must be different handover zones of the map's {n} (start, next: "
-                         f"-1 for P, T)")
-      if (start < 0 and lay.parcel_start is None) or (nxt < 0 and lay.target is None):
-        raise ValueError(f"{lay.source}: standby task {t} needs the map's 'P' and 'T'")
-    return tasks
+  def _tasks(self, layout):
+    """One entry per standby task of the map: the config's ``tasks``, or with ``relay_legs``
+    its relay's (`relay_tasks`)."""
+    if self.config.get("relay_legs", False):
+      return relay_tasks(layout)
+    return check_tasks(layout, self.config.tasks)
 
   def _goal_cells(self, layout, task):
-    goals = []
-    for _, wait, nxt in self._standby_tasks():  # per task: its wait zone (the pusher's goal), next leg
-      goals += [self.world.goal_cells(wait), self.world.goal_cells(nxt)]
-    return goals
+    _, wait, nxt = task  # the wait zone (the pusher's goal), then the next leg's goal
+    return [goal_cells(layout, wait), goal_cells(layout, nxt)]
+
+  def _wait_room(self, layout, task, leg1, leg2) -> np.ndarray:
+    """(H, W) bool: the room the standby robot waits (and starts) in. The parcel comes from
+    'P' across its room, or from a zone: through a corridor (start and wait are its mouths:
+    the robot waits in the room beyond, where the next leg goes) or across a room between two
+    corridors (the robot waits in that room, beside the next corridor's mouth)."""
+    from relay_mjx.maps.generate import corridor_zones
+    start, wait, _ = task
+    if start < 0:
+      return self.room_component(layout, layout.parcel_start)
+    through = {frozenset(z) for z in corridor_zones(layout, strict=False)}
+    path = leg2 if frozenset((start, wait)) in through else leg1[::-1]
+    for xy in path:  # the first room cell along it, from the zone on
+      r, c = layout.xy_to_cell(xy)
+      if layout.region[r, c] == ROOM and not layout.walls[r, c]:
+        return self.room_component(layout, xy)
+    raise ValueError(f"{layout.source}: standby task {task}: no room beside zone {wait}")
 
   def __init__(self, config, layout=None, layouts=None):
-    if layouts is not None and len(layouts) != 1:
-      raise ValueError("the standby env runs on one map (a batch of maps is for the room and "
-                       "corridor envs)")
-    super().__init__(config, layout if layouts is None else layouts[0])
+    super().__init__(config, layout, layouts)
     if self.spec.num_robots < 2:
       raise ValueError("standby env needs scene.num_robots >= 2 (a pusher and a waiting robot)")
     for k in ("radius", "path_margin", "active_margin"):
       if not config[k] > 0:
         raise ValueError(f"standby env {k}={config[k]} must be > 0")
-    lay, rad = self.layout, self.spec.robot_radius
-    dist = [np.asarray(d) for d in self.fields.dist]
+    rad, one_map = self.spec.robot_radius, len(self.layouts) == 1
     zone_xy, zone_field, start_xy, routes, cells = [], [], [], [], []
-    for t, (start, wait, _) in enumerate(self._standby_tasks()):
-      zone = lay.zone_cells(wait)
-      zone_xy.append(lay.cell_center(zone).mean(0))
-      zone_field.append(self.world.zone_field(wait, config.field_slope))
+    for t, (lay, task) in enumerate(zip(self.map_layouts, self.map_tasks)):
+      start, wait, _ = task
+      dist = np.asarray(self.bank.dist[t])  # (2, H, W): to the wait zone, to the next goal
+      zone_xy.append(lay.cell_center(lay.zone_cells(wait)).mean(0))
+      zone_field.append(self.world.zone_field(wait, config.field_slope) if one_map else
+                        F.distance_field(lay, goal_cells(lay, wait),
+                                         rad + ZONE_CLEARANCE_PAD, config.field_slope))
       p0 = lay.parcel_start if start < 0 else lay.zone_center(start)
       start_xy.append(p0)
-      leg1 = F.descent_path(dist[2 * t], lay, np.asarray(p0, np.float32))
-      leg2 = F.descent_path(dist[2 * t + 1], lay, np.asarray(zone_xy[-1], np.float32))
+      leg1 = F.descent_path(dist[0], lay, np.asarray(p0, np.float32))
+      leg2 = F.descent_path(dist[1], lay, np.asarray(zone_xy[-1], np.float32))
       routes.append(np.concatenate([leg1, leg2]))
       # where the standby robot starts: the room it waits in (see the module docstring)
-      room = self.room_component(lay, p0 if start < 0 else leg2[-1])
-      cells.append(self.cells_xy(lay, room, rad + 0.02))
+      cells.append(self.cells_xy(lay, self._wait_room(lay, task, leg1, leg2), rad + 0.02))
     n_max = lambda xs: max(map(len, xs))
     # routes repeat their last point; cell lists repeat themselves (uniform draws stay uniform
     # up to one cell)
     pad = lambda xs: np.stack([np.concatenate([x, np.repeat(x[-1:], n_max(xs) - len(x), 0)])
                                for x in xs])
     cycle = lambda xs: np.stack([np.resize(x, (n_max(xs), 2)) for x in xs])
-    self.num_tasks = len(zone_xy)
+    self.num_tasks = len(zone_xy)  # the entries: (map, task) pairs
     self._zone_xy = jnp.asarray(np.stack(zone_xy), jnp.float32)  # (K, 2)
     self._zone_field = jnp.asarray(np.stack(zone_field))  # (K, H, W)
     self._start_xy = jnp.asarray(np.stack(start_xy), jnp.float32)  # (K, 2)
@@ -152,8 +192,9 @@ class StandbyEnv(PushEnv):
 
   # ---- the standby robot's view of the state ----
   def standby_geometry(self, data, task=0) -> dict[str, jax.Array]:
+    """The standby robot's geometry in entry ``task`` (its map and task)."""
     return standby_view(self, data, self.active, 0, self._zone_field[task], self._route[task],
-                        goal=2 * task)
+                        goal=0, m=task)
 
   def observe_standby(self, g, prev_action, task=0) -> dict[str, jax.Array]:
     return standby_blocks(self, g, self._zone_xy[task], prev_action)
@@ -165,14 +206,16 @@ class StandbyEnv(PushEnv):
                                                        jnp.zeros(2)))
 
   # ---- the API ----
-  def _sample_start(self, key):
+  def _sample_start(self, key, task=None):
     st = self.config.start
     kt, kp, ky, kb, kr = jax.random.split(key, 5)
-    task = jax.random.randint(kt, (), 0, self.num_tasks)
+    if task is None:
+      task = jax.random.randint(kt, (), 0, self.num_tasks)
+    task = jnp.asarray(task, jnp.int32)
     parcel = self._start_xy[task] + jax.random.uniform(kp, (2,), minval=-st.jitter,
                                                        maxval=st.jitter)
     yaw = jax.random.uniform(ky, (), minval=-st.max_yaw, maxval=st.max_yaw)
-    u = F.direction(self.fields.dist[2 * task], self.fields.cell, parcel)
+    u = self.field_dir(0, parcel, task)
     back = jax.random.uniform(kb, (), minval=st.backoff_min, maxval=st.backoff_max)
     pusher = geo.push_point(parcel, yaw, self.spec.parcel_half, u, self.spec.robot_radius, back)
     # the waiting robot: clear of the parcel and the pusher where it starts
@@ -181,9 +224,10 @@ class StandbyEnv(PushEnv):
                        & (geo.safe_norm(c - pusher) > clear), cells=self._robot_cells[task])
     return task, parcel, yaw, pusher, waiter
 
-  def reset(self, key: jax.Array) -> State:
-    task, parcel, yaw, pusher, waiter = self._sample_start(key)
-    robots = self._park.at[0].set(pusher).at[self.active].set(waiter)
+  def reset(self, key: jax.Array, m=None) -> State:
+    """A fresh episode of a task drawn from ``key`` (or of entry ``m``: its map and task)."""
+    task, parcel, yaw, pusher, waiter = self._sample_start(key, m)
+    robots = self._park_all[task].at[0].set(pusher).at[self.active].set(waiter)
     data = self.make_data(parcel, yaw, robots)
     g = self.standby_geometry(data, task)
     zero2 = jnp.zeros(2, jnp.float32)
@@ -194,20 +238,22 @@ class StandbyEnv(PushEnv):
                    dist_to_goal=g["zone_dist"])
     info = dict(prev_action=zero2, pusher_prev=zero2, prev_zone_dist=g["zone_dist"],
                 task=task.astype(jnp.int32))
+    if self.num_maps > 1:
+      info["map"] = task  # the entry, as the other envs report it (per-map evaluation)
     return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self.config
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
     task = state.info["task"]
-    g0 = self.geometry(state.data, 2 * task, robot=0)
+    g0 = self.geometry(state.data, 0, robot=0, m=task)
     a0 = self._pusher(self.flatten(PushEnv.observe(self, g0, state.info["pusher_prev"])))
     a0 = jnp.clip(a0, -1.0, 1.0)
     vmax = self.spec.max_speed
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
     ctrl = ctrl.at[0:2].set(a0 * vmax).at[2 * self.active:2 * self.active + 2].set(a * vmax)
-    data, finite = step_physics_guarded(self.scene.mjx_model, state.data, ctrl, self._substeps,
-                                        self.scene.warp_data)
+    data, finite = step_physics_guarded(self.physics_model(task), state.data, ctrl,
+                                        self._substeps, self.scene.warp_data)
     g = self.standby_geometry(data, task)
     handover = g["dist"] <= cfg.success_radius
     success = handover & g["ready"]
@@ -235,18 +281,19 @@ class StandbyEnv(PushEnv):
 
 
 def standby_view(env: PushEnv, data, robot, pusher, zone_field: jax.Array,
-                 route: jax.Array, limits=None, goal=0) -> dict[str, jax.Array]:
+                 route: jax.Array, limits=None, goal=0, m=0) -> dict[str, jax.Array]:
   """Robot ``robot``'s standby geometry in ``env``'s scene (``env.config`` holds ``radius``,
   ``path_margin``, ``active_margin``, unless ``limits`` gives them): its distance to the zone along free space (``zone_field``,
   at the robot's clearance), the nearest point of ``route`` (n, 2) still ahead of the parcel,
   the pusher ``pusher`` (an index, traced or not), and readiness. The parcel's field is
-  ``env``'s field ``goal`` (the pusher's goal: the zone). The relay calls this too."""
-  g = env.geometry(data, jnp.asarray(goal, jnp.int32), robot=robot)
+  ``env``'s field ``goal`` of map entry ``m`` (the pusher's goal: the zone). The relay calls
+  this too."""
+  g = env.geometry(data, jnp.asarray(goal, jnp.int32), robot=robot, m=m)
   cfg = limits if limits is not None else env.config
   rad, tol = env.spec.robot_radius, env.config.contact_tol
   r = g["robot"]
-  dz = F.lookup(zone_field, env.fields.cell, r)
-  zdir = F.direction(zone_field, env.fields.cell, r)
+  dz = F.lookup(zone_field, env.bank.cell, r)
+  zdir = F.direction(zone_field, env.bank.cell, r)
   # the route still ahead of the parcel: from the route point nearest to it on
   i_p = jnp.argmin(geo.safe_norm(route - g["parcel"]))
   ahead = jnp.arange(route.shape[0]) >= i_p
@@ -269,7 +316,7 @@ def standby_view(env: PushEnv, data, robot, pusher, zone_field: jax.Array,
 def standby_blocks(env: PushEnv, g, zone_xy, prev_action) -> dict[str, jax.Array]:
   """The standby skill's observation blocks from `standby_view`'s geometry."""
   vmax = env.spec.max_speed
-  occ = F.lookup(env.fields.occupancy, env.fields.cell, g["robot"] + env._patch)
+  occ = env.occupancy_at(g["robot"] + env._patch, g["map"])
   return dict(
       robot_vel=g["robot_vel"] / vmax,
       prev_action=prev_action,

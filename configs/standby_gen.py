@@ -1,0 +1,20 @@
+"""Standby across generated maps: every handover of each map's relay to another robot (the
+relay's own standby tasks, `relay_mjx.envs.standby.relay_tasks`), warm-started from standby.
+
+A batch of 256 maps of generator seeds 0-255 (`relay_mjx.maps.generate`; seeds 9000-9999 are
+held out and refused): one compiled step, each reset draws a (map, task) entry; every 2M env
+steps the batch moves on to the next 256 seeds. In the relay: ``--standby standby_gen``.
+"""
+
+from relay_mjx.training.config import train_config
+
+
+def get_config():
+  c = train_config("standby_gen", "standby", lesson=1)
+  c.env.maps = "gen:0-255"
+  c.env.relay_legs = True
+  c.train.num_timesteps = 5_000_000
+  c.train.max_wall_time_s = 300.0
+  c.train.map_refresh_every = 2_000_000  # then the next 256 seeds: fresh maps, never the same few
+  c.init_from = "results/policies/standby"
+  return c
