@@ -1,5 +1,7 @@
 """Standby across generated maps: every handover of each map's relay to another robot (the
-relay's own standby tasks, `relay_mjx.envs.standby.relay_tasks`), warm-started from standby.
+relay's own standby tasks, `relay_mjx.envs.standby.relay_tasks`), from scratch (a warm start
+from a published standby: ``--set init_from=results/policies/standby`` with that policy's
+``sac.hidden_sizes``).
 
 A batch of 256 maps of generator seeds 0-255 (`relay_mjx.maps.generate`; seeds 9000-9999 are
 held out and refused): one compiled step, each reset draws a (map, task) entry; every 2M env
@@ -16,5 +18,4 @@ def get_config():
   c.train.num_timesteps = 5_000_000
   c.train.max_wall_time_s = 300.0
   c.train.map_refresh_every = 2_000_000  # then the next 256 seeds: fresh maps, never the same few
-  c.init_from = "results/policies/standby"
   return c
