@@ -1,10 +1,11 @@
 """Skills on maps they never saw: generated held-out maps and the shipped maps, every relay leg.
 
-    python benchmarks/transfer.py --kind room|corridor [--policies room_l3,room_l3_gen]
+    python benchmarks/transfer.py --kind room|corridor|standby [--policies room_l3,room_l3_gen]
         [--heldout-seeds 9200-9299] [--episodes N] [--out results/transfer_<kind>_<device>.json]
 
 Each policy runs every task its skill has in a relay on each map (``env.relay_legs=True``: the
-room legs P -> first zone and last zone -> T; the corridor legs zone -> zone), through
+room legs P -> first zone and last zone -> T; the corridor legs zone -> zone; the standby tasks,
+every handover to another robot), through
 ``relay_mjx.evaluate.evaluate_maps`` (one batch of maps per folder, ``--episodes`` per task, the
 same seed for every policy), on two sets:
 
@@ -48,7 +49,7 @@ def write_maps(folder: str, seeds) -> list[str]:
 
 def main(argv=None) -> dict:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--kind", required=True, choices=("room", "corridor"))
+  p.add_argument("--kind", required=True, choices=("room", "corridor", "standby"))
   p.add_argument("--policies", default=None,
                  help="names under results/policies (default: KIND's single-map and _gen ones)")
   p.add_argument("--heldout-seeds", default="9200-9299")
@@ -62,7 +63,7 @@ def main(argv=None) -> dict:
   seeds = generated_seeds(f"gen:{a.heldout_seeds}")
   if any(s not in HELDOUT_SEEDS for s in seeds):
     p.error(f"--heldout-seeds must lie in {HELDOUT_SEEDS.start}-{HELDOUT_SEEDS.stop - 1}")
-  single = "room_l3" if a.kind == "room" else "corridor_l2"
+  single = dict(room="room_l3", corridor="corridor_l2", standby="standby")[a.kind]
   names = (a.policies or f"{single},{single}_gen").split(",")
   pol_dir = os.path.join(REPO, "results", "policies")
   names = [n for n in names if os.path.isdir(os.path.join(pol_dir, n))]
