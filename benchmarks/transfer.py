@@ -4,8 +4,8 @@
         [--heldout-seeds 9200-9299] [--episodes N] [--out results/transfer_<kind>_<device>.json]
 
 Each policy runs every task its skill has in a relay on each map (``env.relay_legs=True``: the
-room legs P -> first zone and last zone -> T; the corridor legs zone -> zone; the standby tasks,
-every handover to another robot), through
+room legs P -> first zone and last zone -> T; the corridor legs zone -> zone; the standby tasks
+at every boundary between two legs), through
 ``relay_mjx.evaluate.evaluate_maps`` (one batch of maps per folder, ``--episodes`` per task, the
 same seed for every policy), on two sets:
 

@@ -1,5 +1,6 @@
-"""Standby across generated maps: every handover of each map's relay to another robot (the
-relay's own standby tasks, `relay_mjx.envs.standby.relay_tasks`), from scratch (a warm start
+"""Standby across generated maps: at every boundary between two legs of each map's relay route
+(`relay_mjx.envs.standby.relay_tasks`: beside a corridor's entry while the parcel crosses a
+room, and in the room beyond its exit while the parcel comes through it), from scratch (a warm start
 from a published standby: ``--set init_from=results/policies/standby`` with that policy's
 ``sac.hidden_sizes``).
 

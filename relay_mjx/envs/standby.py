@@ -22,7 +22,7 @@ that room to a corridor's entry (``start`` -1). It must reach, and hold, a spot 
 The relay uses the skill in both places: at a corridor's exit (the room beyond it) and at its
 entry (beside the mouth, while the parcel crosses the room). The config ``standby`` trains on
 both; `default_config` holds only the first. With ``relay_legs`` the tasks are those of the
-map's relay instead (`relay_tasks`: every handover to another robot), and with ``maps`` the env
+map's relay route instead (`relay_tasks`: every boundary between two legs), and with ``maps`` the env
 runs on a batch of maps like the room and corridor envs: each (map, task) is one entry, drawn at
 every reset (config ``standby_gen``).
 
@@ -63,7 +63,7 @@ def default_config() -> ml_collections.ConfigDict:
   # (start, wait, next): the pusher brings the parcel from zone `start` (-1: 'P') to zone
   # `wait`, where the standby robot takes over for its leg to `next` (-1: 'T', else a zone)
   c.tasks = ((0, 1, -1),)
-  # instead of `tasks`: every handover of each map's relay route to another robot
+  # instead of `tasks`: every boundary between two legs of each map's relay route
   # (`relay_tasks`), for training across maps (`maps`)
   c.relay_legs = False
   c.radius = 0.8  # metres (along free space) from the zone within which the robot is near it
@@ -109,14 +109,15 @@ def check_tasks(layout: Layout, tasks) -> list[tuple[int, int, int]]:
 
 
 def relay_tasks(layout: Layout) -> list[tuple[int, int, int]]:
-  """The standby tasks of a map's relay (`relay_mjx.relay.route.derive_route`): for every leg
-  whose robot is not the previous leg's, (the previous leg's start, this leg's start zone, this
-  leg's goal): the parcel comes down the previous leg while this leg's robot waits at its zone.
-  A map whose route hands over to no other robot has none."""
+  """The standby tasks of a map's relay route (`relay_mjx.relay.route.derive_route`): at every
+  boundary between two legs, (the first leg's start, the second leg's start zone, its goal): the
+  parcel comes down the first leg while the second leg's robot waits at the zone. Every
+  boundary, not only those where this map's robots change hands: which ones do depends on where
+  the robots stand (on the generated maps the room robot pushes on through its corridor, on the
+  shipped maps another robot waits at the corridor's entry), and the skill must serve both."""
   from relay_mjx.relay.route import derive_route
   legs = derive_route(layout).legs
-  return [(int(a.start), int(b.start), int(b.goal)) for a, b in zip(legs, legs[1:])
-          if b.robot != a.robot]
+  return [(int(a.start), int(b.start), int(b.goal)) for a, b in zip(legs, legs[1:])]
 
 
 class StandbyEnv(PushEnv):
