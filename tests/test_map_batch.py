@@ -206,9 +206,10 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
 
 
 def test_standby_on_a_batch_of_maps_waits_at_each_maps_own_zone():
-  """Standby with relay_legs on two maps: one entry per boundary between two legs of each map's relay (on the
-  corridor map they are the `standby` config's own two tasks), each entry's waiting robot starts
-  in its own map's waiting room, and its zone distance is to its own map's zone."""
+  """Standby with relay_legs on two maps: one entry per boundary between two legs of each map's
+  relay (on the corridor map they are the `standby` config's own two tasks), each entry's
+  waiting robot starts in its own map's waiting room, and its zone distance is to its own map's
+  zone."""
   from relay_mjx.envs.standby import relay_tasks
   corridor, maze = relay_mjx.load_map("corridor"), relay_mjx.load_map("maze")
   assert relay_tasks(corridor) == [(-1, 0, 1), (0, 1, -1)]
