@@ -5,7 +5,8 @@
         [--budget-s 240] [--out results/time_to_success_<config>_<device>.json] [--resume]
 
 Every point of the grid (the product of the ``--sweep`` lists, each with the ``--set`` options
-and each seed) is one fresh ``python train.py --config C`` process in its own work dir, with
+and each seed; a list holding commas, such as tuples, is split on ``;``) is one fresh
+``python train.py --config C`` process in its own work dir, with
 an empty persistent compilation cache, so the time includes every compile a first run pays
 (``train.max_wall_time_s`` = ``--budget-s``, stopping at the config's target once an eval of
 ``final_eval_episodes`` confirms it). One point runs at a time: points sharing a GPU would time
@@ -50,7 +51,8 @@ def parse_sweep(items: list[str]) -> list[tuple[str, list[str]]]:
   out = []
   for it in items:
     key, sep, vals = it.partition("=")
-    values = [v for v in vals.split(",") if v]
+    # values holding commas (tuples: "sac.hidden_sizes=(256, 256);(512, 512)") split on ";"
+    values = [v.strip() for v in vals.split(";" if ";" in vals else ",") if v.strip()]
     if not sep or not key or not values:
       raise SystemExit(f"--sweep {it!r}: expected KEY=V1,V2,...")
     if key in dict(out):

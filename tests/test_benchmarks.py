@@ -213,6 +213,8 @@ def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
                       {"sac.num_envs": "2048", "sac.batch_size": "256"}]
   with pytest.raises(SystemExit, match="KEY=V1"):
     tts.parse_sweep(["sac.num_envs"])
+  assert tts.parse_sweep(["sac.hidden_sizes=(256, 256);(512, 512)"]) == [
+      ("sac.hidden_sizes", ["(256, 256)", "(512, 512)"])]
   # 512 reaches the target in 100 s on seed 0 and never on seed 1; 2048 in 40 and 60 s
   times = {("512", 0): 100.0, ("512", 1): None, ("2048", 0): 40.0, ("2048", 1): 60.0}
   calls = []
