@@ -131,12 +131,8 @@ def table() -> str:
       perf.append(f"| {key} | {shown} | {f.get('target', '-')} | {met} | {f.get('device', '-')} "
                   f"| {_commit(f) if f.get('commit') else '-'} | `{f.get('file', '-')}` |")
     out += "\n\n" + "\n".join(perf)
-    backends = _backend_throughput_table(figs)
-    if backends:
-      out += "\n\n" + backends
-    sweeps = _sweep_tables(figs)
-    if sweeps:
-      out += "\n\n" + sweeps
+    out += "".join("\n\n" + t for t in (_backend_throughput_table(figs), _sweep_tables(figs))
+                   if t)
     files = sorted({f["file"] for f in shown_figs.values() if f.get("file")}
                    | {b["file"] for f in shown_figs.values()
                       for b in f.get("by_backend", {}).values()}
@@ -158,15 +154,8 @@ def table() -> str:
             f"notebook at full size {n['notebook_s']:.0f} s; {n['total_s']:.0f} s in all, "
             f"{'with' if n['video_shown'] else 'without'} the video of a trained policy "
             f"(the bar: {n['bar_s']:.0f} s).")
-  transfer = _transfer_table(res)
-  if transfer:
-    out += "\n\n" + transfer
-  mb = _map_batch_table(res)
-  if mb:
-    out += "\n\n" + mb
-  backends = _backend_table(res)
-  if backends:
-    out += "\n\n" + backends
+  out += "".join("\n\n" + t for t in (_transfer_table(res), _map_batch_table(res),
+                                       _backend_table(res)) if t)
   relay = _relay_table(res)
   if relay:
     out += "\n\n" + relay
