@@ -45,7 +45,8 @@ from relay_mjx.agents.heuristic import make_heuristic
 from relay_mjx.envs import geometry as geo
 from relay_mjx.envs.base import State
 from relay_mjx.envs.push import PushEnv, base_config
-from relay_mjx.envs.world import ZONE_CLEARANCE_PAD, goal_cells
+from relay_mjx.envs.world import goal_cells
+from relay_mjx.envs.world import zone_field as world_zone_field
 from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import ROOM, Layout
 from relay_mjx.sim.scene import step_physics_guarded
@@ -166,8 +167,7 @@ class StandbyEnv(PushEnv):
       dist = np.asarray(self.bank.dist[t])  # (2, H, W): to the wait zone, to the next goal
       zone_xy.append(lay.cell_center(lay.zone_cells(wait)).mean(0))
       zone_field.append(self.world.zone_field(wait, config.field_slope) if one_map else
-                        F.distance_field(lay, goal_cells(lay, wait),
-                                         rad + ZONE_CLEARANCE_PAD, config.field_slope))
+                        world_zone_field(lay, self.spec, wait, config.field_slope))
       p0 = lay.parcel_start if start < 0 else lay.zone_center(start)
       start_xy.append(p0)
       leg1 = F.descent_path(dist[0], lay, np.asarray(p0, np.float32))
@@ -181,7 +181,6 @@ class StandbyEnv(PushEnv):
     pad = lambda xs: np.stack([np.concatenate([x, np.repeat(x[-1:], n_max(xs) - len(x), 0)])
                                for x in xs])
     cycle = lambda xs: np.stack([np.resize(x, (n_max(xs), 2)) for x in xs])
-    self.num_tasks = len(zone_xy)  # the entries: (map, task) pairs
     self._zone_xy = jnp.asarray(np.stack(zone_xy), jnp.float32)  # (K, 2)
     self._zone_field = jnp.asarray(np.stack(zone_field))  # (K, H, W)
     self._start_xy = jnp.asarray(np.stack(start_xy), jnp.float32)  # (K, 2)
@@ -211,7 +210,7 @@ class StandbyEnv(PushEnv):
     st = self.config.start
     kt, kp, ky, kb, kr = jax.random.split(key, 5)
     if task is None:
-      task = jax.random.randint(kt, (), 0, self.num_tasks)
+      task = jax.random.randint(kt, (), 0, self.num_maps)  # an entry: (map, task)
     task = jnp.asarray(task, jnp.int32)
     parcel = self._start_xy[task] + jax.random.uniform(kp, (2,), minval=-st.jitter,
                                                        maxval=st.jitter)

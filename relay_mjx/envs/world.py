@@ -65,6 +65,13 @@ def goal_cells(lay: Layout, goal: int) -> np.ndarray:
   return lay.zone_cells(goal)
 
 
+def zone_field(lay: Layout, spec: SceneSpec, zone: int, slope: float) -> np.ndarray:
+  """(H, W) distance to zone ``zone`` of map ``lay`` at the robot's clearance: where a robot can
+  wait."""
+  return F.distance_field(lay, goal_cells(lay, zone), spec.robot_radius + ZONE_CLEARANCE_PAD,
+                          slope)
+
+
 def _warp_state0(scene) -> WarpState:
   d = scene.warp_data
   return WarpState(qpos=jnp.asarray(d.qpos), qvel=jnp.zeros_like(d.qvel),
@@ -118,12 +125,10 @@ class World:
     return self._fields[key]
 
   def zone_field(self, zone: int, slope: float) -> jax.Array:
-    """(H, W) distance to zone ``zone`` at the robot's clearance: where a robot can wait."""
+    """(H, W) distance to zone ``zone`` at the robot's clearance (`zone_field`), cached."""
     key = (int(zone), float(slope))
     if key not in self._zone_fields:
-      self._zone_fields[key] = jnp.asarray(F.distance_field(
-          self.layout, self.goal_cells(zone), self.spec.robot_radius + ZONE_CLEARANCE_PAD,
-          slope))
+      self._zone_fields[key] = jnp.asarray(zone_field(self.layout, self.spec, zone, slope))
     return self._zone_fields[key]
 
   def make_data(self, parcel_xy, parcel_yaw, robots_xy) -> mjx.Data:
