@@ -10,8 +10,9 @@ run one), so the suite is organised around compiling as little as possible:
 - `EnvKit.episode()` is one random-action episode per env, run once and shared by every test
   that reads it (contract, vmap-vs-loop, retrace).
 - XLA's CPU backend compiles at optimisation level 0 (below).
-- A persistent XLA compilation cache in a fresh temporary directory (unless the user set one)
-  lets envs whose programs are identical share one compile: the three room lessons differ only
+- A persistent XLA compilation cache in a fresh temporary directory (unless the user set one),
+  one for the whole session (both workers, their subprocesses, the notebook kernels), lets
+  envs whose programs are identical share one compile: the three room lessons differ only
   in their start sampler, so their step functions lower to the same HLO. Being fresh per
   session, it never carries anything over from an earlier run.
 """
@@ -65,6 +66,12 @@ def pytest_configure(config):
   if jax.config.jax_compilation_cache_dir or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
     return  # the user's own cache wins
   _CACHE_DIR = tempfile.mkdtemp(prefix="relay_mjx_xla_cache_")
+  # in the environment too: the xdist workers (started after this hook, in pytest's controller
+  # process), their subprocesses and the notebook kernels inherit it, so a program that one of
+  # them compiled is not compiled again by another (jax reads these variables at import)
+  os.environ.update(JAX_COMPILATION_CACHE_DIR=_CACHE_DIR,
+                    JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+                    JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="-1")
   jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
   jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)

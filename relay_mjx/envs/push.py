@@ -125,7 +125,10 @@ class PushEnv(Env):
     self.map_index = np.asarray([i for i, _ in entries])  # entry -> its map in ``layouts``
     self.num_maps = len(entries)
     self.layout = self.map_layouts[0]
-    if len(layouts) == 1:
+    # one distinct map (however many entries): its walls are the scene's static geoms and its
+    # fields the world's cached ones; several maps: a wall pool and fields of their own
+    self.one_map = len(layouts) == 1
+    if self.one_map:
       # the map's world: its one scene (every robot of the scene config) and its fields,
       # shared with every other env on the same map and scene (relay_mjx.envs.world); several
       # tasks of one map (relay legs, standby tasks) share its static walls
@@ -143,7 +146,7 @@ class PushEnv(Env):
     if len({len(g) for g in goals}) > 1:
       raise ValueError("every map of a batch needs the same number of goals")
     self.goal_cells = goals[0]  # list of (n, 2) int arrays, one per field (map 0's)
-    if len(layouts) == 1:
+    if self.one_map:
       fields = [self.world.fields(g, config.field_clearance, config.field_slope) for g in goals]
     else:
       fields = [F.make_fields(l, g, config.field_clearance, config.field_slope)
@@ -228,7 +231,7 @@ class PushEnv(Env):
   def physics_model(self, m=0) -> mjx.Model:
     """The MJX model of map ``m``: the scene's, with map m's wall boxes in the wall pool."""
     model = self.scene.mjx_model
-    if len(self.layouts) == 1:  # one map: its walls are the scene's static geoms
+    if self.one_map:  # its walls are the scene's static geoms
       return model
     s = self._wall_slots
     fields = {k: getattr(model, k) for k in self._walls}

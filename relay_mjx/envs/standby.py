@@ -160,13 +160,13 @@ class StandbyEnv(PushEnv):
     for k in ("radius", "path_margin", "active_margin"):
       if not config[k] > 0:
         raise ValueError(f"standby env {k}={config[k]} must be > 0")
-    rad, one_map = self.spec.robot_radius, len(self.layouts) == 1
+    rad = self.spec.robot_radius
     zone_xy, zone_field, start_xy, routes, cells = [], [], [], [], []
     for t, (lay, task) in enumerate(zip(self.map_layouts, self.map_tasks)):
       start, wait, _ = task
       dist = np.asarray(self.bank.dist[t])  # (2, H, W): to the wait zone, to the next goal
       zone_xy.append(lay.cell_center(lay.zone_cells(wait)).mean(0))
-      zone_field.append(self.world.zone_field(wait, config.field_slope) if one_map else
+      zone_field.append(self.world.zone_field(wait, config.field_slope) if self.one_map else
                         world_zone_field(lay, self.spec, wait, config.field_slope))
       p0 = lay.parcel_start if start < 0 else lay.zone_center(start)
       start_xy.append(p0)
