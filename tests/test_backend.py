@@ -69,3 +69,29 @@ def test_warp_buffers_are_sized_for_the_runs_largest_batch(monkeypatch):
     loop.build(cfg)
   assert seen[-1].scene.warp_batch == 7
   assert S.warp_sizes(S.SceneSpec(naconmax=11, njmax=13), nv=5) == (11, 13)
+
+
+def test_the_relay_runs_every_skill_on_the_chosen_backend(no_warp, capsys):
+  from relay_mjx.relay.__main__ import main as relay_main
+  from relay_mjx.relay.run import heuristic_skills, on_backend
+  sk = heuristic_skills()
+  assert on_backend(sk, None, 8) is sk  # the skills' own scenes
+  with pytest.raises(ValueError, match=r"needs warp-lang.*pip install -e '\.\[warp\]'"):
+    on_backend(sk, "warp", 8)
+  # the CLI says so in one line, before anything is built or compiled
+  assert relay_main(["--map", "corridor", "--heuristic", "--impl", "warp", "--steps", "2"]) == 2
+  err = capsys.readouterr().err.strip().splitlines()
+  assert len(err) == 1 and "needs warp-lang" in err[0], err
+
+
+def test_the_relay_backend_reaches_every_skill_config(monkeypatch):
+  from relay_mjx.relay.run import heuristic_skills, on_backend
+  monkeypatch.setattr(S, "check_impl", lambda spec: None)  # a machine with warp-lang
+  sk = heuristic_skills()
+  w = on_backend(sk, "warp", 96)
+  assert set(w.configs) == set(sk.configs) and w.policies is sk.policies
+  for name, cfg in w.configs.items():
+    assert cfg.scene.impl == "warp" and cfg.scene.warp_batch == 96, name
+    assert sk.configs[name].scene.get("impl", "jax") == "jax"  # the originals are unchanged
+    rest = lambda c: {k: v for k, v in c.scene.to_dict().items() if k not in ("impl", "warp_batch")}
+    assert rest(cfg) == rest(sk.configs[name])

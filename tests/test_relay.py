@@ -171,3 +171,9 @@ def test_the_cli_resumes_a_report_cut_short(tmp_path, capsys):
   assert relay_main(args + ["--episodes", "3"]) == 2
   err = capsys.readouterr().err.strip()
   assert "--resume" in err and "this run 3" in err and len(err.splitlines()) == 1
+  # (the hand-written report above had no impl: a report from before --impl, kept as MJX-JAX's)
+  # the finished report is MJX-JAX's: its rows are no Warp run's
+  assert rep["impl"] == "jax"
+  assert relay_main(args + ["--episodes", "2", "--impl", "warp"]) == 2
+  err = capsys.readouterr().err.strip()
+  assert "impl 'jax'" in err and "this run 'warp'" in err and len(err.splitlines()) == 1

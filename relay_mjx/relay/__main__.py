@@ -1,4 +1,4 @@
-"""python -m relay_mjx.relay --map FILE [--runs DIR] [--episodes N] [--json] [--out FILE] [--video OUT]
+"""python -m relay_mjx.relay --map FILE [--runs DIR] [--episodes N] [--impl jax|warp] [--json] [--out FILE] [--video OUT]
 
 Runs the asynchronous relay on a map with the trained skills (found by name under ``--runs``)
 and, on the same episode starts, its baselines; reports delivery success with its 95% CI, time to
@@ -33,9 +33,9 @@ def _earlier_rows(a, sources: dict) -> dict:
     raise ResumeError(f"--resume: {a.out} is not a readable report ({e}); move it away or "
                       "drop --resume") from None
   want = dict(map=a.map, skills=sources, seeds=[a.seed],
-              episode_steps=int(a.steps or default_config().episode_length))
+              episode_steps=int(a.steps or default_config().episode_length), impl=a.impl)
   for k, v in want.items():
-    if old.get(k) != v:
+    if old.get(k, "jax" if k == "impl" else None) != v:  # reports before --impl ran on jax
       raise ResumeError(f"--resume: {a.out} is of another run ({k} {old.get(k)!r}, this run "
                         f"{v!r}); choose another --out or drop --resume")
   rows = {k: v for k, v in old.items() if isinstance(v, dict) and "success" in v}
@@ -75,6 +75,9 @@ def main(argv=None) -> int:
   p.add_argument("--resume", action="store_true",
                  help="with --out: keep the rows an earlier run of the same map, skills, seed, "
                       "episodes and length wrote there (a run cut short), run the rest")
+  p.add_argument("--impl", default="jax", choices=("jax", "warp"),
+                 help="MJX implementation of the relay's physics, every row (default: jax; warp "
+                      "needs warp-lang: pip install -e '.[warp]')")
   p.add_argument("--video", default=None, metavar="OUT",
                  help="also draw the relay's first episode: OUT.png from above (paths by robot "
                       "and skill, handovers marked) and OUT.gif (MuJoCo frames; set "
@@ -108,7 +111,8 @@ def main(argv=None) -> int:
     rep = relay_report(layout, skills, a.episodes, a.seed, a.steps,
                        baselines=() if a.no_baselines else [
                            b for b in a.baselines.split(",") if b],
-                       log=(lambda *_: None) if a.json else print, on_row=on_row, done=done)
+                       log=(lambda *_: None) if a.json else print, on_row=on_row, done=done,
+                       impl=a.impl)
   except NoRelay as e:
     print(f"relay_mjx.relay: no valid relay: {e}", file=sys.stderr)
     return 2
@@ -116,7 +120,7 @@ def main(argv=None) -> int:
     print(f"relay_mjx.relay: error: {e}", file=sys.stderr)
     return 2
   if a.video:
-    media = relay_media(layout, skills, a.video, a.seed, a.steps)
+    media = relay_media(layout, skills, a.video, a.seed, a.steps, impl=a.impl)
     rep["media"] = media
     if not a.json:
       print(f"[relay] episode 0 drawn: {media['picture']}, {media['video']} "

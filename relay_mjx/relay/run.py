@@ -133,6 +133,25 @@ def trained_skills(runs: str, names: dict[str, str], sample: bool = True) -> Ski
   return sk
 
 
+def on_backend(sk: Skills, impl: str | None, episodes: int) -> Skills:
+  """``sk`` with every skill's scene on MJX implementation ``impl`` ("jax" or "warp"; None:
+  the skills' own), its Warp contact buffer sized for ``episodes`` envs stepped at once. The
+  policies are unchanged: the backend changes the physics, not what a policy observes."""
+  if impl is None:
+    return sk
+  from relay_mjx.sim.scene import SceneSpec, check_impl, needs_warp_batch
+  configs = {}
+  for name, cfg in sk.configs.items():
+    cfg = cfg.copy_and_resolve_references()
+    with cfg.unlocked():
+      cfg.scene.impl = impl
+      if needs_warp_batch(cfg.scene):
+        cfg.scene.warp_batch = int(episodes)
+    configs[name] = cfg
+  check_impl(SceneSpec(**configs["room"].scene.to_dict()))  # one clear line, before any build
+  return dataclasses.replace(sk, configs=configs)
+
+
 def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
   """Heuristic pushers read the obs layout of the leg env they push in (same for every leg of
   a skill)."""
@@ -145,9 +164,11 @@ def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
 
 def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
                  steps: int | None = None, baselines=BASELINES, log=print,
-                 on_row=None, done: dict[str, Any] | None = None) -> dict[str, Any]:
+                 on_row=None, done: dict[str, Any] | None = None,
+                 impl: str | None = None) -> dict[str, Any]:
   """The relay with ``skills`` and the ``baselines`` (a subset of `BASELINES`; True: all of
-  them, False: none) on the same episode starts. ``on_row(report, pending)``, if given, is
+  them, False: none) on the same episode starts, every row on MJX implementation ``impl``
+  (`on_backend`; None: the skills' own scenes). ``on_row(report, pending)``, if given, is
   called after each row with the report so far and the names of the rows still to run (the
   CLI writes its file then, so a run cut short keeps the rows it finished). Rows named in
   ``done`` (name -> row, from an earlier report of the same map, skills, seed, episodes and
@@ -159,7 +180,8 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   route = derive_route(layout)
   key = jax.random.PRNGKey(seed)
   out = dict(route=route.describe(), legs=[dataclasses.asdict(l) for l in route.legs],
-             skills=skills.sources, episode_steps=int(steps or relay_config().episode_length))
+             skills=skills.sources, episode_steps=int(steps or relay_config().episode_length),
+             impl=impl or skills.configs["room"].scene.get("impl", "jax"))
   runs = [("relay", skills, route)]
   trained = any(v != "heuristic" for v in skills.sources.values())
   if "relay_policy_mean" in baselines and trained and skills.sample:  # their mean actions
@@ -169,6 +191,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   if "single_robot_room" in baselines:
     runs.append(("single_robot_room", skills, Route(
         legs=(Leg(ROOM, START, TARGET, route.legs[0].robot),), zones=(), path=route.path)))
+  runs = [(name, on_backend(sk, impl, episodes), rt) for name, sk, rt in runs]
   for i, (name, sk, rt) in enumerate(runs):
     if name in (done or {}):
       out[name] = done[name]
@@ -194,11 +217,12 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
 
 
 def relay_media(layout, skills: Skills, out: str, seed: int = 0, steps: int | None = None,
-                every: int = 5, height: int = 240) -> dict[str, Any]:
-  """One relay episode (the first of ``seed``'s key, run alone) as a top-down
-  picture (``out`` with suffix .png) and a MuJoCo GIF (``out`` with suffix .gif, every
-  ``every``-th step). Returns the paths and the episode's outcome."""
+                every: int = 5, height: int = 240, impl: str | None = None) -> dict[str, Any]:
+  """One relay episode (the first of ``seed``'s key, run alone, on ``impl``: `on_backend`) as
+  a top-down picture (``out`` with suffix .png) and a MuJoCo GIF (``out`` with suffix .gif,
+  every ``every``-th step). Returns the paths and the episode's outcome."""
   from relay_mjx import render
+  skills = on_backend(skills, impl, 1)
   route = derive_route(layout)
   env = RelayEnv(layout, route, skills.configs, relay_config())
   sk = _bind_heuristics(env, skills)
@@ -222,5 +246,5 @@ def relay_media(layout, skills: Skills, out: str, seed: int = 0, steps: int | No
               episode=dict(fin, seed=seed))
 
 
-__all__ = ["relay_media", "evaluate_relay", "trace_relay", "relay_report", "trained_skills",
+__all__ = ["on_backend", "relay_media", "evaluate_relay", "trace_relay", "relay_report", "trained_skills",
            "heuristic_skills", "summarise"]
