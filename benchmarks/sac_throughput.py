@@ -251,7 +251,7 @@ def bench_ours(agent, cfg, args, res: dict[str, Any], save):
   # The jit path the training loop takes. compile_s = first call - one steady call; a retrace
   # would show as a second cache entry (`retraced`). Each call also pays a fixed dispatch cost
   # (~1 ms on a 2-core CPU), hence equal train steps per dispatch for both learners.
-  fn = type(agent).train_steps
+  fn = type(agent)._train_steps  # the jitted step (train_steps passes the env data to it)
   cache0 = fn._cache_size() if hasattr(fn, "_cache_size") else None
   t = time.perf_counter()
   ts, env_state, buffer_state, m = jax.block_until_ready(

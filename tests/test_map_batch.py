@@ -182,10 +182,10 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
       "train.map_refresh_every=16", "train.final_eval_episodes=4", "env.maps=gen:0-1",
       "init_from=", "train.stop_at_target=False"])
   built = []
-  real_build = loop.build
+  real_build = loop.build_envs
 
-  def build(cfg, lesson=None, block=0):
-    out = real_build(cfg, lesson, block)
+  def build_envs(cfg, lesson=None, block=0, sizes=None):
+    out = real_build(cfg, lesson, block, sizes)
     built.append({l.chars.tobytes() for l in out[0].layouts})
     return out
 
@@ -193,7 +193,10 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
     m = dict(episodes=0.0, episode_return_sum=0.0, episode_success_sum=0.0,
              episode_length_sum=0.0)
     return ts.replace(env_steps=ts.env_steps + n * 4), env_state, buffer_state, m
-  monkeypatch.setattr(loop, "build", build)
+  monkeypatch.setattr(loop, "build_envs", build_envs)
+  agents = []
+  real_sac = loop.SAC
+  monkeypatch.setattr(loop, "SAC", lambda *a, **k: agents.append(real_sac(*a, **k)) or agents[-1])
   monkeypatch.setattr(SAC, "train_steps", steps)
   monkeypatch.setattr(SAC, "collect", steps)
   monkeypatch.setattr(loop, "_evaluate", lambda env, agent, ts, key, episodes: dict(
@@ -203,6 +206,59 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   assert final["maps_trained_on"] == ["gen:0-1", "gen:2-3"]
   assert len(built) == 2 and not built[0] & built[1]  # the second batch: other maps
   assert final["env_steps"] == 24
+  # the fresh maps fit the first batch's (padded) arrays: the learner, and so its compiled
+  # steps, are kept; only the env's arrays changed
+  assert len(agents) == 1, agents
+  [refresh] = final["map_refreshes"]
+  assert refresh["kept_compiled"] and refresh["maps"] == "gen:2-3", refresh
+
+
+def test_fresh_maps_of_the_same_sizes_run_in_the_compiled_step():
+  """A stream of generated maps pads each batch's arrays with headroom, so the next batch fits
+  the same shapes; `PushEnv.load` then moves the env onto it, and a jitted function that takes
+  `params` as its argument (as the learner's steps and the eval rollouts do) runs the new maps
+  with no new compile and exactly as an env built on them: the same starts and observations,
+  and each map's own walls in the physics model."""
+  from relay_mjx.training import loop
+  from relay_mjx.training.config import apply_cpu_profile, apply_overrides, load
+  cfg = load("room_l3_gen")
+  cfg.unlock()
+  apply_cpu_profile(cfg)
+  apply_overrides(cfg, ["env.maps=gen:0-3", "init_from="])
+  # four maps a batch vary more than a training run's 256: start from sizes both batches fit
+  need = [loop.build_envs(cfg, 3, b)[0].sizes for b in (0, 1)]
+  env, _ = loop.build_envs(cfg, 3, 0, sizes={k: max(n[k] for n in need) for k in need[0]})
+  fresh, _ = loop.build_envs(cfg, 3, 1, sizes=env.sizes)
+  assert fresh.sizes == env.sizes and fresh.num_maps == env.num_maps == 8  # 2 room legs a map
+  assert fresh.layouts[0].chars.tobytes() != env.layouts[0].chars.tobytes()
+
+  @jax.jit
+  def look(p, keys):
+    with env.bind(p):
+      s = jax.vmap(env.reset)(keys, jnp.arange(8))
+      walls = jax.vmap(lambda m: env.physics_model(m).geom_pos[:env._wall_slots])(jnp.arange(8))
+      return s.obs, walls
+
+  def own(e, keys):  # the env's arrays as constants: the program of today's single-batch env
+    s = jax.jit(jax.vmap(e.reset))(keys, jnp.arange(8))
+    return s.obs, jnp.stack([e.physics_model(m).geom_pos[:e._wall_slots] for m in range(8)])
+
+  keys = jax.random.split(jax.random.PRNGKey(3), 8)
+  before = look(env.params, keys)
+  for got, want in zip(before, own(env, keys)):
+    np.testing.assert_allclose(got, want, atol=1e-5)
+  assert env.load(fresh)
+  after = look(env.params, keys)
+  for got, want in zip(after, own(fresh, keys)):
+    np.testing.assert_allclose(got, want, atol=1e-5)
+  assert not np.allclose(after[0], before[0]) and not np.allclose(after[1], before[1])
+  assert look._cache_size() == 1  # one program for both batches
+  # a batch of other array sizes is refused (the caller rebuilds), and nothing changes
+  big = loop.build_envs(cfg, 3, 2, sizes={k: v + 16 for k, v in env.sizes.items()})[0]
+  assert big.sizes != env.sizes and not env.load(big) and env.layouts == fresh.layouts
+  with pytest.raises(ValueError, match="batch of maps"):
+    with env.bind({"bank": env.bank}):
+      pass
 
 
 def test_standby_on_a_batch_of_maps_waits_at_each_maps_own_zone():

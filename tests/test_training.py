@@ -128,7 +128,7 @@ def pm_run(tmp_path_factory):
 
   def note(what):  # traces of the env step; executables compiled for SAC.train_steps
     out["traces"].append((what, train_traces.n))
-    out.setdefault("compiled", {})[what] = SAC.train_steps._cache_size()
+    out.setdefault("compiled", {})[what] = SAC._train_steps._cache_size()
 
   ts, es, bs = agent.init(jax.random.PRNGKey(0))
   note("init")

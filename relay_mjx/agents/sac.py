@@ -298,12 +298,20 @@ class SAC:
         insert_position=s((n,), jnp.int32), sample_position=s((n,), jnp.int32),
         key=s((n, 2), jnp.uint32))
 
-  @functools.partial(jax.jit, static_argnums=0)
   def reset_envs(self, key):
+    """Fresh starts of every env (of the env's current data, `Env.params`)."""
+    return self._reset_envs(self.env.params, key)
+
+  @functools.partial(jax.jit, static_argnums=0)
+  def _reset_envs(self, env_params, key):
     # the keys are split globally, so the env states are the same on any number of devices;
     # jitted: every output leaf gets a buffer of its own, so the env state can be donated
     keys = jax.random.split(key, self.config.num_envs)
-    return self._sharded(self.env.reset, P(AXIS), P(AXIS))(keys)
+
+    def reset(p, keys):
+      with self.env.bind(p):
+        return self.env.reset(keys)
+    return self._sharded(reset, (P(), P(AXIS)), P(AXIS))(env_params, keys)
 
   # ---- policies ----
   def policy_params(self, ts: TrainingState):
@@ -498,33 +506,45 @@ class SAC:
     return jax.tree.map(lambda x: x.reshape((n, k) + x.shape[1:]),
                         self.replay._unflatten_fn(flat))
 
-  def _scan_on_mesh(self, step, ts, env_state, buffer_state, n):
-    """``n`` calls of ``step(ts, es, bs) -> (ts, es, bs, metrics)`` per device, scanned."""
-    def local(ts, es, bs):
+  def _scan_on_mesh(self, step, env_params, ts, env_state, buffer_state, n):
+    """``n`` calls of ``step(ts, es, bs) -> (ts, es, bs, metrics)`` per device, scanned, with
+    the env bound to ``env_params`` (`Env.params`, replicated)."""
+    def local(p, ts, es, bs):
       def body(carry, _):
         ts, es, bs, m = step(*carry)
         return (ts, es, bs), m
-      (ts, es, bs), m = jax.lax.scan(body, (ts, es, _squeeze(bs)), None, length=n)
+      with self.env.bind(p):
+        (ts, es, bs), m = jax.lax.scan(body, (ts, es, _squeeze(bs)), None, length=n)
       return ts, es, _unsqueeze(bs), _reduce_metrics(m)
     specs = (P(), P(AXIS), P(AXIS))
-    ts, es, bs, m = self._sharded(local, specs, specs + (P(),))(ts, env_state, buffer_state)
+    ts, es, bs, m = self._sharded(local, (P(),) + specs, specs + (P(),))(
+        env_params, ts, env_state, buffer_state)
     # Strong types out: acting leaves weak-typed leaves (the normalizer's std_eps, the wrapper's
     # info['truncation']); a state restored from a checkpoint has none, so a resumed run
     # retraced and recompiled train_steps (a full env compile) on its first call.
     return (*strong_types((ts, es, bs)), m)
 
-  @functools.partial(jax.jit, static_argnums=(0, 4), donate_argnums=(2, 3))
+  # The env's data (`Env.params`: a batch of maps' arrays) is an argument of the jitted
+  # functions, not a constant of their programs: a run moving on to fresh maps of the same
+  # sizes (`relay_mjx.envs.push.PushEnv.load`) keeps every compiled step.
   def train_steps(self, ts, env_state, buffer_state, n: int):
     """``n`` train steps in one jitted scan; metrics are summed (episode counts) or averaged."""
-    return self._scan_on_mesh(self.train_step, ts, env_state, buffer_state, n)
+    return self._train_steps(self.env.params, ts, env_state, buffer_state, n)
 
-  @functools.partial(jax.jit, static_argnums=(0, 4, 5), donate_argnums=(2, 3))
+  @functools.partial(jax.jit, static_argnums=(0, 5), donate_argnums=(3, 4))
+  def _train_steps(self, env_params, ts, env_state, buffer_state, n: int):
+    return self._scan_on_mesh(self.train_step, env_params, ts, env_state, buffer_state, n)
+
   def collect(self, ts, env_state, buffer_state, n: int, explore: bool):
     """``n`` acting steps without learning (prefill / refill of the replay buffer)."""
+    return self._collect(self.env.params, ts, env_state, buffer_state, n, explore)
+
+  @functools.partial(jax.jit, static_argnums=(0, 5, 6), donate_argnums=(3, 4))
+  def _collect(self, env_params, ts, env_state, buffer_state, n: int, explore: bool):
     def step(ts, es, bs):
       key, k = jax.random.split(ts.key)
       return self._act(ts.replace(key=key), es, bs, k, explore=explore)
-    return self._scan_on_mesh(step, ts, env_state, buffer_state, n)
+    return self._scan_on_mesh(step, env_params, ts, env_state, buffer_state, n)
 
 
 def relayout_replay(buffer_state, devices: int) -> replay_buffers.ReplayBufferState:

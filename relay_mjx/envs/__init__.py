@@ -51,12 +51,15 @@ def default_config(kind: str, lesson: int | None = None) -> ml_collections.Confi
 
 
 def make_env(kind: str, map: str | Layout | None = None, lesson: int | None = None,
-             config: ml_collections.ConfigDict | None = None, **overrides) -> Env:
+             config: ml_collections.ConfigDict | None = None, sizes: dict | None = None,
+             headroom: bool = False, **overrides) -> Env:
   """Builds an env of ``kind`` ('room', 'corridor' or 'standby').
 
   ``map``: a shipped map name, a file path, map text or a `Layout` (default: the lesson's map).
   ``config``: a full env config (default: the kind's `default_config`); ``overrides`` are merged
-  into it, nested dicts merging into sub-configs; an unknown key raises.
+  into it, nested dicts merging into sub-configs; an unknown key raises. ``sizes`` and
+  ``headroom``, for a batch of maps (``maps``): how its arrays are padded
+  (`relay_mjx.envs.push.PushEnv`).
   """
   cfg = config.copy_and_resolve_references() if config is not None else default_config(kind,
                                                                                           lesson)
@@ -76,7 +79,7 @@ def make_env(kind: str, map: str | Layout | None = None, lesson: int | None = No
   cfg.update(overrides)
   if layout is None and cfg.get("maps", ""):
     from relay_mjx.maps.sets import load_maps
-    return _KINDS[kind][0](cfg, layouts=load_maps(cfg.maps))
+    return _KINDS[kind][0](cfg, layouts=load_maps(cfg.maps), sizes=sizes, headroom=headroom)
   if layout is None:
     layout = load_map(cfg.map)
   return _KINDS[kind][0](cfg, layout)

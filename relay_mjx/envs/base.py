@@ -8,6 +8,7 @@ so they jit, vmap and scan.
 from __future__ import annotations
 
 import abc
+import contextlib
 from typing import Any
 
 import jax
@@ -50,6 +51,20 @@ class Env(abc.ABC):
   @property
   def unwrapped(self) -> "Env":
     return self
+
+  @property
+  def params(self) -> Any:
+    """The env's data that jitted functions take as an argument (a pytree; None: none, all of
+    it is the compiled step's constants). A batch of maps returns its map arrays."""
+    return None
+
+  @contextlib.contextmanager
+  def bind(self, params: Any):
+    """Within the block the env reads its data from ``params`` (e.g. the tracers of a jitted
+    function's argument); no data (the default): nothing to bind."""
+    if params is not None:
+      raise ValueError(f"{type(self).__name__} holds no data to bind")
+    yield self
 
   def for_evaluation(self) -> "Env":
     """The env that evaluations run: the task itself. An env whose training starts differ from

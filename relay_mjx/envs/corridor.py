@@ -94,12 +94,12 @@ class CorridorEnv(PushEnv):
       return [zone]
     return [beyond_zone(layout, zone, beyond)]
 
-  def __init__(self, config, layout=None, layouts=None):
+  def __init__(self, config, layout=None, layouts=None, **batch):
     st = config.start
     if not 0.0 <= st.spread <= 1.0 or not 0.0 <= st.robot_anywhere <= 1.0:
       raise ValueError(f"corridor env start.spread={st.spread} and start.robot_anywhere="
                        f"{st.robot_anywhere} must lie in [0, 1]")
-    super().__init__(config, layout, layouts)
+    super().__init__(config, layout, layouts, **batch)  # batch: sizes, headroom
     self._start_xy = self._pool["start"][0, 0]  # map 0's (the single-map env's)
     ang = 2 * np.pi * np.arange(config.aff_angles) / config.aff_angles
     rad = np.asarray(config.aff_radii, np.float64)
@@ -135,7 +135,7 @@ class CorridorEnv(PushEnv):
     cfg.start.spread = 0.0
     if self.num_maps == 1:
       return type(self)(cfg, self.layout)
-    return type(self)(cfg, layouts=self.layouts)
+    return type(self)(cfg, layouts=self.layouts, sizes=self.sizes)  # the same array sizes
 
   def _sample_start(self, key, m=0):
     st = self.config.start

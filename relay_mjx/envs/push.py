@@ -10,6 +10,7 @@ scene, so the relay (relay_mjx.envs.relay) reads every robot's observation from 
 
 from __future__ import annotations
 
+import contextlib
 from typing import Sequence
 
 import jax
@@ -26,6 +27,12 @@ from relay_mjx.maps import fields as F
 from relay_mjx.maps.layout import ROOM, Layout, load_map
 from relay_mjx.sim.scene import SceneSpec, padded_walls, step_physics_guarded, wall_geoms
 from mujoco import mjx
+
+
+def grow(n: int, step: int = 16, spare: float = 0.25) -> int:
+  """``n`` with ``spare`` room on top, rounded up to a multiple of ``step``: the size a stream
+  of map batches pads an array to, so that later batches of similar maps fit it too."""
+  return int(-(-int(np.ceil(n * (1.0 + spare))) // step) * step)
 
 
 def base_config() -> ml_collections.ConfigDict:
@@ -92,13 +99,24 @@ class PushEnv(Env):
   kind = "push"
   active = 0
 
+  # the arrays of a batch of maps (see `params`): what jitted functions take as an argument
+  MAP_ARRAYS = ("bank", "_goal_xy_all", "_park_all", "_pool", "_pool_n", "_walls")
+
   def __init__(self, config: ml_collections.ConfigDict, layout: Layout | None = None,
-               layouts: Sequence[Layout] | None = None):
+               layouts: Sequence[Layout] | None = None, sizes: dict | None = None,
+               headroom: bool = False):
     """One map (``layout``, default ``config.map``) or a batch of maps (``layouts``, see
     `relay_mjx.maps.sets`): every array that depends on the map has a leading map axis, walls
     are a pool of boxes set into the physics model per env, and the env state holds each env's
-    map index (``info['map']``), drawn at every reset. A batch of one map is the single-map env."""
+    map index (``info['map']``), drawn at every reset. A batch of one map is the single-map env.
+
+    A batch of maps pads its arrays to the largest map of the batch, or to at least ``sizes``
+    (`sizes` of another batch: maps that fit it take its compiled steps, see `load`); with
+    ``headroom`` a size beyond that is rounded up with room to spare (`grow`), so that the next
+    batches of a stream of maps fit it too."""
     self.config = config
+    self._min_sizes, self._headroom = dict(sizes or {}), bool(headroom)
+    self.sizes: dict[str, int] = {}  # the padded sizes of a batch's arrays (see `fit`)
     if layouts is None:
       layouts = [layout if layout is not None else load_map(config.map)]
     elif layout is not None:
@@ -114,7 +132,10 @@ class PushEnv(Env):
     if self._substeps < 1 or abs(self._substeps * spec.timestep - config.ctrl_dt) > 1e-9:
       raise ValueError(f"ctrl_dt={config.ctrl_dt} is not a multiple of the physics timestep "
                        f"{spec.timestep}")
-    h, w = (max(l.shape[i] for l in layouts) for i in (0, 1))
+    if len(layouts) == 1:  # one map: its own grid
+      h, w = layouts[0].shape
+    else:
+      h, w = (self.fit(k, max(l.shape[i] for l in layouts)) for i, k in enumerate("hw"))
     layouts = [l.padded(h, w) for l in layouts]  # one grid; world coordinates unchanged
     # the batch's entries: (map, task), a map giving one entry per task of `_tasks` (one by
     # default; a room map gives one per room leg of its relay with ``relay_legs``)
@@ -135,8 +156,10 @@ class PushEnv(Env):
       self.world = World.of(self.layout, spec)
     else:
       boxes = [wall_boxes(l, max_cells=spec.wall_max_cells) for l in layouts]
-      slots = max(len(b) for b in boxes)
-      self.world = World(self.layout, spec, walls=padded_walls(boxes[entries[0][0]], slots))
+      slots = self.fit("wall_slots", max(len(b) for b in boxes))
+      # the scene's template: every wall slot unused (each env sets its map's boxes into it,
+      # `physics_model`), so the model is the same for every batch of maps of these sizes
+      self.world = World(self.layout, spec, walls=padded_walls(np.zeros((0, 4)), slots))
       pools = [wall_geoms(padded_walls(boxes[i], slots), spec) for i, _ in entries]
       self._walls = {k: jnp.asarray(np.stack([p[k] for p in pools]), jnp.float32)
                      for k in pools[0]}  # (M, slots, ...): the wall geoms come first
@@ -174,10 +197,62 @@ class PushEnv(Env):
     self._pool, self._pool_n, self._pool_len = {}, {}, {}
     for name in starts[0]:
       arrs = [np.asarray(st[name], np.float32) for st in starts]
-      n = max(len(a) for a in arrs)
+      n = max(len(a) for a in arrs) if self.one_map else self.fit(f"pool_{name}",
+                                                                   max(len(a) for a in arrs))
       self._pool[name] = jnp.asarray(np.stack([np.resize(a, (n,) + a.shape[1:]) for a in arrs]))
       self._pool_len[name] = np.asarray([len(a) for a in arrs])  # numpy: static lengths
       self._pool_n[name] = jnp.asarray(self._pool_len[name], jnp.int32)
+
+  # ---- a batch of maps as data ----
+  def fit(self, key: str, need: int) -> int:
+    """The padded size ``key`` of a batch's arrays that ``need`` entries fill: at least
+    ``sizes[key]``; beyond it, ``need`` (with ``headroom``, `grow`'s rounding of it)."""
+    least = int(self._min_sizes.get(key, 0))
+    n = least if need <= least else (grow(need) if self._headroom else int(need))
+    self.sizes[key] = n
+    return n
+
+  @property
+  def params(self) -> dict | None:
+    """A batch of maps' arrays (`MAP_ARRAYS`), or None for one map (its arrays are the
+    compiled step's constants). A jitted function that takes them as an argument and runs the
+    env inside `bind` serves every batch of maps of the same `sizes` with one compile."""
+    if self.one_map:
+      return None
+    return {k: getattr(self, k) for k in self.MAP_ARRAYS}
+
+  @contextlib.contextmanager
+  def bind(self, params: dict | None):
+    """Within the block the env reads its map arrays from ``params`` (`params`' structure,
+    traced values inside a jitted function); None: its own."""
+    if params is None:
+      yield self
+      return
+    saved = self.params
+    if saved is None or set(params) != set(saved):
+      raise ValueError(f"{type(self).__name__}.bind: expected the arrays {self.MAP_ARRAYS} of "
+                       "a batch of maps")
+    try:
+      self.__dict__.update(params)
+      yield self
+    finally:
+      self.__dict__.update(saved)
+
+  def load(self, other: "PushEnv") -> bool:
+    """Becomes ``other`` (an env of the same kind and config on other maps) if its arrays have
+    this env's shapes: afterwards this object holds ``other``'s maps, arrays and scene, so that
+    jitted functions cached on this object (taking `params` as an argument) run the new maps
+    with no new compile. -> False (and nothing changed) if the shapes differ."""
+    if type(other) is not type(self) or self.one_map or other.one_map:
+      return False
+    same = lambda a, b: jax.tree.structure(a) == jax.tree.structure(b) and all(
+        x.shape == y.shape and x.dtype == y.dtype
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    task = lambda c: {k: v for k, v in c.to_dict().items() if k != "maps"}  # maps may differ
+    if task(other.config) != task(self.config) or not same(self.params, other.params):
+      return False
+    self.__dict__.update(other.__dict__)
+    return True
 
   # ---- things subclasses define ----
   def _tasks(self, layout: Layout) -> list:

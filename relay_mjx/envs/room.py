@@ -54,10 +54,10 @@ def default_config() -> ml_collections.ConfigDict:
 class RoomEnv(PushEnv):
   kind = "room"
 
-  def __init__(self, config, layout=None, layouts=None):
+  def __init__(self, config, layout=None, layouts=None, **batch):
     if config.lesson not in (1, 2, 3):
       raise ValueError(f"room lessons are 1, 2 and 3, not {config.lesson}")
-    super().__init__(config, layout, layouts)
+    super().__init__(config, layout, layouts, **batch)  # batch: sizes, headroom
     self.room_mask = self._room(self.layout, self.map_tasks[0])
     self._p0 = jnp.asarray(self.layout.parcel_start, jnp.float32)
     # map 0's pools (the single-map env's)

@@ -124,6 +124,8 @@ def relay_tasks(layout: Layout) -> list[tuple[int, int, int]]:
 class StandbyEnv(PushEnv):
   kind = "standby"
   active = 1  # the standby robot; robot 0 pushes
+  MAP_ARRAYS = PushEnv.MAP_ARRAYS + ("_zone_xy", "_zone_field", "_start_xy", "_route",
+                                     "_robot_cells")
 
   def _tasks(self, layout):
     """One entry per standby task of the map: the config's ``tasks``, or with ``relay_legs``
@@ -153,8 +155,8 @@ class StandbyEnv(PushEnv):
         return self.room_component(layout, xy)
     raise ValueError(f"{layout.source}: standby task {task}: no room beside zone {wait}")
 
-  def __init__(self, config, layout=None, layouts=None):
-    super().__init__(config, layout, layouts)
+  def __init__(self, config, layout=None, layouts=None, **batch):
+    super().__init__(config, layout, layouts, **batch)  # batch: sizes, headroom
     if self.spec.num_robots < 2:
       raise ValueError("standby env needs scene.num_robots >= 2 (a pusher and a waiting robot)")
     for k in ("radius", "path_margin", "active_margin"):
@@ -175,12 +177,14 @@ class StandbyEnv(PushEnv):
       routes.append(np.concatenate([leg1, leg2]))
       # where the standby robot starts: the room it waits in (see the module docstring)
       cells.append(self.cells_xy(lay, self._wait_room(lay, task, leg1, leg2), rad + 0.02))
-    n_max = lambda xs: max(map(len, xs))
+    n_max = lambda xs, key: (max(map(len, xs)) if self.one_map else
+                             self.fit(key, max(map(len, xs))))
     # routes repeat their last point; cell lists repeat themselves (uniform draws stay uniform
     # up to one cell)
-    pad = lambda xs: np.stack([np.concatenate([x, np.repeat(x[-1:], n_max(xs) - len(x), 0)])
+    n_route, n_cells = n_max(routes, "route"), n_max(cells, "wait_cells")
+    pad = lambda xs: np.stack([np.concatenate([x, np.repeat(x[-1:], n_route - len(x), 0)])
                                for x in xs])
-    cycle = lambda xs: np.stack([np.resize(x, (n_max(xs), 2)) for x in xs])
+    cycle = lambda xs: np.stack([np.resize(x, (n_cells, 2)) for x in xs])
     self._zone_xy = jnp.asarray(np.stack(zone_xy), jnp.float32)  # (K, 2)
     self._zone_field = jnp.asarray(np.stack(zone_field))  # (K, H, W)
     self._start_xy = jnp.asarray(np.stack(start_xy), jnp.float32)  # (K, 2)

@@ -39,6 +39,13 @@ class TrainingEnv(Env):
   def unwrapped(self) -> Env:
     return self.env.unwrapped
 
+  @property
+  def params(self):
+    return self.env.params
+
+  def bind(self, params):
+    return self.env.bind(params)
+
   def _init_info(self, state: State, key: jax.Array) -> State:
     z = jnp.zeros_like(state.reward)
     info = dict(state.info, rng=key, steps=z, truncation=z, terminal_obs=state.obs,

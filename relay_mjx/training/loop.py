@@ -73,11 +73,10 @@ def map_block_at(cfg: ml_collections.ConfigDict, env_steps: int) -> int:
   return int(env_steps) // every
 
 
-def build(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int = 0):
-  """-> (env, training env, SAC learner) for ``cfg`` (at ``lesson`` if given: the env's lesson
-  table decides what else that lesson changes, `relay_mjx.envs.lesson_config`; on block
-  ``block`` of its stream of generated maps, `map_block_at`)."""
-  from relay_mjx.agents.policy import make_affordance
+def build_envs(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int = 0,
+               sizes: dict | None = None):
+  """-> (env, training env) for ``cfg`` (see `build`); a run with a stream of generated maps
+  pads each batch's arrays to at least ``sizes`` (a `PushEnv.sizes`), with headroom."""
   env_cfg = cfg.env if lesson is None else lesson_config(cfg.env_kind, cfg.env, lesson)
   if block:
     env_cfg = env_cfg.copy_and_resolve_references()
@@ -87,12 +86,38 @@ def build(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int 
     env_cfg = env_cfg.copy_and_resolve_references()
     env_cfg.scene.warp_batch = max(int(cfg.sac.num_envs), int(cfg.train.eval_episodes),
                                    int(cfg.train.final_eval_episodes))
-  train_env = make_env(cfg.env_kind, config=env_cfg)
+  stream = bool(int(cfg.train.get("map_refresh_every", 0) or 0)
+                and generated_seeds(env_cfg.get("maps", "") or "") is not None)
+  train_env = make_env(cfg.env_kind, config=env_cfg, sizes=sizes if stream else None,
+                       headroom=stream)
   tenv = TrainingEnv(train_env, env_cfg.episode_length)
   env = train_env.for_evaluation()  # evaluations (and the published policy) face the task
+  return env, tenv
+
+
+def build(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int = 0):
+  """-> (env, training env, SAC learner) for ``cfg`` (at ``lesson`` if given: the env's lesson
+  table decides what else that lesson changes, `relay_mjx.envs.lesson_config`; on block
+  ``block`` of its stream of generated maps, `map_block_at`)."""
+  from relay_mjx.agents.policy import make_affordance
+  env, tenv = build_envs(cfg, lesson, block)
   # configs written before data parallelism (published policies) have no 'parallel' group
   devices = int(cfg.get("parallel", {}).get("devices", 0))
   return env, tenv, SAC(tenv, cfg.sac, mesh=make_mesh(devices), aux=make_affordance(cfg, {}, env))
+
+
+def refresh_maps(cfg, lesson, block, env, tenv, agent):
+  """Moves a run on to block ``block`` of its generated maps -> (env, training env, learner,
+  kept). Where the new maps' arrays fit the current sizes, the current env objects take them
+  (`PushEnv.load`) and the learner and its compiled steps are kept (``kept``: True); else all
+  three are built anew (their steps compile on first use)."""
+  train_env = tenv.unwrapped
+  new_env, new_tenv = build_envs(cfg, lesson, block, sizes=train_env.sizes)
+  evaluates_itself = env is train_env
+  if evaluates_itself == (new_env is new_tenv.unwrapped) and train_env.load(new_tenv.unwrapped):
+    if evaluates_itself or env.load(new_env):
+      return env, tenv, agent, True
+  return (*build(cfg, lesson, block), False)
 
 
 def policy_payload(ts) -> dict[str, Any]:
@@ -283,6 +308,7 @@ def _train(cfg, workdir, resume, command, stop):
   prov = provenance.provenance(command)
   history: list[dict[str, Any]] = []
   blocks = [map_block(cfg.env.maps, block)] if cfg.env.get("maps", "") else []
+  refreshes: list[dict[str, Any]] = []  # each move on to fresh maps: when, and what it cost
   train_time = train_time0
   compile_s = None
   # start-up, per phase (seconds; each first call includes its compile): building the envs and
@@ -334,10 +360,16 @@ def _train(cfg, workdir, resume, command, stop):
       now = map_block_at(cfg, int(ts.env_steps))
       if now != block:  # fresh maps: a new batch, new starts
         block = now
-        env, tenv, agent = build(cfg, lesson, block)
+        t_maps = time.time()
+        env, tenv, agent, kept = refresh_maps(cfg, lesson, block, env, tenv, agent)
         env_state = agent.reset_envs(jax.random.fold_in(ts.key, 7919 + block))
         blocks.append(map_block(cfg.env.maps, block))
-        say(f"[maps] env step {int(ts.env_steps):,}: fresh maps {blocks[-1]}")
+        refreshes.append(dict(env_steps=int(ts.env_steps), maps=blocks[-1], kept_compiled=kept,
+                              seconds=round(time.time() - t_maps, 2)))
+        say(f"[maps] env step {int(ts.env_steps):,}: fresh maps {blocks[-1]} in "
+            f"{time.time() - t_maps:.1f} s ("
+            + ("same array sizes: the compiled steps are kept)" if kept else
+               "larger arrays than the last batch's: the steps compile again)"))
       if compile_s is None:
         compile_s = startup["first_train_call_s"] = dt
       train_time += dt
@@ -403,6 +435,7 @@ def _train(cfg, workdir, resume, command, stop):
       stopped_by=stopped_by, config=json.loads(cfg.to_json_best_effort()), **prov)
   if blocks:  # the batches of maps trained on, in order (this process's)
     final["maps_trained_on"] = blocks
+    final["map_refreshes"] = refreshes
   provenance.write_json(os.path.join(workdir, "eval.json"), final)
   _save_policy(workdir, ts, cfg, lessons[-1], prov, env)
   if cfg.train.publish:

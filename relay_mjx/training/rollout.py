@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 from typing import Any, Callable
@@ -39,6 +40,9 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   else:
     run = functools.partial(_cached_rollout(env, policy, episode_length, opts), params=params)
   out = []
+  # the env's data (a batch of maps' arrays) is an argument, so that an env that moved on to
+  # other maps of the same sizes (`PushEnv.load`) reuses the compiled rollout
+  env_params = getattr(env, "params", None)
   keys = jax.random.split(key, episodes)
   ms = None if maps is None else jnp.asarray(np.asarray(maps).reshape(episodes), jnp.int32)
   for i in range(0, episodes, batch):
@@ -47,7 +51,7 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
     if k.shape[0] < batch:  # pad the last batch so the jitted rollout keeps one shape
       k = jnp.concatenate([k, keys[:batch - k.shape[0]]])
       m = None if m is None else jnp.concatenate([m, ms[:batch - m.shape[0]]])
-    out.append(jax.device_get(run(k, maps=m)))
+    out.append(jax.device_get(run(k, maps=m, env_params=env_params)))
   res = {name: np.concatenate([o[name] for o in out])[:episodes] for name in out[0]}
   return res
 
@@ -85,7 +89,11 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
 
 def _batched_rollout(env, policy, episode_length, opts=()):
   @functools.partial(jax.jit, compiler_options=dict(opts) or None)
-  def run(keys, params, maps=None):
+  def run(keys, params, maps=None, env_params=None):
+    with _bound(env, env_params):
+      return rollout(keys, params, maps)
+
+  def rollout(keys, params, maps):
     state = (jax.vmap(env.reset)(keys) if maps is None
              else jax.vmap(lambda k, m: env.reset(k, m))(keys, maps))
     b = keys.shape[0]
@@ -111,6 +119,11 @@ def _batched_rollout(env, policy, episode_length, opts=()):
 
 
 _cached_rollout = functools.lru_cache(maxsize=16)(_batched_rollout)
+
+
+def _bound(env, env_params):
+  """``env.bind(env_params)``, for any env (one without `bind` holds no data)."""
+  return env.bind(env_params) if env_params is not None else contextlib.nullcontext()
 
 
 def wilson_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
