@@ -29,7 +29,7 @@ from relay_mjx.sim.scene import SceneSpec, padded_walls, step_physics_guarded, w
 from mujoco import mjx
 
 
-def grow(n: int, step: int = 16, spare: float = 0.25) -> int:
+def grow(n: int, step: int = 16, spare: float = 0.1) -> int:
   """``n`` with ``spare`` room on top, rounded up to a multiple of ``step``: the size a stream
   of map batches pads an array to, so that later batches of similar maps fit it too."""
   return int(-(-int(np.ceil(n * (1.0 + spare))) // step) * step)
