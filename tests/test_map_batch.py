@@ -178,7 +178,7 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   apply_overrides(cfg, [
       "sac.num_envs=4", "sac.batch_size=16", "sac.hidden_sizes=(16,16)", "sac.min_replay_size=8",
       "sac.max_replay_size=400", "env.episode_length=20", "train.steps_per_call=4",
-      "train.eval_every=100000", "train.num_timesteps=24", "train.progress_bar=False",
+      "train.eval_every=100000", "train.num_timesteps=32", "train.progress_bar=False",
       "train.map_refresh_every=16", "train.final_eval_episodes=4", "env.maps=gen:0-1",
       "init_from=", "train.stop_at_target=False"])
   built = []
@@ -194,6 +194,9 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
              episode_length_sum=0.0)
     return ts.replace(env_steps=ts.env_steps + n * 4), env_state, buffer_state, m
   monkeypatch.setattr(loop, "build_envs", build_envs)
+  # two maps a batch vary more than a training run's 256: headroom enough for the next two
+  from relay_mjx.envs import push
+  monkeypatch.setattr(push, "grow", lambda n: 2 * int(n))
   agents = []
   real_sac = loop.SAC
   monkeypatch.setattr(loop, "SAC", lambda *a, **k: agents.append(real_sac(*a, **k)) or agents[-1])
@@ -205,7 +208,9 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   final = loop.train(cfg, str(tmp_path / "run"))
   assert final["maps_trained_on"] == ["gen:0-1", "gen:2-3"]
   assert len(built) == 2 and not built[0] & built[1]  # the second batch: other maps
-  assert final["env_steps"] == 24
+  assert final["env_steps"] == 40  # a prefill of 8, then calls of 16 up to 32
+  # the second batch was built in the background while the first trained (MapPrefetch), and
+  # no batch past the last one the run reaches
   # the fresh maps fit the first batch's (padded) arrays: the learner, and so its compiled
   # steps, are kept; only the env's arrays changed
   assert len(agents) == 1, agents

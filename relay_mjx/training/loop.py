@@ -95,29 +95,79 @@ def build_envs(cfg: ml_collections.ConfigDict, lesson: int | None = None, block:
   return env, tenv
 
 
-def build(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int = 0):
+def build(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int = 0,
+          envs: tuple | None = None):
   """-> (env, training env, SAC learner) for ``cfg`` (at ``lesson`` if given: the env's lesson
   table decides what else that lesson changes, `relay_mjx.envs.lesson_config`; on block
-  ``block`` of its stream of generated maps, `map_block_at`)."""
+  ``block`` of its stream of generated maps, `map_block_at`); ``envs``: `build_envs`' result,
+  if built already."""
   from relay_mjx.agents.policy import make_affordance
-  env, tenv = build_envs(cfg, lesson, block)
+  env, tenv = envs if envs is not None else build_envs(cfg, lesson, block)
   # configs written before data parallelism (published policies) have no 'parallel' group
   devices = int(cfg.get("parallel", {}).get("devices", 0))
   return env, tenv, SAC(tenv, cfg.sac, mesh=make_mesh(devices), aux=make_affordance(cfg, {}, env))
 
 
-def refresh_maps(cfg, lesson, block, env, tenv, agent):
+class MapPrefetch:
+  """Builds the envs of a run's next block of generated maps in a background thread while the
+  current block trains (generating maps and their distance fields is host work of tens of
+  seconds for 256 maps; the training step runs on the device meanwhile)."""
+
+  def __init__(self):
+    self._key, self._thread, self._out = None, None, None
+
+  @staticmethod
+  def _key_of(lesson, block, sizes):
+    return (lesson, block, tuple(sorted((sizes or {}).items())))
+
+  def start(self, cfg, lesson, block, sizes):
+    """Starts building block ``block``'s envs, padded to at least ``sizes``."""
+    key = self._key_of(lesson, block, sizes)
+    if self._key == key:
+      return
+    self.wait()
+
+    def work():
+      try:
+        self._out = ("ok", build_envs(cfg, lesson, block, sizes=sizes))
+      except BaseException as e:  # re-raised where the envs are needed
+        self._out = ("error", e)
+    self._key, self._out = key, None
+    self._thread = threading.Thread(target=work, name=f"maps-block-{block}", daemon=True)
+    self._thread.start()
+
+  def wait(self):
+    """Waits for a build under way (its result is kept for `take`)."""
+    if self._thread is not None:
+      self._thread.join()
+
+  def take(self, cfg, lesson, block, sizes):
+    """The envs of ``block`` padded to at least ``sizes``: the prefetched ones if they were
+    started so, else built now."""
+    if self._key == self._key_of(lesson, block, sizes):
+      self.wait()
+      kind, out = self._out
+      self._key, self._thread, self._out = None, None, None
+      if kind == "error":
+        raise out
+      return out
+    self.wait()
+    return build_envs(cfg, lesson, block, sizes=sizes)
+
+
+def refresh_maps(cfg, lesson, block, env, tenv, agent, prefetch: MapPrefetch | None = None):
   """Moves a run on to block ``block`` of its generated maps -> (env, training env, learner,
   kept). Where the new maps' arrays fit the current sizes, the current env objects take them
   (`PushEnv.load`) and the learner and its compiled steps are kept (``kept``: True); else all
-  three are built anew (their steps compile on first use)."""
+  three are built anew (their steps compile on first use). ``prefetch``: the envs may have been
+  built already (`MapPrefetch`)."""
   train_env = tenv.unwrapped
-  new_env, new_tenv = build_envs(cfg, lesson, block, sizes=train_env.sizes)
+  new_env, new_tenv = (prefetch or MapPrefetch()).take(cfg, lesson, block, train_env.sizes)
   evaluates_itself = env is train_env
   if evaluates_itself == (new_env is new_tenv.unwrapped) and train_env.load(new_tenv.unwrapped):
     if evaluates_itself or env.load(new_env):
       return env, tenv, agent, True
-  return (*build(cfg, lesson, block), False)
+  return (*build(cfg, lesson, block, envs=(new_env, new_tenv)), False)
 
 
 def policy_payload(ts) -> dict[str, Any]:
@@ -320,6 +370,13 @@ def _train(cfg, workdir, resume, command, stop):
   stopped_by = None
   last_save = t_lesson = time.time()
 
+  prefetch, every = MapPrefetch(), int(cfg.train.get("map_refresh_every", 0) or 0)
+
+  def ahead():  # the next block's envs are built in the background while this block trains
+    if (every and generated_seeds(cfg.env.get("maps", "") or "") is not None
+        and (block + 1) * every < cfg.train.num_timesteps):
+      prefetch.start(cfg, lessons[lesson_idx], block + 1, tenv.unwrapped.sizes)
+
   def save(policy=False):  # the current step's checkpoint (and policy)
     nonlocal last_save
     path = _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
@@ -346,6 +403,7 @@ def _train(cfg, workdir, resume, command, stop):
     next_eval = (int(ts.env_steps) // cfg.train.eval_every + 1) * cfg.train.eval_every
     bar = _Progress(cfg, int(ts.env_steps), budgets[lesson_idx], t_lesson)
     say = bar.write
+    ahead()
     stopped_by = "num_timesteps"
     while int(ts.env_steps) < cfg.train.num_timesteps:
       if stop.signum is not None:  # after the last completed call (or eval, or refill)
@@ -358,10 +416,10 @@ def _train(cfg, workdir, resume, command, stop):
       m = jax.device_get(m)
       dt = time.time() - t0
       now = map_block_at(cfg, int(ts.env_steps))
-      if now != block:  # fresh maps: a new batch, new starts
+      if now != block and int(ts.env_steps) < cfg.train.num_timesteps:  # fresh maps, starts
         block = now
         t_maps = time.time()
-        env, tenv, agent, kept = refresh_maps(cfg, lesson, block, env, tenv, agent)
+        env, tenv, agent, kept = refresh_maps(cfg, lesson, block, env, tenv, agent, prefetch)
         env_state = agent.reset_envs(jax.random.fold_in(ts.key, 7919 + block))
         blocks.append(map_block(cfg.env.maps, block))
         refreshes.append(dict(env_steps=int(ts.env_steps), maps=blocks[-1], kept_compiled=kept,
@@ -370,6 +428,7 @@ def _train(cfg, workdir, resume, command, stop):
             f"{time.time() - t_maps:.1f} s ("
             + ("same array sizes: the compiled steps are kept)" if kept else
                "larger arrays than the last batch's: the steps compile again)"))
+        ahead()
       if compile_s is None:
         compile_s = startup["first_train_call_s"] = dt
       train_time += dt
