@@ -266,6 +266,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def make_rollout(env, steps: int):
+  """A jitted ``run(state, action)``: ``steps`` vmapped env steps. An env with data of its own
+  (`Env.params`: a batch of maps) takes it as an argument, as training does: the jitted
+  function is ``run(params, state, action)`` (`measure_mjx`'s ``params``)."""
   step = jax.vmap(env.step)
 
   def run(state, action):
@@ -275,7 +278,13 @@ def make_rollout(env, steps: int):
     s, _ = jax.lax.scan(body, state, None, length=steps)
     return s
 
-  return jax.jit(run)
+  if env.params is None:
+    return jax.jit(run)
+
+  def run_bound(params, state, action):
+    with env.bind(params):
+      return run(state, action)
+  return jax.jit(run_bound)
 
 
 def env_ctrl(env, action):
@@ -295,18 +304,19 @@ def timed_calls(fn, min_time: float, max_reps: int = 5) -> list[float]:
 
 
 def measure_mjx(env, run_fn, state, action, batch: int, steps: int, min_time: float):
+  args = (state, action) if env.params is None else (env.params, state, action)
   t = time.perf_counter()
-  compiled = run_fn.lower(state, action).compile()
+  compiled = run_fn.lower(*args).compile()
   compile_s = time.perf_counter() - t
   warm = []
   for _ in range(2):  # warm-up: the first calls of a fresh executable pay one-off costs
     t = time.perf_counter()
-    out = jax.block_until_ready(compiled(state, action))
+    out = jax.block_until_ready(compiled(*args))
     warm.append(time.perf_counter() - t)
   holder = {}
 
   def call():
-    holder["out"] = jax.block_until_ready(compiled(state, action))
+    holder["out"] = jax.block_until_ready(compiled(*args))
 
   times = timed_calls(call, min_time)
   wall = statistics.median(times)

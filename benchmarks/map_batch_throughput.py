@@ -10,8 +10,9 @@ batch sizes, with the method of ``benchmarks/env_throughput.py`` (``measure_mjx`
 actions held per env, median of repeated calls from the same reset states). The single-map env
 is the batch's first map alone (a batch of one map: static walls, no wall pool); the multi-map
 env draws a map per env at reset, looks up fields by (map, goal) and sets each env's wall boxes
-into its physics model. ``ratio`` is the multi-map step's time over the single-map step's at the
-same batch (the issue's bar: at most 1.5).
+into its physics model; its map arrays are an argument of the jitted rollout (`Env.params`, as
+the learner's steps take them), the single-map env's are constants. ``ratio`` is the multi-map
+step's time over the single-map step's at the same batch (the issue's bar: at most 1.5).
 """
 
 from __future__ import annotations
