@@ -25,11 +25,15 @@ def _positive(x) -> bool:
   return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
 
 
+# the time budget skips batches predicted to overrun it: a slow machine would measure fewer
+NO_BUDGET = ["--max-seconds", "3000"]
+
+
 @pytest.mark.timeout(300)  # ~35 s on an idle 2-core CPU: two compiles of the room env's step
 def test_env_throughput_quick(tmp_path):
   bench = _load("env_throughput")
   out = tmp_path / "env_throughput.json"
-  bench.main(["--quick", "--envs", "room", "--out", str(out)])
+  bench.main(["--quick", *NO_BUDGET, "--envs", "room", "--out", str(out)])
   r = json.loads(out.read_text())
   for key in ("name", "device", "commit", "command", "platform", "settings", "envs",
               "wall_time_s"):
@@ -129,7 +133,7 @@ def test_profile_stage_inputs_compose_forward():
 def test_env_throughput_profile_quick(tmp_path):
   bench = _load("env_throughput")
   out = tmp_path / "profile.json"
-  bench.main(["--quick", "--envs", "room", "--profile", "--out", str(out)])
+  bench.main(["--quick", *NO_BUDGET, "--envs", "room", "--profile", "--out", str(out)])
   r = json.loads(out.read_text())
   assert r["settings"]["phases"] == ["profile"] and r["envs"] == {}  # the sweep did not run
   p = r["profile"]
@@ -168,7 +172,7 @@ def test_env_throughput_scale_quick(tmp_path, monkeypatch):
   monkeypatch.setattr(bench, "SCALE_MAPS", bench.SCALE_MAPS[:2] + (("broken", "corridor", 9),)
                       + bench.SCALE_MAPS[2:])
   out = tmp_path / "scale.json"
-  bench.main(["--quick", "--scale", "--scale-robots", "1,3", "--out", str(out)])
+  bench.main(["--quick", *NO_BUDGET, "--scale", "--scale-robots", "1,3", "--out", str(out)])
   r = json.loads(out.read_text())
   assert r["settings"]["phases"] == ["scale"] and r["envs"] == {}
   rows = {row["case"]: row for row in r["scale"]["rows"]}

@@ -468,6 +468,7 @@ TINY = [
     "env.episode_length=30", "train.steps_per_call=5", "train.eval_every=80",
     f"train.num_timesteps={END_STEPS}", "train.eval_episodes=8", "train.final_eval_episodes=8",
     "train.progress_bar=False", "train.max_wall_time_s=100000.0",
+    "checkpoint.every_s=0.0",  # no wall-clock checkpoints: a slow machine saves the same steps
 ]
 ONE_RUN = ["train.stop_at_target=False"]
 # the same config, split over two processes: an eval that reaches target 0 stops the first one
