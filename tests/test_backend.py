@@ -50,7 +50,7 @@ def test_warp_buffers_are_sized_for_the_runs_largest_batch(monkeypatch):
   run steps at once (training envs or an evaluation), and an explicit size wins."""
   seen = []
 
-  def capture(kind, config):
+  def capture(kind, config, **batch):  # batch: a map batch's sizes and headroom
     seen.append(config)
     raise RuntimeError("captured")
 
