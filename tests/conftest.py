@@ -82,12 +82,19 @@ def pytest_configure(config):
 # independent and long. The longest files go first, so that no long file starts last.
 LONGEST_FIRST = ("test_training.py", "test_notebooks.py", "test_envs.py", "test_affordance.py",
                  "test_standby.py", "test_benchmarks.py")
+# Notebook 02's small mode trains at the smoke sizes of tests/test_training.py's train.py runs
+# (relay_mjx.training.config.SMOKE): the same programs, which the first of those runs (started
+# at once on the other worker) has put in the session's XLA cache by the time the other
+# notebooks are done, so it runs after them and compiles none of its training programs.
+CACHE_USERS = ("02_room_curriculum.ipynb",)
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
   rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-  items.sort(key=lambda it: rank.get(it.path.name, len(rank)))  # stable: files stay contiguous
+  # stable: files stay contiguous; within the notebooks, CACHE_USERS go last
+  items.sort(key=lambda it: (rank.get(it.path.name, len(rank)),
+                             any(n in it.name for n in CACHE_USERS)))
   for item in items:
     group = item.name if item.path.name == "test_notebooks.py" else item.path.name
     item.add_marker(pytest.mark.xdist_group(group))

@@ -558,7 +558,9 @@ def test_training_env_resets_nonfinite_physics(wrapped, bad):
 
 def test_heuristic_solves_room_lesson_1(room1):
   env = room1.env
-  res = evaluate_policy(env, make_heuristic(env), jax.random.PRNGKey(0), episodes=32)
+  # runtime-bound 250-step rollouts: XLA's default level, not the suite's 0 (tests/conftest.py)
+  res = evaluate_policy(env, make_heuristic(env), jax.random.PRNGKey(0), episodes=32,
+                        compiler_options={"xla_backend_optimization_level": 2})
   assert res["success"].shape == (32,)
   assert np.all(res["nonfinite"] == 0)
   assert res["success"].mean() >= 0.8, res["success"].mean()

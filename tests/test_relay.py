@@ -128,7 +128,9 @@ def test_relay_observations_equal_the_single_skill_envs(corridor_relay):
 
 def test_the_heuristic_relay_delivers_on_the_straight_corridor(corridor_relay):
   env, sk = corridor_relay
-  r = evaluate_relay(env, sk.act, jax.random.PRNGKey(0), 4, steps=1200)
+  # runtime-bound 1200-step rollouts: XLA's default level, not the suite's 0 (tests/conftest.py)
+  r = evaluate_relay(env, sk.act, jax.random.PRNGKey(0), 4, steps=1200,
+                     compiler_options={"xla_backend_optimization_level": 2})
   assert r["delivered"].mean() >= 0.75
   assert np.all(r["handovers"][r["delivered"]] == 2)  # P -> zone 0 -> zone 1 -> T
   assert np.all(r["t_delivered"][r["delivered"]] < 1200)

@@ -19,15 +19,26 @@ def env():
 
 def _step_with_waiter_at(env, waiter_xy):
   """One zero-action step with the parcel and pusher at the start and the waiting robot at
-  ``waiter_xy`` -> the resulting state."""
-  s = env.reset(jax.random.PRNGKey(0))
-  q = s.data.qpos
-  sc = env.scene
-  robots = q[sc.robot_qpos].at[env.active].set(jnp.asarray(waiter_xy, jnp.float32))
-  data = env.make_data(q[sc.parcel_qpos[:2]], q[sc.parcel_qpos[2]], robots)
-  g = env.standby_geometry(data)
-  s = s.replace(data=data, info=dict(s.info, prev_zone_dist=g["zone_dist"]))
-  return jax.jit(env.step)(s, jnp.zeros(2))
+  ``waiter_xy`` -> the resulting state (one jitted program for every ``waiter_xy``)."""
+  return _placed_step(env)(jnp.asarray(waiter_xy, jnp.float32))
+
+
+_PLACED: dict = {}
+
+
+def _placed_step(env):
+  if id(env) not in _PLACED:
+    def placed(waiter_xy):
+      s = env.reset(jax.random.PRNGKey(0))
+      q = s.data.qpos
+      sc = env.scene
+      robots = q[sc.robot_qpos].at[env.active].set(waiter_xy)
+      data = env.make_data(q[sc.parcel_qpos[:2]], q[sc.parcel_qpos[2]], robots)
+      g = env.standby_geometry(data)
+      s = s.replace(data=data, info=dict(s.info, prev_zone_dist=g["zone_dist"]))
+      return env.step(s, jnp.zeros(2))
+    _PLACED[id(env)] = (env, jax.jit(placed))
+  return _PLACED[id(env)][1]
 
 
 def test_reward_ranks_a_robot_on_the_path_below_one_beside_the_zone(env):

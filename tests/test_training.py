@@ -42,6 +42,7 @@ from relay_mjx.agents.sac import SAC, TrainingState
 from relay_mjx.envs.toy import PointMass
 from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.training import checkpoint as ckpt
+from relay_mjx.training import config as C
 from relay_mjx.training import loop
 
 REPO = Path(__file__).resolve().parents[1]
@@ -385,7 +386,6 @@ BAD_VALUES = {
 
 @pytest.mark.parametrize("bad", list(BAD_VALUES))
 def test_a_value_out_of_range_is_a_one_line_error_naming_its_key(bad):
-  from relay_mjx.training import config as C
   cfg = C.load("room_l1")
   C.validate(cfg, num_devices=1)  # the config as shipped passes
   C.apply_overrides(cfg, [bad])
@@ -396,7 +396,6 @@ def test_a_value_out_of_range_is_a_one_line_error_naming_its_key(bad):
 
 
 def test_progress_eta_counts_the_wall_budget_and_the_bar_stops_at_100(monkeypatch):
-  from relay_mjx.training import config as C
   cfg = C.load("room_l1")
   C.apply_overrides(cfg, ["train.num_timesteps=1000000", "train.progress_bar=True"])
   now = [100.0]
@@ -414,7 +413,6 @@ def test_progress_eta_counts_the_wall_budget_and_the_bar_stops_at_100(monkeypatc
 
 
 def test_resume_may_train_longer_but_names_any_other_change(tmp_path):
-  from relay_mjx.training import config as C
   cfg = C.load("room_l1")
   path = tmp_path / "config.json"
   path.write_text(cfg.to_json_best_effort())
@@ -434,7 +432,6 @@ def test_resume_of_a_run_saved_before_an_env_option_existed(tmp_path):
   """A run saved by older code lacks env options added since: at their defaults they build what
   it was built with, so it resumes; set to anything else, the change is named."""
   import json
-  from relay_mjx.training import config as C
   cfg = C.load("room_l1")
   old = json.loads(cfg.to_json_best_effort())
   for k in ("impl", "warp_batch", "naconmax", "njmax"):
@@ -462,11 +459,13 @@ PER_CALL = 5 * NUM_ENVS  # steps_per_call * num_envs = 40 env steps per jitted c
 # the first call reaching a multiple of 80: 96 (after 2 calls) and 176 (after 4).
 K_STEPS = MIN_REPLAY + 2 * PER_CALL  # 96
 END_STEPS = K_STEPS + 2 * PER_CALL  # 176
+# the step counts below follow from these three smoke sizes
+assert {f"sac.num_envs={NUM_ENVS}", f"sac.min_replay_size={MIN_REPLAY}",
+        "train.steps_per_call=5"} <= set(C.SMOKE), C.SMOKE
+# the smoke sizes (config.SMOKE: notebook 02's small mode compiles the same programs), and the
+# schedule these tests count on
 TINY = [
-    "sac.num_envs=8", "sac.batch_size=32", "sac.grad_updates_per_step=2",
-    "sac.hidden_sizes=(32,32)", f"sac.min_replay_size={MIN_REPLAY}", "sac.max_replay_size=1000",
-    "env.episode_length=30", "train.steps_per_call=5", "train.eval_every=80",
-    f"train.num_timesteps={END_STEPS}", "train.eval_episodes=8", "train.final_eval_episodes=8",
+    *C.SMOKE, "train.eval_every=80", f"train.num_timesteps={END_STEPS}",
     "train.progress_bar=False", "train.max_wall_time_s=100000.0",
     "checkpoint.every_s=0.0",  # no wall-clock checkpoints: a slow machine saves the same steps
 ]

@@ -10,6 +10,7 @@ relay).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
 from typing import Any, Callable
@@ -37,10 +38,13 @@ def _outcome(s) -> dict[str, jax.Array]:
 
 
 def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
-                   steps: int | None = None) -> dict[str, np.ndarray]:
+                   steps: int | None = None, compiler_options: dict | None = None
+                   ) -> dict[str, np.ndarray]:
+  """``episodes`` relay episodes of ``steps`` steps (batched, jitted) -> their `_outcome`s.
+  ``compiler_options`` go to the rollout's jit (speed only, e.g. XLA's optimisation level)."""
   steps = int(steps or env.config.episode_length)
 
-  @jax.jit
+  @functools.partial(jax.jit, compiler_options=compiler_options)
   def run(keys):
     def one(k):
       s = env.reset(k)
@@ -51,14 +55,15 @@ def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
 
 
 def trace_relay(env: RelayEnv, act: Callable, key, episodes: int,
-                steps: int | None = None) -> dict[str, np.ndarray]:
+                steps: int | None = None, compiler_options: dict | None = None
+                ) -> dict[str, np.ndarray]:
   """Like `evaluate_relay`, and also every step's poses (batched, jitted): ``qpos`` (E, T, nq),
   ``parcel_xy`` (E, T, 2), ``robots_xy`` (E, T, R, 2), ``leg`` (E, T), ``roles`` (E, T, R) and
   ``delivered`` (E, T), for pictures, videos and diagnosis."""
   steps = int(steps or env.config.episode_length)
   sc = env.scene
 
-  @jax.jit
+  @functools.partial(jax.jit, compiler_options=compiler_options)
   def run(keys):
     def one(k):
       def body(s, _):

@@ -165,6 +165,25 @@ CPU_PROFILE = (
 )
 
 
+# The smallest sizes at which a run still goes through the whole loop (replay fill, train calls,
+# evals, checkpoints): a smoke run, not a trained skill. Applied after `CPU_PROFILE`. The test
+# suite's train.py runs (tests/test_training.py) and notebook 02's small mode both use exactly
+# these, so that they lower to the same programs and one compile, kept in the session's XLA
+# cache, serves both (a different size here would be a different program to compile).
+SMOKE = (
+    "sac.num_envs=8",
+    "sac.batch_size=32",
+    "sac.grad_updates_per_step=2",
+    "sac.hidden_sizes=(32,32)",
+    "sac.min_replay_size=16",
+    "sac.max_replay_size=1000",
+    "env.episode_length=30",
+    "train.steps_per_call=5",
+    "train.eval_episodes=8",
+    "train.final_eval_episodes=8",
+)
+
+
 def apply_cpu_profile(cfg: ml_collections.ConfigDict) -> list[str]:
   """Applies `CPU_PROFILE` to ``cfg`` (in place); -> the overrides applied. A warm start
   (``init_from``) keeps the network sizes of the policy it starts from."""
