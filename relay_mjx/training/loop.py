@@ -63,14 +63,22 @@ CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s"
               "nonfinite", "confirm"]  # confirm: 1 on the eval that checks a reached target
 
 
+def map_stream_every(cfg: ml_collections.ConfigDict,
+                     env_cfg: ml_collections.ConfigDict | None = None) -> int:
+  """Env steps between map blocks when the run trains on a stream of generated maps (a
+  ``gen:`` batch and ``train.map_refresh_every`` > 0); 0 when it does not. ``env_cfg``: the
+  env config to read ``maps`` from (default ``cfg.env``)."""
+  every = int(cfg.train.get("map_refresh_every", 0) or 0)
+  maps = (cfg.env if env_cfg is None else env_cfg).get("maps", "") or ""
+  return every if every and generated_seeds(maps) is not None else 0
+
+
 def map_block_at(cfg: ml_collections.ConfigDict, env_steps: int) -> int:
   """The block of generated maps a run trains on at ``env_steps`` (``train.map_refresh_every``;
   0 without a refresh or a ``gen:`` batch): a function of the step, so a resumed run picks up
   the block it was on."""
-  every = int(cfg.train.get("map_refresh_every", 0) or 0)
-  if not every or generated_seeds(cfg.env.get("maps", "") or "") is None:
-    return 0
-  return int(env_steps) // every
+  every = map_stream_every(cfg)
+  return int(env_steps) // every if every else 0
 
 
 def build_envs(cfg: ml_collections.ConfigDict, lesson: int | None = None, block: int = 0,
@@ -86,8 +94,7 @@ def build_envs(cfg: ml_collections.ConfigDict, lesson: int | None = None, block:
     env_cfg = env_cfg.copy_and_resolve_references()
     env_cfg.scene.warp_batch = max(int(cfg.sac.num_envs), int(cfg.train.eval_episodes),
                                    int(cfg.train.final_eval_episodes))
-  stream = bool(int(cfg.train.get("map_refresh_every", 0) or 0)
-                and generated_seeds(env_cfg.get("maps", "") or "") is not None)
+  stream = bool(map_stream_every(cfg, env_cfg))
   train_env = make_env(cfg.env_kind, config=env_cfg, sizes=sizes if stream else None,
                        headroom=stream)
   tenv = TrainingEnv(train_env, env_cfg.episode_length)
@@ -370,11 +377,10 @@ def _train(cfg, workdir, resume, command, stop):
   stopped_by = None
   last_save = t_lesson = time.time()
 
-  prefetch, every = MapPrefetch(), int(cfg.train.get("map_refresh_every", 0) or 0)
+  prefetch, every = MapPrefetch(), map_stream_every(cfg)
 
   def ahead():  # the next block's envs are built in the background while this block trains
-    if (every and generated_seeds(cfg.env.get("maps", "") or "") is not None
-        and (block + 1) * every < cfg.train.num_timesteps):
+    if every and (block + 1) * every < cfg.train.num_timesteps:
       prefetch.start(cfg, lessons[lesson_idx], block + 1, tenv.unwrapped.sizes)
 
   def save(policy=False):  # the current step's checkpoint (and policy)
