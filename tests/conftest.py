@@ -33,8 +33,9 @@ from typing import Callable
 # 48 s at level 0, 117 s at 1, 120 s at XLA's default (2); the whole suite 16 min 6 s at 0 and
 # 17 min 58 s at the default. Compute-bound code runs slower at 0 (the standby baseline test:
 # 95 s against 50 s), so a test whose jitted work is compute-bound compiles it with
-# ``compiler_options={"xla_backend_optimization_level": 2}`` (`evaluate_policy` takes them). The level changes no test's
-# outcome; RELAY_MJX_TEST_XLA_OPT=N picks another level, =default XLA's own.
+# ``compiler_options=RUN_FAST`` (below; `evaluate_policy`, `evaluate_relay` and `trace_relay`
+# take them). The level changes no test's outcome; RELAY_MJX_TEST_XLA_OPT=N picks another
+# level, =default XLA's own.
 if (os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0") != "default"
     and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")):
   os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level="
@@ -46,6 +47,9 @@ import pytest
 
 import relay_mjx
 from relay_mjx.envs.base import State
+
+# XLA's default optimisation level, for a test's compute- or runtime-bound jitted work
+RUN_FAST = {"xla_backend_optimization_level": 2}
 
 BATCH = 8  # episodes per batched call
 EPISODE_STEPS = 20  # env steps of the shared random-action episode

@@ -16,6 +16,7 @@ import ml_collections
 import numpy as np
 import optax
 import pytest
+from conftest import RUN_FAST
 from brax.training import types
 
 import relay_mjx
@@ -137,7 +138,7 @@ def test_affordance_net_learns_a_separable_labelling():
 
   # compute-bound (400 SGD steps of a conv net): XLA's default optimisation level, not the
   # suite's level 0 for compile-bound work (tests/conftest.py): 163 s -> 14 s on a 2-core CPU
-  @functools.partial(jax.jit, compiler_options={"xla_backend_optimization_level": 2})
+  @functools.partial(jax.jit, compiler_options=RUN_FAST)
   def fit(params, key):
     def step(carry, k):
       p, s = carry

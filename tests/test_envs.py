@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import BATCH, EPISODE_STEPS, EnvKit
+from conftest import BATCH, EPISODE_STEPS, RUN_FAST, EnvKit
 import relay_mjx
 from relay_mjx.agents.heuristic import make_heuristic
 from relay_mjx.envs import geometry as geo
@@ -560,7 +560,7 @@ def test_heuristic_solves_room_lesson_1(room1):
   env = room1.env
   # runtime-bound 250-step rollouts: XLA's default level, not the suite's 0 (tests/conftest.py)
   res = evaluate_policy(env, make_heuristic(env), jax.random.PRNGKey(0), episodes=32,
-                        compiler_options={"xla_backend_optimization_level": 2})
+                        compiler_options=RUN_FAST)
   assert res["success"].shape == (32,)
   assert np.all(res["nonfinite"] == 0)
   assert res["success"].mean() >= 0.8, res["success"].mean()

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import RUN_FAST
 
 from relay_mjx.envs import make_env
 from relay_mjx.envs.relay import RelayEnv
@@ -130,7 +131,7 @@ def test_the_heuristic_relay_delivers_on_the_straight_corridor(corridor_relay):
   env, sk = corridor_relay
   # runtime-bound 1200-step rollouts: XLA's default level, not the suite's 0 (tests/conftest.py)
   r = evaluate_relay(env, sk.act, jax.random.PRNGKey(0), 4, steps=1200,
-                     compiler_options={"xla_backend_optimization_level": 2})
+                     compiler_options=RUN_FAST)
   assert r["delivered"].mean() >= 0.75
   assert np.all(r["handovers"][r["delivered"]] == 2)  # P -> zone 0 -> zone 1 -> T
   assert np.all(r["t_delivered"][r["delivered"]] < 1200)

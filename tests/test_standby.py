@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import RUN_FAST
 
 from relay_mjx.agents.heuristic import make_standby_heuristic
 from relay_mjx.envs import make_env
@@ -17,53 +18,45 @@ def env():
   return make_env("standby")
 
 
-def _step_with_waiter_at(env, waiter_xy):
-  """One zero-action step with the parcel and pusher at the start and the waiting robot at
-  ``waiter_xy`` -> the resulting state (one jitted program for every ``waiter_xy``)."""
-  return _placed_step(env)(jnp.asarray(waiter_xy, jnp.float32))
+@pytest.fixture(scope="module")
+def step_with_waiter_at(env):
+  """``waiter_xy`` -> one zero-action step with the parcel and pusher at the start and the
+  waiting robot at ``waiter_xy`` (one jitted program for every ``waiter_xy``)."""
+  @jax.jit
+  def placed(waiter_xy):
+    s = env.reset(jax.random.PRNGKey(0))
+    q = s.data.qpos
+    sc = env.scene
+    robots = q[sc.robot_qpos].at[env.active].set(waiter_xy)
+    data = env.make_data(q[sc.parcel_qpos[:2]], q[sc.parcel_qpos[2]], robots)
+    g = env.standby_geometry(data)
+    s = s.replace(data=data, info=dict(s.info, prev_zone_dist=g["zone_dist"]))
+    return env.step(s, jnp.zeros(2))
+  return lambda waiter_xy: placed(jnp.asarray(waiter_xy, jnp.float32))
 
 
-_PLACED: dict = {}
-
-
-def _placed_step(env):
-  if id(env) not in _PLACED:
-    def placed(waiter_xy):
-      s = env.reset(jax.random.PRNGKey(0))
-      q = s.data.qpos
-      sc = env.scene
-      robots = q[sc.robot_qpos].at[env.active].set(waiter_xy)
-      data = env.make_data(q[sc.parcel_qpos[:2]], q[sc.parcel_qpos[2]], robots)
-      g = env.standby_geometry(data)
-      s = s.replace(data=data, info=dict(s.info, prev_zone_dist=g["zone_dist"]))
-      return env.step(s, jnp.zeros(2))
-    _PLACED[id(env)] = (env, jax.jit(placed))
-  return _PLACED[id(env)][1]
-
-
-def test_reward_ranks_a_robot_on_the_path_below_one_beside_the_zone(env):
+def test_reward_ranks_a_robot_on_the_path_below_one_beside_the_zone(env, step_with_waiter_at):
   zone = np.asarray(env._zone_xy[0])
   on_path = zone + np.array([0.5, 0.0])  # just out of the corridor, on the way to T
   beside = zone + np.array([0.3, 0.6])  # in the same room, off the route, near the zone
-  a, b = _step_with_waiter_at(env, on_path), _step_with_waiter_at(env, beside)
+  a, b = step_with_waiter_at(on_path), step_with_waiter_at(beside)
   assert float(a.metrics["in_way"]) == 1.0 and float(a.metrics["ready"]) == 0.0
   assert float(b.metrics["in_way"]) == 0.0 and float(b.metrics["ready"]) == 1.0
   assert float(a.reward) < float(b.reward)
   # and far away from the zone is worse than beside it, though out of the way
   cells = np.asarray(env._robot_cells[0])
   far = cells[np.argmax(np.linalg.norm(cells - zone, axis=-1))]
-  c = _step_with_waiter_at(env, far)
+  c = step_with_waiter_at(far)
   assert float(c.metrics["ready"]) == 0.0 and float(c.reward) < float(b.reward)
 
 
 def test_the_baseline_waits_where_the_zero_policy_does_not(env):
   key = jax.random.PRNGKey(1)
   # runtime-bound 400-step rollouts: XLA's default level, not the suite's 0 (tests/conftest.py)
-  fast = {"xla_backend_optimization_level": 2}
   heuristic = make_standby_heuristic(env)
   # one rollout (one compile): the first 32 episodes run the baseline, the last 32 stay still
   both = evaluate_policy(env, lambda o: heuristic(o).at[32:].set(0.0), key, 64,
-                         compiler_options=fast)
+                         compiler_options=RUN_FAST)
   base, idle = ({k: v[:32] for k, v in both.items()}, {k: v[32:] for k, v in both.items()})
   # the handover happens in every episode (the pusher is not blocked) ...
   assert np.all(base["length"] < env.config.episode_length)
