@@ -65,6 +65,38 @@ def test_the_baseline_waits_where_the_zero_policy_does_not(env):
   assert base["success"].mean() > idle["success"].mean() + 0.4
 
 
+def _standby_obs(env, **blocks):
+  """One standby observation with the named blocks set (the rest zero)."""
+  lay = env.obs_layout
+  obs = np.zeros(env.observation_size, np.float32)
+  for k, v in blocks.items():
+    obs[lay[k]] = v
+  return jnp.asarray(obs)
+
+
+def test_the_baseline_slides_along_the_route_to_a_zone_beyond_it(env):
+  """The zone lies straight across the route from the robot (its field points down, into a
+  route running east-west below): the baseline neither stands still nor crosses near the
+  parcel, but slides along the route towards the zone's side; with the parcel far off and the
+  zone out of reach it follows the field straight across."""
+  act = make_standby_heuristic(env)
+  r = env.config.radius
+  across = dict(zone_dir=[0.0, -1.0], zone_dist=[1.2 * r], route_dir=[1.0, 0.0],
+                route_rel=[0.3, -0.45])  # the route just below, the zone below it
+  west, east = ([-0.4, -1.0], [0.4, -1.0])  # zone_rel: the zone a little west / east
+  near = dict(parcel_rel=[0.5, -0.5])
+  a_w = np.asarray(act(_standby_obs(env, **across, **near, zone_rel=west)))
+  a_e = np.asarray(act(_standby_obs(env, **across, **near, zone_rel=east)))
+  assert a_w[0] < -0.1 and a_e[0] > 0.1  # along the route, to the zone's side
+  assert a_w[1] >= 0.0 and a_e[1] >= 0.0  # never into the route near the parcel
+  far = np.asarray(act(_standby_obs(env, **across, parcel_rel=[3.0, 0.0], zone_rel=west)))
+  np.testing.assert_allclose(far, [0.0, -1.0], atol=1e-6)  # on its way: down the field
+  # within the zone's radius it keeps off the route even with the parcel far off
+  wait = dict(across, zone_dist=[0.9 * r])
+  a = np.asarray(act(_standby_obs(env, **wait, parcel_rel=[3.0, 0.0], zone_rel=west)))
+  assert a[1] >= 0.0
+
+
 def test_each_task_waits_at_its_own_zone_in_its_own_room():
   env = make_env("standby", tasks=((-1, 0, 1), (0, 1, -1)))
   lay = env.layout

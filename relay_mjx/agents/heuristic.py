@@ -64,10 +64,22 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
 
 
 def make_standby_heuristic(env, hold: float = 0.5, clear_gain: float = 3.0,
-                           extra_margin: float = 0.1):
+                           extra_margin: float = 0.1, cross_clear: float = 1.0,
+                           slide: bool = True):
   """-> ``policy(obs) -> action`` for the standby env: head down the wait zone's field until
   within ``hold`` of ``radius``, and step sideways off the parcel's route whenever closer to it
-  than ``path_margin`` + ``extra_margin`` (the baseline of the Standby skill)."""
+  than ``path_margin`` + ``extra_margin`` (the baseline of the Standby skill).
+
+  The route is kept clear of only where it matters: within ``radius`` of the zone (where the
+  robot waits), or with the parcel nearer than ``cross_clear``. A robot on its way from farther
+  off follows the zone's field across the route, far ahead of the parcel. Near the route, the
+  part of the field's direction that points into it is turned along it, towards the zone
+  (``zone_rel``'s side). Without these two rules, a zone beyond the route (its field pointing
+  straight across it, against the step off it) held the robot still outside ``radius``, and the
+  relay waited for it for the rest of the episode (held-out maps 9101 and 9104: docs/relay.md).
+  ``cross_clear=inf, slide=False`` is the heuristic before these rules (a baseline of
+  `benchmarks/relay_sweep.py`).
+  """
   lay = env.unwrapped.obs_layout
   cfg = env.unwrapped.config
   margin = cfg.path_margin + extra_margin
@@ -75,15 +87,24 @@ def make_standby_heuristic(env, hold: float = 0.5, clear_gain: float = 3.0,
   def policy(obs):
     zdir = obs[..., lay["zone_dir"]]
     dz = obs[..., lay["zone_dist"]]
+    zone_rel = obs[..., lay["zone_rel"]]  # zone centre - robot
     route_rel = obs[..., lay["route_rel"]]  # nearest route point ahead - robot
     route_dir = obs[..., lay["route_dir"]]
     go = jnp.where(dz > hold * cfg.radius, zdir, 0.0)
     # away from the route, perpendicular to it (the side the robot is already on)
     perp = jnp.stack([-route_dir[..., 1], route_dir[..., 0]], -1)
     side = jnp.where(jnp.sum(-route_rel * perp, -1, keepdims=True) >= 0, 1.0, -1.0)
+    out = side * perp
     d = geo.safe_norm(route_rel, keepdims=True)
-    away = jnp.where(d < margin, clear_gain * (margin - d) / margin * side * perp, 0.0)
-    v = jnp.where(d < margin, away + 0.3 * go, go)
+    keep_off = (dz <= cfg.radius) | (
+        geo.safe_norm(obs[..., lay["parcel_rel"]], keepdims=True) < cross_clear)
+    d = jnp.where(keep_off, d, jnp.inf)
+    away = jnp.where(d < margin, clear_gain * (margin - d) / margin * out, 0.0)
+    # near the route: go's part into it, turned along the route towards the zone
+    into = jnp.maximum(-jnp.sum(go * out, -1, keepdims=True), 0.0)
+    toward = jnp.where(jnp.sum(zone_rel * route_dir, -1, keepdims=True) >= 0, 1.0, -1.0)
+    turned = go + into * out + into * toward * route_dir if slide else go
+    v = jnp.where(d < margin, away + 0.3 * turned, go)
     n = geo.safe_norm(v, keepdims=True)
     return v / jnp.maximum(n, 1.0)
 

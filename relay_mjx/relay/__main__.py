@@ -58,7 +58,8 @@ def main(argv=None) -> int:
   p.add_argument("--corridor", default="corridor_l2",
                  help="corridor skill: a policy name or 'heuristic'")
   p.add_argument("--standby", default="heuristic",
-                 help="standby skill: a policy name or 'heuristic' (default; none is trained)")
+                 help="standby skill: a policy name (standby, standby_gen) or 'heuristic' "
+                      "(default)")
   p.add_argument("--heuristic", action="store_true", help="the heuristic in every role")
   p.add_argument("--mean", action="store_true",
                  help="trained skills act with their mean action (default: sampled, as SAC's "

@@ -1,0 +1,124 @@
+"""The relay with the heuristic in every role on every map of some folders, for one or more
+variants of the standby heuristic, on the same episode starts.
+
+    python benchmarks/relay_sweep.py --maps maps/heldout_relay maps/heldout_relay_b \
+        [--episodes 64] [--variants before,after] [--out results/relay_heuristic_standby_fix_cpu.json]
+
+Variants of `relay_mjx.agents.heuristic.make_standby_heuristic`:
+- ``after``: today's heuristic (its defaults);
+- ``before``: ``cross_clear=inf, slide=False``, the heuristic before it could cross the route
+  far ahead of the parcel or slide along it (docs/relay.md, "Held-out maps").
+
+The room and corridor pushers are `make_heuristic`, as in the relay CLI's ``--heuristic``. The
+file holds, per map and variant, the report row of `relay_mjx.relay.run.summarise` (success
+with its 95% CI, time to delivery, handovers, collisions, interference, wait steps), and per
+folder and variant the pooled success. It is rewritten after every row; ``--resume`` keeps the
+rows of an earlier file of the same episodes and seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import glob
+import json
+import os
+import sys
+import time
+
+import jax
+
+from relay_mjx import compile_cache, provenance
+from relay_mjx.agents.heuristic import make_standby_heuristic
+from relay_mjx.envs.relay import RelayEnv
+from relay_mjx.envs.relay import default_config as relay_config
+from relay_mjx.maps.layout import MapError, load_map
+from relay_mjx.relay.route import NoRelay, derive_route
+from relay_mjx.relay.run import _bind_heuristics, evaluate_relay, heuristic_skills, summarise
+from relay_mjx.training.rollout import wilson_ci
+
+VARIANTS = {"after": {}, "before": dict(cross_clear=float("inf"), slide=False)}
+
+
+def skills_for(variant: str):
+  sk = heuristic_skills()
+  from relay_mjx.envs.standby import StandbyEnv
+  from relay_mjx.envs.standby import default_config as standby_config
+  sb = make_standby_heuristic(StandbyEnv(standby_config()), **VARIANTS[variant])
+  return dataclasses.replace(sk, policies=dict(sk.policies, standby=sb),
+                             sources=dict(sk.sources, standby=f"heuristic ({variant})"))
+
+
+def pooled(rows: dict) -> dict:
+  n = sum(r["episodes"] for r in rows.values())
+  k = sum(round(r["success"] * r["episodes"]) for r in rows.values())
+  lo, hi = wilson_ci(float(k), n)
+  return dict(success=k / n if n else None, success_ci95=[lo, hi], episodes=n, maps=len(rows))
+
+
+def main(argv=None) -> dict:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--maps", nargs="+", required=True, help="folders of map files (map_*.txt)")
+  p.add_argument("--episodes", type=int, default=64)
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--variants", default="before,after")
+  p.add_argument("--out", default="results/relay_heuristic_standby_fix_cpu.json")
+  p.add_argument("--resume", action="store_true")
+  a = p.parse_args(argv)
+  variants = [v for v in a.variants.split(",") if v]
+  bad = sorted(set(variants) - set(VARIANTS))
+  if bad or not variants:
+    p.error(f"--variants: unknown {bad}; choose from {sorted(VARIANTS)}")
+  if a.episodes < 1:
+    p.error("--episodes must be at least 1")
+  compile_cache.enable()
+  prov = provenance.provenance(" ".join(["python benchmarks/relay_sweep.py"] + (
+      argv if argv is not None else sys.argv[1:])))
+  maps = {d: sorted(glob.glob(os.path.join(d, "map_*.txt"))) for d in a.maps}
+  for d, files in maps.items():
+    if not files:
+      p.error(f"--maps: no map_*.txt in {d}")
+  done: dict = {}
+  if a.resume and os.path.exists(a.out):
+    with open(a.out, encoding="utf-8") as f:
+      old = json.load(f)
+    if old.get("episodes") == a.episodes and old.get("seed") == a.seed:
+      done = old.get("maps", {})
+  payload = dict(name="relay_sweep", episodes=a.episodes, seed=a.seed, variants={
+      v: VARIANTS[v] for v in variants}, folders={d: [os.path.basename(f) for f in fs]
+                                                   for d, fs in maps.items()}, maps=done)
+  skills = {v: skills_for(v) for v in variants}
+  key = jax.random.PRNGKey(a.seed)
+  for d, files in maps.items():
+    for path in files:
+      name = os.path.join(os.path.basename(os.path.normpath(d)), os.path.basename(path))
+      row = payload["maps"].setdefault(name, {})
+      try:
+        layout = load_map(path)
+        route = derive_route(layout)
+      except (MapError, NoRelay) as e:
+        row["error"] = str(e)
+        print(f"[sweep] {name}: {e}")
+        continue
+      for v in variants:
+        if v in row:
+          continue
+        t = time.time()
+        env = RelayEnv(layout, route, skills[v].configs, relay_config())
+        sk = _bind_heuristics(env, skills[v])
+        res = summarise(evaluate_relay(env, sk.act, key, a.episodes))
+        row[v] = dict(res, wall_time_s=time.time() - t)
+        print(f"[sweep] {name} {v}: success {res['success']:.3f}, wait "
+              f"{res['wait_steps']:.0f} steps, handovers {res['handovers']:.2f} "
+              f"({time.time() - t:.0f} s)", flush=True)
+        payload["pooled"] = {
+            os.path.basename(os.path.normpath(dd)): {
+                vv: pooled({f: r[vv] for f, r in payload["maps"].items()
+                            if f.startswith(os.path.basename(os.path.normpath(dd)) + "/")
+                            and vv in r}) for vv in variants} for dd in maps}
+        provenance.write_json(a.out, dict(payload, **prov))
+  return payload
+
+
+if __name__ == "__main__":
+  main()
