@@ -58,7 +58,9 @@ def pooled(rows: dict) -> dict:
 
 def main(argv=None) -> dict:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--maps", nargs="+", required=True, help="folders of map files (map_*.txt)")
+  p.add_argument("--maps", nargs="+", required=True,
+                 help="folders of map files (their map_*.txt) or map files; rows are pooled by "
+                      "folder (a file's own folder)")
   p.add_argument("--episodes", type=int, default=64)
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--variants", default="before,after")
@@ -74,10 +76,13 @@ def main(argv=None) -> dict:
   compile_cache.enable()
   prov = provenance.provenance(" ".join(["python benchmarks/relay_sweep.py"] + (
       argv if argv is not None else sys.argv[1:])))
-  maps = {d: sorted(glob.glob(os.path.join(d, "map_*.txt"))) for d in a.maps}
-  for d, files in maps.items():
+  maps: dict[str, list[str]] = {}
+  for m in a.maps:
+    files = [m] if os.path.isfile(m) else sorted(glob.glob(os.path.join(m, "map_*.txt")))
     if not files:
-      p.error(f"--maps: no map_*.txt in {d}")
+      p.error(f"--maps: {m} is neither a map file nor a folder with map_*.txt")
+    group = os.path.basename(os.path.normpath(os.path.dirname(m) if os.path.isfile(m) else m))
+    maps.setdefault(group, []).extend(f for f in files if f not in maps.get(group, []))
   done: dict = {}
   if a.resume and os.path.exists(a.out):
     with open(a.out, encoding="utf-8") as f:
@@ -85,13 +90,13 @@ def main(argv=None) -> dict:
     if old.get("episodes") == a.episodes and old.get("seed") == a.seed:
       done = old.get("maps", {})
   payload = dict(name="relay_sweep", episodes=a.episodes, seed=a.seed, variants={
-      v: VARIANTS[v] for v in variants}, folders={d: [os.path.basename(f) for f in fs]
-                                                   for d, fs in maps.items()}, maps=done)
+      v: VARIANTS[v] for v in variants}, folders={g: [os.path.basename(f) for f in fs]
+                                                   for g, fs in maps.items()}, maps=done)
   skills = {v: skills_for(v) for v in variants}
   key = jax.random.PRNGKey(a.seed)
-  for d, files in maps.items():
+  for group, files in maps.items():
     for path in files:
-      name = os.path.join(os.path.basename(os.path.normpath(d)), os.path.basename(path))
+      name = f"{group}/{os.path.basename(path)}"
       row = payload["maps"].setdefault(name, {})
       try:
         layout = load_map(path)
@@ -111,11 +116,9 @@ def main(argv=None) -> dict:
         print(f"[sweep] {name} {v}: success {res['success']:.3f}, wait "
               f"{res['wait_steps']:.0f} steps, handovers {res['handovers']:.2f} "
               f"({time.time() - t:.0f} s)", flush=True)
-        payload["pooled"] = {
-            os.path.basename(os.path.normpath(dd)): {
-                vv: pooled({f: r[vv] for f, r in payload["maps"].items()
-                            if f.startswith(os.path.basename(os.path.normpath(dd)) + "/")
-                            and vv in r}) for vv in variants} for dd in maps}
+        payload["pooled"] = {g: {vv: pooled({f: r[vv] for f, r in payload["maps"].items()
+                                             if f.startswith(g + "/") and vv in r})
+                                 for vv in variants} for g in maps}
         provenance.write_json(a.out, dict(payload, **prov))
   return payload
 
