@@ -56,15 +56,9 @@ def _prepare(run: str, lesson: int | None, overrides: list[str]):
 MAPS_BATCH = 4096  # evaluate --maps runs its episodes in batches of at most this many
 
 
-def _size_warp(env_cfg, batch: int):
-  """MJX-Warp's contact buffer holds one batch: sized for this evaluation's unless set."""
-  from relay_mjx.sim.scene import needs_warp_batch
-  if needs_warp_batch(env_cfg.scene):
-    env_cfg.scene.warp_batch = int(batch)
-
-
 def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
   from relay_mjx.envs import make_env
+  from relay_mjx.sim.scene import size_warp_batch
   from relay_mjx.training.rollout import evaluate_policy, wilson_ci
 
   cfg = cfg.copy_and_resolve_references()
@@ -72,7 +66,7 @@ def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
     cfg.env.map = map_file
     if cfg.env.get("maps", ""):  # a policy trained on a batch of maps, on this one map
       cfg.env.maps = ""
-  _size_warp(cfg.env, episodes)
+  cfg.env = size_warp_batch(cfg.env, episodes)  # MJX-Warp's contact buffer: one batch
   env = make_env(cfg.env_kind, config=cfg.env).for_evaluation()  # the task's own starts
   r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
                       params=policy.params)
@@ -108,6 +102,7 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
   from relay_mjx import provenance
   from relay_mjx.envs import make_env
   from relay_mjx.maps.layout import MapError
+  from relay_mjx.sim.scene import size_warp_batch
   from relay_mjx.training.rollout import evaluate_policy, wilson_ci
   if not os.path.isdir(maps_dir):
     raise FileNotFoundError(f"{maps_dir}: no such folder of maps")
@@ -128,7 +123,7 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
   if ok:
     env_cfg = cfg.env.copy_and_resolve_references()
     env_cfg.maps = ",".join(ok)
-    _size_warp(env_cfg, MAPS_BATCH)
+    env_cfg = size_warp_batch(env_cfg, MAPS_BATCH)
     env = make_env(cfg.env_kind, config=env_cfg).for_evaluation()
     entries = getattr(env, "num_maps", 1)
     n = episodes * entries

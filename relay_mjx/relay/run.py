@@ -144,15 +144,13 @@ def on_backend(sk: Skills, impl: str | None, episodes: int) -> Skills:
   policies are unchanged: the backend changes the physics, not what a policy observes."""
   if impl is None:
     return sk
-  from relay_mjx.sim.scene import SceneSpec, check_impl, needs_warp_batch
+  from relay_mjx.sim.scene import SceneSpec, check_impl, size_warp_batch
   configs = {}
   for name, cfg in sk.configs.items():
     cfg = cfg.copy_and_resolve_references()
     with cfg.unlocked():
       cfg.scene.impl = impl
-      if needs_warp_batch(cfg.scene):
-        cfg.scene.warp_batch = int(episodes)
-    configs[name] = cfg
+    configs[name] = size_warp_batch(cfg, episodes)
   check_impl(SceneSpec(**configs["room"].scene.to_dict()))  # one clear line, before any build
   return dataclasses.replace(sk, configs=configs)
 

@@ -87,6 +87,18 @@ def needs_warp_batch(scene_cfg) -> bool:
   return scene_cfg.get("impl", "jax") == "warp" and not scene_cfg.get("warp_batch", 0)
 
 
+def size_warp_batch(env_cfg, batch: int):
+  """``env_cfg`` (an env ConfigDict) with its MJX-Warp contact buffer sized for ``batch`` envs
+  stepped at once, unless that is set already or the scene is MJX-JAX (then ``env_cfg``
+  itself; else a copy)."""
+  if not needs_warp_batch(env_cfg.scene):
+    return env_cfg
+  env_cfg = env_cfg.copy_and_resolve_references()
+  with env_cfg.unlocked():
+    env_cfg.scene.warp_batch = int(batch)
+  return env_cfg
+
+
 def contacts_per_env(spec: SceneSpec) -> int:
   """An upper bound on one env's contacts: the parcel's box against at most two wall boxes (up
   to 8 points each, MuJoCo's box-box maximum), and each robot's sphere against two walls, the

@@ -43,7 +43,7 @@ from relay_mjx import provenance
 from relay_mjx.agents.sac import SAC, make_mesh, relayout_replay
 from relay_mjx.envs import lesson_config, make_env
 from relay_mjx.maps.sets import generated_seeds, map_block
-from relay_mjx.sim.scene import needs_warp_batch
+from relay_mjx.sim.scene import size_warp_batch
 from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.training import checkpoint as ckpt
 from relay_mjx.training import config as C
@@ -89,11 +89,9 @@ def build_envs(cfg: ml_collections.ConfigDict, lesson: int | None = None, block:
   if block:
     env_cfg = env_cfg.copy_and_resolve_references()
     env_cfg.maps = map_block(env_cfg.maps, block)
-  if needs_warp_batch(env_cfg.scene):
-    # MJX-Warp's contact buffer is sized for a batch: the largest this run steps at once
-    env_cfg = env_cfg.copy_and_resolve_references()
-    env_cfg.scene.warp_batch = max(int(cfg.sac.num_envs), int(cfg.train.eval_episodes),
-                                   int(cfg.train.final_eval_episodes))
+  # MJX-Warp's contact buffer is sized for a batch: the largest this run steps at once
+  env_cfg = size_warp_batch(env_cfg, max(int(cfg.sac.num_envs), int(cfg.train.eval_episodes),
+                                         int(cfg.train.final_eval_episodes)))
   stream = bool(map_stream_every(cfg, env_cfg))
   train_env = make_env(cfg.env_kind, config=env_cfg, sizes=sizes if stream else None,
                        headroom=stream)
