@@ -280,6 +280,23 @@ def _sweep_tables(figs) -> str:
 
 
 RELAY_ROWS = ("relay", "relay_policy_mean", "relay_heuristic", "single_robot_room")
+# Code changes that changed what some relay rows mean: (commit, its date, what changed, which
+# rows). A row run before the date is shown as stale until it is run again.
+STALE_AFTER = (
+    ("fb1f179", "2026-12-17T12:20:39+00:00", "the standby heuristic's fix",
+     # single_robot_room has one leg: nobody stands by
+     lambda row, v: row != "single_robot_room" and v.get("skills", {}).get("standby") == "heuristic"),
+)
+
+
+def _stale(r: dict, row: str, v: dict) -> str | None:
+  """The first change in `STALE_AFTER` made after relay row ``v`` of report ``r`` ran, as
+  "commit (what)", or None."""
+  when = str(v.get("date") or r.get("date") or "")
+  for commit, date, what, applies in STALE_AFTER:
+    if when < date and applies(row, v):
+      return f"{commit} ({what})"
+  return None
 
 
 def _relay_table(res: str) -> str:
@@ -288,6 +305,7 @@ def _relay_table(res: str) -> str:
            "| episodes | steps to delivery | handovers | collisions | interference | device | "
            "commit | file |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
   again = []
+  stale_rows = 0
   for path in sorted(glob.glob(os.path.join(res, "relay_*.json"))):
     r = _load(path)
     name = os.path.basename(path)
@@ -302,14 +320,42 @@ def _relay_table(res: str) -> str:
       skills = " / ".join(sk.get(k, "-") for k in ("room", "corridor", "standby"))
       lo, hi = v["success_ci95"]
       t = v.get("time_to_delivery_steps")
+      old = _stale(r, row, v)
+      stale_rows += old is not None
+      method = row if old is None else f"{row} **stale: run before {old}**"
       lines.append(
-          f"| {r['map']} | {row} | {skills} | {v.get('actions', 'mean')} | {v['success']:.3f} "
+          f"| {r['map']} | {method} | {skills} | {v.get('actions', 'mean')} | {v['success']:.3f} "
           f"({lo:.3f}-{hi:.3f}) | {v['episodes']} | {'-' if t is None else f'{t:.0f}'} | "
           f"{v['handovers']:.2f} | {v['collisions']:.1f} | {v['interference']:.1f} | "
           f"{r['device']} | {_commit(r)} | `results/{name}` |")
   if not again:
     return ""
-  return "\n".join(lines) + "\n\n" + _reproduce_list(again)
+  note = (f"\n\n{stale_rows} rows are marked stale: code they ran has changed since, so they "
+          "no longer measure today's code; their files stay until they are run again."
+          if stale_rows else "")
+  return "\n".join(lines) + note + "\n\n" + _reproduce_list(again) + _relay_sweep_table(res)
+
+
+def _relay_sweep_table(res: str) -> str:
+  """benchmarks/relay_sweep.py: the heuristic relay per variant of the standby heuristic,
+  pooled per folder of maps."""
+  path = os.path.join(res, "relay_heuristic_standby_fix_cpu.json")
+  if not os.path.exists(path):
+    return ""
+  r = _load(path)
+  lines = ["| maps | standby heuristic | delivered (95% CI) | episodes | maps | device | commit |",
+           "|---|---|---|---|---|---|---|"]
+  for group, by_variant in r.get("pooled", {}).items():
+    for variant, pl in by_variant.items():
+      if not pl.get("episodes"):
+        continue
+      lo, hi = pl["success_ci95"]
+      lines.append(f"| {group} | {variant} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
+                   f"{pl['episodes']} | {pl['maps']} | {r['device']} | {_commit(r)} |")
+  return ("\n\nThe heuristic in every role, before and after the standby heuristic's fix, on "
+          "the same starts (`results/relay_heuristic_standby_fix_cpu.json`, per map inside; "
+          "`heldout_relay` was used to find the fix, `heldout_relay_b` was made after it):\n\n"
+          + "\n".join(lines) + f"\n\nReproduce: `{reproduce(r.get('command'))}`")
 
 
 def _corridor_tables(r) -> str:

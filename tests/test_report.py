@@ -173,3 +173,24 @@ def test_perf_figures_take_the_faster_backend_and_show_both(tmp_path, monkeypatc
       in text
   assert "| corridor | MJX-JAX | 0.50M | 2.00M |" in text
   assert "| corridor_physics_steps_per_s | 9,000,000 (MJX-Warp) |" in text
+
+
+def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path, monkeypatch):
+  row = lambda standby: dict(success=1.0, success_ci95=[0.9, 1.0], episodes=64,
+                             time_to_delivery_steps=300.0, handovers=2.0, collisions=0.0,
+                             interference=0.0, actions="heuristic",
+                             skills=dict(room="heuristic", corridor="heuristic", standby=standby))
+  relay = lambda date, standby: dict(name="relay", map="maze", date=date, device="cpu",
+                                     commit="d" * 40, relay=row(standby),
+                                     single_robot_room=row(standby))
+  commit, fixed = report.STALE_AFTER[0][:2]
+  readme = _repo(tmp_path, {"relay_a.json": relay("2026-01-01T00:00:00+00:00", "heuristic"),
+                            "relay_b.json": relay("2026-01-01T00:00:00+00:00", "standby_gen"),
+                            "relay_c.json": relay(fixed.replace("+", "1+"), "heuristic")})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  lines = [l for l in readme.read_text().splitlines() if l.startswith("| maze |")]
+  stale = [l for l in lines if "**stale" in l]
+  assert len(lines) == 6 and len(stale) == 1  # only relay_a's relay row: the old heuristic
+  assert f"relay **stale: run before {commit}" in stale[0] and "relay_a.json" in stale[0]
+  assert "1 rows are marked stale" in readme.read_text()

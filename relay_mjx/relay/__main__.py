@@ -45,6 +45,7 @@ def _earlier_rows(a, sources: dict) -> dict:
                         f"run {a.episodes}; choose another --out or drop --resume")
     v.setdefault("commit", old.get("commit"))  # a kept row names the code that ran it
     v.setdefault("device", old.get("device"))
+    v.setdefault("date", old.get("date"))
   return rows
 
 
