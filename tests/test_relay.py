@@ -135,6 +135,12 @@ def test_the_heuristic_relay_delivers_on_the_straight_corridor(corridor_relay):
   assert r["delivered"].mean() >= 0.75
   assert np.all(r["handovers"][r["delivered"]] == 2)  # P -> zone 0 -> zone 1 -> T
   assert np.all(r["t_delivered"][r["delivered"]] < 1200)
+  # stopping once all have delivered (the default) changes no outcome: all 1200 steps, the
+  # same compiled program
+  full = evaluate_relay(env, sk.act, jax.random.PRNGKey(0), 4, steps=1200,
+                        compiler_options=RUN_FAST, stop_early=False)
+  for k, v in full.items():
+    np.testing.assert_array_equal(r[k], v, err_msg=k)
 
 
 def test_trained_skills_sample_and_the_mean_is_the_policy_itself():

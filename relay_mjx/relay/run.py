@@ -16,6 +16,7 @@ import time
 from typing import Any, Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from relay_mjx.agents.heuristic import make_heuristic, make_standby_heuristic
@@ -38,20 +39,26 @@ def _outcome(s) -> dict[str, jax.Array]:
 
 
 def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
-                   steps: int | None = None, compiler_options: dict | None = None
-                   ) -> dict[str, np.ndarray]:
+                   steps: int | None = None, compiler_options: dict | None = None,
+                   stop_early: bool = True) -> dict[str, np.ndarray]:
   """``episodes`` relay episodes of ``steps`` steps (batched, jitted) -> their `_outcome`s.
-  ``compiler_options`` go to the rollout's jit (speed only, e.g. XLA's optimisation level)."""
+  ``stop_early``: stop stepping once every episode has delivered. Nothing of an episode's
+  outcome changes after its delivery (`RelayEnv.step`), so the outcomes are those of all
+  ``steps`` steps; False runs them all (the same compiled program). ``compiler_options`` go to
+  the rollout's jit (speed only, e.g. XLA's optimisation level)."""
   steps = int(steps or env.config.episode_length)
+  step = jax.vmap(lambda s: env.step(s, act))
 
   @functools.partial(jax.jit, compiler_options=compiler_options)
-  def run(keys):
-    def one(k):
-      s = env.reset(k)
-      return _outcome(jax.lax.scan(lambda s, _: (env.step(s, act), None), s, None,
-                                   length=steps)[0])
-    return jax.vmap(one)(keys)
-  return {k: np.asarray(v) for k, v in jax.device_get(run(jax.random.split(key, episodes))).items()}
+  def run(keys, early):
+    def more(c):
+      t, s = c
+      return (t < steps) & ~(early & jnp.all(s.delivered))
+    s = jax.lax.while_loop(more, lambda c: (c[0] + 1, step(c[1])),
+                           (jnp.int32(0), jax.vmap(env.reset)(keys)))[1]
+    return _outcome(s)
+  out = run(jax.random.split(key, episodes), jnp.bool_(stop_early))
+  return {k: np.asarray(v) for k, v in jax.device_get(out).items()}
 
 
 def trace_relay(env: RelayEnv, act: Callable, key, episodes: int,
