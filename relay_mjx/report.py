@@ -338,24 +338,28 @@ def _relay_table(res: str) -> str:
 
 def _relay_sweep_table(res: str) -> str:
   """benchmarks/relay_sweep.py: the heuristic relay per variant of the standby heuristic,
-  pooled per folder of maps."""
-  path = os.path.join(res, "relay_heuristic_standby_fix_cpu.json")
-  if not os.path.exists(path):
+  pooled per folder of maps (files results/relay_heuristic_standby_*.json)."""
+  lines = ["| maps | standby heuristic | delivered (95% CI) | episodes | maps | device | commit | "
+           "file |", "|---|---|---|---|---|---|---|---|"]
+  again = []
+  for path in sorted(glob.glob(os.path.join(res, "relay_heuristic_standby_*.json"))):
+    r = _load(path)
+    name = os.path.basename(path)
+    again.append((f"`results/{name}`", r.get("command")))
+    for group, by_variant in r.get("pooled", {}).items():
+      for variant, pl in by_variant.items():
+        if not pl.get("episodes"):
+          continue
+        lo, hi = pl["success_ci95"]
+        lines.append(f"| {group} | {variant} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
+                     f"{pl['episodes']} | {pl['maps']} | {r['device']} | {_commit(r)} | "
+                     f"`results/{name}` |")
+  if not again:
     return ""
-  r = _load(path)
-  lines = ["| maps | standby heuristic | delivered (95% CI) | episodes | maps | device | commit |",
-           "|---|---|---|---|---|---|---|"]
-  for group, by_variant in r.get("pooled", {}).items():
-    for variant, pl in by_variant.items():
-      if not pl.get("episodes"):
-        continue
-      lo, hi = pl["success_ci95"]
-      lines.append(f"| {group} | {variant} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
-                   f"{pl['episodes']} | {pl['maps']} | {r['device']} | {_commit(r)} |")
-  return ("\n\nThe heuristic in every role, before and after the standby heuristic's fix, on "
-          "the same starts (`results/relay_heuristic_standby_fix_cpu.json`, per map inside; "
-          "`heldout_relay` was used to find the fix, `heldout_relay_b` was made after it):\n\n"
-          + "\n".join(lines) + f"\n\nReproduce: `{reproduce(r.get('command'))}`")
+  return ("\n\nThe heuristic in every role, before and after the standby heuristic's fix "
+          "(`benchmarks/relay_sweep.py`, the same starts; each file holds every map's row). "
+          "`heldout_relay` was used to find the fix; `heldout_relay_b` was made after it:\n\n"
+          + "\n".join(lines) + "\n\n" + _reproduce_list(again))
 
 
 def _corridor_tables(r) -> str:

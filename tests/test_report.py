@@ -186,7 +186,11 @@ def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path,
   commit, fixed = report.STALE_AFTER[0][:2]
   readme = _repo(tmp_path, {"relay_a.json": relay("2026-01-01T00:00:00+00:00", "heuristic"),
                             "relay_b.json": relay("2026-01-01T00:00:00+00:00", "standby_gen"),
-                            "relay_c.json": relay(fixed.replace("+", "1+"), "heuristic")})
+                            "relay_c.json": relay(fixed.replace("+", "1+"), "heuristic"),
+                            "relay_heuristic_standby_fix_x.json": dict(
+                                device="cpu", commit="e" * 40, command="python b.py", pooled=dict(
+                                    fresh=dict(after=dict(success=0.75, success_ci95=[0.6, 0.9],
+                                                          episodes=128, maps=2))))})
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   lines = [l for l in readme.read_text().splitlines() if l.startswith("| maze |")]
@@ -194,3 +198,5 @@ def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path,
   assert len(lines) == 6 and len(stale) == 1  # only relay_a's relay row: the old heuristic
   assert f"relay **stale: run before {commit}" in stale[0] and "relay_a.json" in stale[0]
   assert "1 rows are marked stale" in readme.read_text()
+  assert ("| fresh | after | 0.750 (0.600-0.900) | 128 | 2 | cpu | eeeeeeeeee | "
+          "`results/relay_heuristic_standby_fix_x.json` |") in readme.read_text()
