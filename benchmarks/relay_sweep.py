@@ -7,7 +7,9 @@ variants of the standby heuristic, on the same episode starts.
 Variants of `relay_mjx.agents.heuristic.make_standby_heuristic`:
 - ``after``: today's heuristic (its defaults);
 - ``before``: ``cross_clear=inf, slide=False``, the heuristic before it could cross the route
-  far ahead of the parcel or slide along it (docs/relay.md, "Held-out maps").
+  far ahead of the parcel or slide along it (docs/relay.md, "Held-out maps");
+- ``policy:NAME``: the learned standby policy ``results/policies/NAME`` (sampled, as the relay
+  CLI runs it) in place of the heuristic standby.
 
 The room and corridor pushers are `make_heuristic`, as in the relay CLI's ``--heuristic``. The
 file holds, per map and variant, the report row of `relay_mjx.relay.run.summarise` (success
@@ -35,12 +37,17 @@ from relay_mjx.envs.relay import default_config as relay_config
 from relay_mjx.maps.layout import MapError, load_map
 from relay_mjx.relay.route import NoRelay, derive_route
 from relay_mjx.relay.run import _bind_heuristics, evaluate_relay, heuristic_skills, summarise
+from relay_mjx.shipped import REPO
 from relay_mjx.training.rollout import wilson_ci
 
 VARIANTS = {"after": {}, "before": dict(cross_clear=float("inf"), slide=False)}
 
 
 def skills_for(variant: str):
+  if variant.startswith("policy:"):
+    from relay_mjx.relay.run import trained_skills
+    return trained_skills(os.path.join(REPO, "results", "policies"), dict(
+        room="heuristic", corridor="heuristic", standby=variant.split(":", 1)[1]))
   sk = heuristic_skills()
   from relay_mjx.envs.standby import StandbyEnv
   from relay_mjx.envs.standby import default_config as standby_config
@@ -68,7 +75,7 @@ def main(argv=None) -> dict:
   p.add_argument("--resume", action="store_true")
   a = p.parse_args(argv)
   variants = [v for v in a.variants.split(",") if v]
-  bad = sorted(set(variants) - set(VARIANTS))
+  bad = sorted(v for v in variants if v not in VARIANTS and not v.startswith("policy:"))
   if bad or not variants:
     p.error(f"--variants: unknown {bad}; choose from {sorted(VARIANTS)}")
   if a.episodes < 1:
@@ -90,9 +97,13 @@ def main(argv=None) -> dict:
     if old.get("episodes") == a.episodes and old.get("seed") == a.seed:
       done = old.get("maps", {})
   payload = dict(name="relay_sweep", episodes=a.episodes, seed=a.seed, variants={
-      v: VARIANTS[v] for v in variants}, folders={g: [os.path.basename(f) for f in fs]
+      v: VARIANTS.get(v, "learned") for v in variants}, folders={g: [os.path.basename(f) for f in fs]
                                                    for g, fs in maps.items()}, maps=done)
-  skills = {v: skills_for(v) for v in variants}
+  from relay_mjx.training.checkpoint import CheckpointError
+  try:
+    skills = {v: skills_for(v) for v in variants}
+  except (CheckpointError, ValueError) as e:
+    p.error(f"--variants: {e}")
   key = jax.random.PRNGKey(a.seed)
   for group, files in maps.items():
     for path in files:
