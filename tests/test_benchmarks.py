@@ -245,3 +245,43 @@ def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
   assert json.loads(open(out).read())["points"] == r["points"]
   with pytest.raises(SystemExit, match="another sweep"):
     tts.earlier_points(out, "room_l1", [], 60.0, "abc")  # another budget
+
+
+def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path, monkeypatch):
+  """benchmarks/relay_sweep.py's bookkeeping, with the relay rollout replaced by canned outcomes
+  (the rollout itself is tests/test_relay.py's): rows per map and variant, pooled per folder, a
+  map with no valid relay reported by name, and --resume running only what is missing."""
+  import numpy as np
+  sweep = _load("relay_sweep")
+  calls = []
+
+  def fake(env, act, key, episodes, steps=None, **kw):
+    calls.append(env.layout.source)
+    won = np.arange(episodes) < (episodes // 2 if "b" in os.path.basename(env.layout.source)
+                                 else episodes)
+    z = np.zeros(episodes, np.int32)
+    return dict(delivered=won, t_delivered=np.where(won, 300, 2500), handovers=z + 2,
+                collisions=z, interference=z, wait_steps=z)
+
+  monkeypatch.setattr(sweep, "evaluate_relay", fake)
+  folder = tmp_path / "set"
+  folder.mkdir()
+  corridor = open(os.path.join(ROOT, "maps", "corridor.txt"), encoding="utf-8").read()
+  (folder / "map_a.txt").write_text(corridor)
+  (folder / "map_b.txt").write_text(corridor)
+  room = open(os.path.join(ROOT, "maps", "room.txt"), encoding="utf-8").read()
+  (folder / "map_c.txt").write_text(room.replace("T", "."))  # no target: no valid relay
+  out = tmp_path / "sweep.json"
+  args = ["--maps", str(folder), "--episodes", "4", "--variants", "before,after", "--out",
+          str(out)]
+  r = sweep.main(args)
+  assert len(calls) == 4  # two valid maps x two variants
+  assert "error" in r["maps"]["set/map_c.txt"] and "map_c" not in "".join(calls)
+  assert r["maps"]["set/map_a.txt"]["after"]["success"] == 1.0
+  assert r["maps"]["set/map_b.txt"]["before"]["success"] == 0.5
+  pooled = json.loads(out.read_text())["pooled"]["set"]
+  assert pooled["after"]["episodes"] == 8 and pooled["after"]["success"] == 0.75
+  assert pooled["after"]["maps"] == 2
+  calls.clear()
+  sweep.main(args + ["--resume"])
+  assert calls == []  # every row was there
