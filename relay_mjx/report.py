@@ -356,9 +356,10 @@ def _relay_sweep_table(res: str) -> str:
                      f"`results/{name}` |")
   if not again:
     return ""
-  return ("\n\nThe heuristic in every role, before and after the standby heuristic's fix "
-          "(`benchmarks/relay_sweep.py`, the same starts; each file holds every map's row). "
-          "`heldout_relay` was used to find the fix; `heldout_relay_b` was made after it:\n\n"
+  return ("\n\nThe heuristic pushers with each standby: the heuristic before and after its "
+          "fix (fb1f179), or a learned policy (`policy:NAME`) (`benchmarks/relay_sweep.py`, the "
+          "same starts; each file holds every map's row). `heldout_relay` was used to find the "
+          "fix; `heldout_relay_b` was made after it:\n\n"
           + "\n".join(lines) + "\n\n" + _reproduce_list(again))
 
 
