@@ -44,7 +44,9 @@ def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
   """``episodes`` relay episodes of ``steps`` steps (batched, jitted) -> their `_outcome`s.
   ``stop_early``: stop stepping once every episode has delivered. Nothing of an episode's
   outcome changes after its delivery (`RelayEnv.step`), so the outcomes are those of all
-  ``steps`` steps; False runs them all (the same compiled program). ``compiler_options`` go to
+  ``steps`` steps; False runs them all (the same compiled program). `trace_relay` is another
+  program (a scan): its float rounding may differ, so with sampled actions an episode of the
+  same key can end otherwise (docs/relay.md, "Held-out maps"). ``compiler_options`` go to
   the rollout's jit (speed only, e.g. XLA's optimisation level)."""
   steps = int(steps or env.config.episode_length)
   step = jax.vmap(lambda s: env.step(s, act))
