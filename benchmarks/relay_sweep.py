@@ -31,14 +31,13 @@ import time
 import jax
 
 from relay_mjx import compile_cache, provenance
-from relay_mjx.agents.heuristic import make_standby_heuristic
 from relay_mjx.envs.relay import RelayEnv
 from relay_mjx.envs.relay import default_config as relay_config
 from relay_mjx.maps.layout import MapError, load_map
 from relay_mjx.relay.route import NoRelay, derive_route
 from relay_mjx.relay.run import _bind_heuristics, evaluate_relay, heuristic_skills, summarise
 from relay_mjx.shipped import REPO
-from relay_mjx.training.rollout import wilson_ci
+from relay_mjx.training.rollout import pooled_success
 
 VARIANTS = {"after": {}, "before": dict(cross_clear=float("inf"), slide=False)}
 
@@ -48,19 +47,8 @@ def skills_for(variant: str):
     from relay_mjx.relay.run import trained_skills
     return trained_skills(os.path.join(REPO, "results", "policies"), dict(
         room="heuristic", corridor="heuristic", standby=variant.split(":", 1)[1]))
-  sk = heuristic_skills()
-  from relay_mjx.envs.standby import StandbyEnv
-  from relay_mjx.envs.standby import default_config as standby_config
-  sb = make_standby_heuristic(StandbyEnv(standby_config()), **VARIANTS[variant])
-  return dataclasses.replace(sk, policies=dict(sk.policies, standby=sb),
-                             sources=dict(sk.sources, standby=f"heuristic ({variant})"))
-
-
-def pooled(rows: dict) -> dict:
-  n = sum(r["episodes"] for r in rows.values())
-  k = sum(round(r["success"] * r["episodes"]) for r in rows.values())
-  lo, hi = wilson_ci(float(k), n)
-  return dict(success=k / n if n else None, success_ci95=[lo, hi], episodes=n, maps=len(rows))
+  sk = heuristic_skills(**VARIANTS[variant])
+  return dataclasses.replace(sk, sources=dict(sk.sources, standby=f"heuristic ({variant})"))
 
 
 def main(argv=None) -> dict:
@@ -127,9 +115,9 @@ def main(argv=None) -> dict:
         print(f"[sweep] {name} {v}: success {res['success']:.3f}, wait "
               f"{res['wait_steps']:.0f} steps, handovers {res['handovers']:.2f} "
               f"({time.time() - t:.0f} s)", flush=True)
-        payload["pooled"] = {g: {vv: pooled({f: r[vv] for f, r in payload["maps"].items()
-                                             if f.startswith(g + "/") and vv in r})
-                                 for vv in variants} for g in maps}
+        payload["pooled"] = {g: {vv: pooled_success(
+            r[vv] for f, r in payload["maps"].items() if f.startswith(g + "/") and vv in r)
+            for vv in variants} for g in maps}
         provenance.write_json(a.out, dict(payload, **prov))
   return payload
 

@@ -103,7 +103,7 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
   from relay_mjx.envs import make_env
   from relay_mjx.maps.layout import MapError
   from relay_mjx.sim.scene import size_warp_batch
-  from relay_mjx.training.rollout import evaluate_policy, wilson_ci
+  from relay_mjx.training.rollout import evaluate_policy, pooled_success, wilson_ci
   if not os.path.isdir(maps_dir):
     raise FileNotFoundError(f"{maps_dir}: no such folder of maps")
   files = sorted(glob.glob(os.path.join(maps_dir, "*.txt")))
@@ -143,14 +143,8 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
                            nonfinite=int(r["nonfinite"][sel].sum()))
       log(f"[evaluate] {name}: success {per_map[name]['success']:.3f} ({lo:.3f}-{hi:.3f}), "
           f"{k} episodes")
-  wins = sum(round(r["success"] * r["episodes"]) for r in per_map.values())
-  n = sum(r["episodes"] for r in per_map.values())
-  pooled = None
-  if n:
-    lo, hi = wilson_ci(float(wins), n)
-    pooled = dict(success=wins / n, success_ci95=[lo, hi], episodes=n, maps=len(per_map))
   return dict(run=run, maps_dir=maps_dir, lesson=lesson, overrides=list(overrides),
-              episodes_per_task=episodes, seed=seed, pooled=pooled, maps=per_map, errors=errors,
+              episodes_per_task=episodes, seed=seed, pooled=pooled_success(per_map.values()), maps=per_map, errors=errors,
               **provenance.provenance())
 
 

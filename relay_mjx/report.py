@@ -348,7 +348,7 @@ def _relay_sweep_table(res: str) -> str:
     again.append((f"`results/{name}`", r.get("command")))
     for group, by_variant in r.get("pooled", {}).items():
       for variant, pl in by_variant.items():
-        if not pl.get("episodes"):
+        if not pl or not pl.get("episodes"):  # a folder with no row yet
           continue
         lo, hi = pl["success_ci95"]
         lines.append(f"| {group} | {variant} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f}) | "

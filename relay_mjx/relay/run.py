@@ -120,12 +120,13 @@ class Skills:
     return pol(obs)
 
 
-def heuristic_skills() -> Skills:
-  """The heuristic in every role. The standby heuristic reads only its observation's layout,
-  which no map changes: it is built on the shipped corridor map's standby env."""
+def heuristic_skills(**standby) -> Skills:
+  """The heuristic in every role (``standby``: `make_standby_heuristic`'s options). The
+  standby heuristic reads only its observation's layout, which no map changes: it is built on
+  the shipped corridor map's standby env."""
   configs = dict(room=default_config("room"), corridor=default_config("corridor", 1))
   sb = StandbyEnv(standby_config())
-  return Skills(configs, dict(standby=make_standby_heuristic(sb)),
+  return Skills(configs, dict(standby=make_standby_heuristic(sb, **standby)),
                 dict(room="heuristic", corridor="heuristic", standby="heuristic"))
 
 

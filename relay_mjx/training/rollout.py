@@ -135,3 +135,15 @@ def wilson_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
   c = (p + z * z / (2 * n)) / den
   h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
   return (max(0.0, c - h), min(1.0, c + h))
+
+
+def pooled_success(rows) -> dict | None:
+  """Rows of ``success`` and ``episodes`` (per map, say) pooled into one: every episode counts
+  once; None when there are none."""
+  rows = list(rows)
+  n = sum(r["episodes"] for r in rows)
+  if not n:
+    return None
+  wins = sum(round(r["success"] * r["episodes"]) for r in rows)
+  lo, hi = wilson_ci(float(wins), n)
+  return dict(success=wins / n, success_ci95=[lo, hi], episodes=n, maps=len(rows))
