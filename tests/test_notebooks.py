@@ -14,8 +14,10 @@ NOTEBOOKS = sorted(pathlib.Path(__file__).resolve().parents[1].joinpath("noteboo
 # Notebooks whose time goes into running long rollouts rather than compiling them: their
 # kernels compile at XLA's default level, not the suite's 0 (tests/conftest.py). Measured on a
 # 2-core CPU, one notebook at a time: 04_relay 105 s at 0, 69 s at the default; 05_your_map
-# 154 s, 127 s.
-RUNTIME_BOUND = ("04_relay.ipynb", "05_your_map.ipynb")
+# 154 s, 127 s; 03_affordance 240 s, 106 s (fitting f_psi's convolutions: 132 s at 0, 16 s at
+# the default). 01_quickstart (122 s, 129 s) and 02_room_curriculum (167 s, 197 s, without the
+# cache it shares with tests/test_training.py) stay at 0.
+RUNTIME_BOUND = ("03_affordance.ipynb", "04_relay.ipynb", "05_your_map.ipynb")
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
