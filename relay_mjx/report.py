@@ -333,6 +333,11 @@ def _relay_table(res: str) -> str:
   note = (f"\n\n{stale_rows} rows are marked stale: code they ran has changed since, so they "
           "no longer measure today's code; their files stay until they are run again."
           if stale_rows else "")
+  # a recorded command ran the defaults of its day: the standby was the heuristic until it
+  # became `standby_gen` (relay_mjx.relay.DEFAULT_SKILLS)
+  note += ("\n\nA command below that names no `--standby` ran the relay's default standby of its "
+           "day, which the skills column names: `heuristic` until the default became "
+           "`standby_gen`. Add `--standby heuristic` to run such a row again as it ran.")
   return "\n".join(lines) + note + "\n\n" + _reproduce_list(again) + _relay_sweep_table(res)
 
 

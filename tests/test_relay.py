@@ -147,6 +147,9 @@ def test_trained_skills_sample_and_the_mean_is_the_policy_itself():
   from relay_mjx.agents.policy import observation_size
   from relay_mjx.relay.run import trained_skills
   sk = trained_skills("results/policies", dict(room="room_l3", corridor="heuristic"))
+  # a skill not named runs the relay's default (the learned standby), a named one what it names
+  assert sk.sources == dict(room="room_l3", corridor="heuristic", standby="standby_gen")
+  assert sk.policies["standby"].env_kind == "standby" and "corridor" not in sk.policies
   mean = dataclasses.replace(sk, sample=False)
   pol = sk.policies["room"]
   obs = make_env("room", config=pol.config.env).reset(jax.random.PRNGKey(0)).obs

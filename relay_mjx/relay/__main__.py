@@ -12,7 +12,7 @@ import argparse
 import json
 import sys
 
-from relay_mjx.relay import BASELINES
+from relay_mjx.relay import BASELINES, DEFAULT_SKILLS
 
 
 class ResumeError(Exception):
@@ -55,12 +55,11 @@ def main(argv=None) -> int:
   p.add_argument("--map", required=True, help="a shipped map name or a map file")
   p.add_argument("--runs", default="results/policies",
                  help="where the skill policies are, by name (default: results/policies)")
-  p.add_argument("--room", default="room_l3", help="room skill: a policy name or 'heuristic'")
-  p.add_argument("--corridor", default="corridor_l2",
-                 help="corridor skill: a policy name or 'heuristic'")
-  p.add_argument("--standby", default="heuristic",
-                 help="standby skill: a policy name (standby, standby_gen) or 'heuristic' "
-                      "(default)")
+  for skill, what in (("room", "room skill"), ("corridor", "corridor skill"),
+                      ("standby", "standby skill (standby, standby_gen)")):
+    p.add_argument(f"--{skill}", default=DEFAULT_SKILLS[skill],
+                   help=f"{what}: a policy name or 'heuristic' (default: "
+                        f"{DEFAULT_SKILLS[skill]})")
   p.add_argument("--heuristic", action="store_true", help="the heuristic in every role")
   p.add_argument("--mean", action="store_true",
                  help="trained skills act with their mean action (default: sampled, as SAC's "

@@ -25,7 +25,7 @@ from relay_mjx.envs.relay import RelayEnv
 from relay_mjx.envs.relay import default_config as relay_config
 from relay_mjx.envs.standby import StandbyEnv
 from relay_mjx.envs.standby import default_config as standby_config
-from relay_mjx.relay import BASELINES
+from relay_mjx.relay import BASELINES, DEFAULT_SKILLS
 from relay_mjx.relay.route import ROOM, START, TARGET, Leg, Route, derive_route
 from relay_mjx.training.rollout import wilson_ci
 
@@ -130,13 +130,13 @@ def heuristic_skills(**standby) -> Skills:
                 dict(room="heuristic", corridor="heuristic", standby="heuristic"))
 
 
-def trained_skills(runs: str, names: dict[str, str], sample: bool = True) -> Skills:
-  """Policies ``runs/NAME`` for room and corridor; standby a policy or 'heuristic'. ``sample``:
-  see `Skills`."""
+def trained_skills(runs: str, names: dict[str, str] | None = None, sample: bool = True) -> Skills:
+  """Policies ``runs/NAME``, or the heuristic, per skill: ``names`` (skill -> policy name or
+  'heuristic') over `DEFAULT_SKILLS`. ``sample``: see `Skills`."""
   from relay_mjx.agents.policy import load_policy
   sk = dataclasses.replace(heuristic_skills(), sample=sample)
   for skill in SKILLS:
-    name = names.get(skill, "heuristic")
+    name = {**DEFAULT_SKILLS, **(names or {})}[skill]
     if name == "heuristic":
       continue
     pol = load_policy(os.path.join(runs, name) if not os.path.isdir(name) else name)
@@ -260,4 +260,4 @@ def relay_media(layout, skills: Skills, out: str, seed: int = 0, steps: int | No
 
 
 __all__ = ["on_backend", "relay_media", "evaluate_relay", "trace_relay", "relay_report", "trained_skills",
-           "heuristic_skills", "summarise"]
+           "heuristic_skills", "summarise", "DEFAULT_SKILLS"]
