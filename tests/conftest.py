@@ -40,6 +40,15 @@ if (os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0") != "default"
     and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")):
   os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level="
                              + os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0")).strip()
+# XLA's CPU fusion emitters off (its older elemental emitter instead), for the same reason:
+# they compile MJX's many small fusions more slowly. Measured on a 2-core CPU, one process: the
+# corridor lesson-2 env step (batch 8) compiles in ~9 s instead of ~14 s at level 0 and runs as
+# fast; tests/test_affordance.py::test_train_py_corridor_l2_end_to_end takes 158 s instead of
+# 243 s. RELAY_MJX_TEST_FUSION_EMITTERS=1 keeps XLA's own choice (they are on by default).
+if (os.environ.get("RELAY_MJX_TEST_FUSION_EMITTERS", "0") != "1"
+    and "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "")):
+  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                             + " --xla_cpu_use_fusion_emitters=false").strip()
 
 import jax
 import jax.numpy as jnp

@@ -513,7 +513,10 @@ def test_training_env_truncates_and_resets_fresh(wrapped):
     k_reset = _next_reset_key(prev.info["rng"])
     fresh = kit.reset(k_reset)
     np.testing.assert_array_equal(np.asarray(s.data.qpos), np.asarray(fresh.data.qpos))
-    np.testing.assert_array_equal(np.asarray(s.obs), np.asarray(fresh.obs))
+    # the poses bit for bit; the observation computed from them inside the step's program and
+    # in the reset's own may round differently (XLA fuses the two programs differently: with
+    # its CPU fusion emitters off, as the suite compiles, 29 of 824 entries differ by ~1e-6)
+    np.testing.assert_allclose(np.asarray(s.obs), np.asarray(fresh.obs), rtol=0, atol=1e-5)
     assert np.all(np.asarray(s.data.qvel) == 0)
     assert not np.allclose(np.asarray(s.obs), np.asarray(s.info["terminal_obs"]))
     # ... unlike every start before it (no cached first state)

@@ -161,6 +161,8 @@ def test_trained_skills_sample_and_the_mean_is_the_policy_itself():
   np.testing.assert_allclose(mean.act("room", obs, k1), sk.policies["room"](obs), atol=1e-6)
   np.testing.assert_allclose(mean.act("room", obs, k1), mean.act("room", obs, k2))
   assert np.all(np.abs(np.asarray(a1)) <= 1.0)
+  with pytest.raises(ValueError, match=r"unknown skill\(s\) \['stanby'\]"):
+    trained_skills("results/policies", dict(stanby="heuristic"))  # a typo is not ignored
 
 
 def test_the_cli_resumes_a_report_cut_short(tmp_path, capsys):

@@ -29,7 +29,7 @@ from relay_mjx.relay import BASELINES, DEFAULT_SKILLS
 from relay_mjx.relay.route import ROOM, START, TARGET, Leg, Route, derive_route
 from relay_mjx.training.rollout import wilson_ci
 
-SKILLS = ("room", "corridor", "standby")
+SKILLS = tuple(DEFAULT_SKILLS)  # ("room", "corridor", "standby")
 
 
 def _outcome(s) -> dict[str, jax.Array]:
@@ -134,9 +134,13 @@ def trained_skills(runs: str, names: dict[str, str] | None = None, sample: bool 
   """Policies ``runs/NAME``, or the heuristic, per skill: ``names`` (skill -> policy name or
   'heuristic') over `DEFAULT_SKILLS`. ``sample``: see `Skills`."""
   from relay_mjx.agents.policy import load_policy
+  unknown = sorted(set(names or {}) - set(SKILLS))
+  if unknown:
+    raise ValueError(f"trained_skills: unknown skill(s) {unknown}; the skills are {list(SKILLS)}")
+  chosen = {**DEFAULT_SKILLS, **(names or {})}
   sk = dataclasses.replace(heuristic_skills(), sample=sample)
   for skill in SKILLS:
-    name = {**DEFAULT_SKILLS, **(names or {})}[skill]
+    name = chosen[skill]
     if name == "heuristic":
       continue
     pol = load_policy(os.path.join(runs, name) if not os.path.isdir(name) else name)
