@@ -14,6 +14,7 @@ side moves.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -304,6 +305,18 @@ def step_physics(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, n_substeps: 
                        time=d.time), None
 
     return jax.lax.scan(warp_body, data, None, length=n_substeps)[0]
+  return _step_physics_jax(model, data, ctrl, n_substeps)
+
+
+@functools.partial(jax.jit, static_argnames="n_substeps")
+def _step_physics_jax(model: mjx.Model, data: mjx.Data, ctrl: jax.Array,
+                      n_substeps: int) -> mjx.Data:
+  """MJX-JAX's part of `step_physics`, jitted on its own (model and data as arguments) so that
+  JAX traces it once per process and shapes: every program that steps the physics (the replay
+  fill, the train step, the evaluation, an env's reset-and-step, the relay) reuses its jaxpr
+  instead of tracing MJX again, the most expensive part of building each (about 3 of a room
+  step's 4 s of tracing on a CPU). Called inside another jit it is inlined: it changes what
+  is traced, not what runs."""
   data = data.replace(ctrl=ctrl)
 
   def body(d, _):
