@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import abc
 import contextlib
-import functools
 from typing import Any
 
 import jax
@@ -71,34 +70,6 @@ class Env(abc.ABC):
     """The env that evaluations run: the task itself. An env whose training starts differ from
     the task's (the corridor's spread starts) returns one without them; most return self."""
     return self
-
-
-def traced_once(method):
-  """Decorates an env method ``f(self, *args)`` (``reset``, ``step``) so that a process traces
-  it once per argument shapes: it runs as one `jax.jit` kept on the env, and every program that
-  calls it (the replay fill, the train step, an evaluation, a test's episode) reuses that jit's
-  jaxpr instead of tracing the env again (MJX's step is most of a program's tracing time).
-  Called inside another jit it is inlined: it changes what is traced, not what runs. The env's
-  data (`Env.params`: a batch of maps' arrays, maybe the tracers of an enclosing program) goes
-  in as an argument and is bound inside (`Env.bind`), so that no program's tracers are captured
-  by another's."""
-  name = method.__qualname__
-
-  @functools.wraps(method)
-  def wrapper(self, *args, **kwargs):
-    jits = self.__dict__.setdefault(TRACED_ONCE, {})
-    fn = jits.get(name)
-    if fn is None:
-      def run(params, args, kwargs):
-        with self.bind(params):
-          return method(self, *args, **kwargs)
-      fn = jits[name] = jax.jit(run)
-    return fn(self.params, args, kwargs)
-
-  return wrapper
-
-
-TRACED_ONCE = "_traced_once"  # the attribute holding an env's `traced_once` jits
 
 
 def strong_types(tree):

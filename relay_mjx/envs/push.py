@@ -20,7 +20,7 @@ import numpy as np
 from scipy import ndimage
 
 from relay_mjx.envs import geometry as geo
-from relay_mjx.envs.base import TRACED_ONCE, Env, State, traced_once
+from relay_mjx.envs.base import Env, State
 from relay_mjx.envs.world import World, parking_spots
 from relay_mjx.maps.boxes import wall_boxes
 from relay_mjx.maps import fields as F
@@ -251,8 +251,7 @@ class PushEnv(Env):
     task = lambda c: {k: v for k, v in c.to_dict().items() if k != "maps"}  # maps may differ
     if task(other.config) != task(self.config) or not same(self.params, other.params):
       return False
-    # (not other's `traced_once` jits: they are bound to other; this env keeps its own)
-    self.__dict__.update({k: v for k, v in other.__dict__.items() if k != TRACED_ONCE})
+    self.__dict__.update(other.__dict__)
     return True
 
   # ---- things subclasses define ----
@@ -453,7 +452,6 @@ class PushEnv(Env):
   def make_data(self, parcel_xy, parcel_yaw, robots_xy) -> mjx.Data:
     return self.world.make_data(parcel_xy, parcel_yaw, robots_xy)
 
-  @traced_once
   def reset(self, key: jax.Array, m=None) -> State:
     """A fresh episode; in a batch of maps on map ``m`` (default: drawn from ``key``)."""
     if self.num_maps > 1:  # each reset draws its map
@@ -479,7 +477,6 @@ class PushEnv(Env):
       info["map"] = m
     return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
-  @traced_once
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self.config
     m = state.info.get("map", 0)

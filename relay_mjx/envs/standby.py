@@ -43,7 +43,7 @@ import numpy as np
 
 from relay_mjx.agents.heuristic import make_heuristic
 from relay_mjx.envs import geometry as geo
-from relay_mjx.envs.base import State, traced_once
+from relay_mjx.envs.base import State
 from relay_mjx.envs.push import PushEnv, base_config
 from relay_mjx.envs.world import goal_cells
 from relay_mjx.envs.world import zone_field as world_zone_field
@@ -228,7 +228,6 @@ class StandbyEnv(PushEnv):
                        & (geo.safe_norm(c - pusher) > clear), cells=self._robot_cells[task])
     return task, parcel, yaw, pusher, waiter
 
-  @traced_once
   def reset(self, key: jax.Array, m=None) -> State:
     """A fresh episode of a task drawn from ``key`` (or of entry ``m``: its map and task)."""
     task, parcel, yaw, pusher, waiter = self._sample_start(key, m)
@@ -247,7 +246,6 @@ class StandbyEnv(PushEnv):
       info["map"] = task  # the entry, as the other envs report it (per-map evaluation)
     return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
-  @traced_once
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self.config
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
