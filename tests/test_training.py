@@ -182,6 +182,38 @@ def test_env_step_traced_at_most_twice(pm_run):
   assert pm_run["eval_traces"] == 1, pm_run["eval_traces"]
 
 
+def test_evaluation_stops_once_every_episode_is_done():
+  """`evaluate_policy` stops stepping when the last episode of the batch is done, and returns
+  what running every step would: a plain loop over ``episode_length`` steps, accumulated the
+  same way."""
+  from relay_mjx.training.rollout import evaluate_policy
+  env = PointMass()
+  steps = []  # one entry per loop iteration: the policy sees the whole batch once per step
+
+  def homing(obs):  # straight at the goal at full speed, slower for the second half of the batch
+    jax.debug.callback(lambda: steps.append(1))
+    speed = jnp.where(jnp.arange(obs.shape[0]) < 4, 1.0, 0.5)[:, None]
+    return speed * obs[:, 2:] / jnp.maximum(jnp.linalg.norm(obs[:, 2:], axis=-1, keepdims=True),
+                                            1e-6)
+
+  key, horizon = jax.random.PRNGKey(4), 400
+  res = evaluate_policy(env, homing, key, 8, episode_length=horizon)
+  assert np.all(res["success"] == 1) and len(steps) == res["length"].max() < horizon
+  assert len(np.unique(res["length"])) > 1  # the episodes end at different steps
+  # the reference: every step of every episode, done ones frozen by the same masks
+  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+  s = reset(jax.random.split(key, 8))
+  alive, ret, length, succ = np.ones(8), np.zeros(8), np.zeros(8), np.zeros(8)
+  for _ in range(horizon):
+    s = step(s, homing(s.obs))
+    ret, length = ret + alive * np.asarray(s.reward), length + alive
+    succ = np.maximum(succ, alive * np.asarray(s.metrics["success"]))
+    alive = alive * (1.0 - np.asarray(s.done))
+  np.testing.assert_array_equal(res["length"], length)
+  np.testing.assert_array_equal(res["success"], succ)
+  np.testing.assert_allclose(res["return"], ret, rtol=1e-6)
+
+
 def _reference_losses(agent, params, target_q_params, normalizer_params, batch):
   """The SAC losses written plainly with Brax's network applies: two policy passes, three Q
   passes (what `SAC.losses` packs into one of each)."""

@@ -24,7 +24,9 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   (A policy closing over its params is a new function each time and recompiles the whole env
   rollout at every call: tens of seconds per eval for the MJX envs.)
 
-  Each episode runs to its first ``done`` or ``episode_length`` steps. Returns numpy arrays per
+  Each episode runs to its first ``done`` or ``episode_length`` steps; the rollout stops as soon
+  as every episode of a batch is done (what it returns is the same as running all
+  ``episode_length`` steps: a done episode adds nothing). Returns numpy arrays per
   episode: ``success``, ``return``, ``length``, and ``nonfinite``. ``compiler_options`` go to
   the rollout's `jax.jit` (e.g. XLA's optimisation level; they change speed, not results).
   ``maps`` (episodes,), for an env on a batch of maps: the map of each episode (default: each
@@ -99,18 +101,21 @@ def _batched_rollout(env, policy, episode_length, opts=()):
     b = keys.shape[0]
     z = jnp.zeros(b, jnp.float32)
 
-    def body(carry, _):
-      s, alive, ret, length, succ, bad = carry
+    def body(carry):
+      t, s, alive, ret, length, succ, bad = carry
       ns = jax.vmap(env.step)(s, policy(params, s.obs))
       ret = ret + alive * ns.reward
       length = length + alive
       succ = jnp.maximum(succ, alive * ns.metrics["success"])
       bad = jnp.maximum(bad, alive * ns.metrics["nonfinite"])
       alive = alive * (1.0 - ns.done)
-      return (ns, alive, ret, length, succ, bad), None
+      return t + 1, ns, alive, ret, length, succ, bad
 
-    init = (state, jnp.ones(b, jnp.float32), z, z, z, z)
-    (_, _, ret, length, succ, bad), _ = jax.lax.scan(body, init, None, length=episode_length)
+    def running(carry):  # an episode that is done adds nothing: stop once all of them are
+      return (carry[0] < episode_length) & jnp.any(carry[2] > 0)
+
+    init = (jnp.int32(0), state, jnp.ones(b, jnp.float32), z, z, z, z)
+    _, _, _, ret, length, succ, bad = jax.lax.while_loop(running, body, init)
     out = {"success": succ, "return": ret, "length": length, "nonfinite": bad}
     if "map" in state.info:  # a batch of maps: which map each episode ran on
       out["map"] = state.info["map"]
