@@ -26,29 +26,32 @@ import shutil
 import tempfile
 from typing import Callable
 
+
+def _default_xla_flag(flag: str, value: str) -> None:
+  """Appends ``--flag=value`` to XLA_FLAGS unless the user's XLA_FLAGS already set that flag."""
+  if flag not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --{flag}={value}".strip()
+
+
 # XLA's CPU backend at optimisation level 0 (set before jax starts, inherited by the suite's
 # subprocesses and notebook kernels): most of the suite's time is compiling large programs,
 # which LLVM's optimiser dominates. Measured on a 2-core CPU, one process:
 # tests/test_affordance.py::test_train_py_corridor_l2_end_to_end (a train.py subprocess) takes
 # 48 s at level 0, 117 s at 1, 120 s at XLA's default (2); the whole suite 16 min 6 s at 0 and
 # 17 min 58 s at the default. Compute-bound code runs slower at 0 (the standby baseline test:
-# 95 s against 50 s), so a test whose jitted work is compute-bound compiles it with
+# 55 s against 34 s), so a test whose jitted work is compute-bound compiles it with
 # ``compiler_options=RUN_FAST`` (below; `evaluate_policy`, `evaluate_relay` and `trace_relay`
 # take them). The level changes no test's outcome; RELAY_MJX_TEST_XLA_OPT=N picks another
 # level, =default XLA's own.
-if (os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0") != "default"
-    and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")):
-  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level="
-                             + os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0")).strip()
+if os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0") != "default":
+  _default_xla_flag("xla_backend_optimization_level", os.environ.get("RELAY_MJX_TEST_XLA_OPT", "0"))
 # XLA's CPU fusion emitters off (its older elemental emitter instead), for the same reason:
 # they compile MJX's many small fusions more slowly. Measured on a 2-core CPU, one process: the
 # corridor lesson-2 env step (batch 8) compiles in ~9 s instead of ~14 s at level 0 and runs as
 # fast; tests/test_affordance.py::test_train_py_corridor_l2_end_to_end takes 158 s instead of
 # 243 s. RELAY_MJX_TEST_FUSION_EMITTERS=1 keeps XLA's own choice (they are on by default).
-if (os.environ.get("RELAY_MJX_TEST_FUSION_EMITTERS", "0") != "1"
-    and "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "")):
-  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
-                             + " --xla_cpu_use_fusion_emitters=false").strip()
+if os.environ.get("RELAY_MJX_TEST_FUSION_EMITTERS", "0") != "1":
+  _default_xla_flag("xla_cpu_use_fusion_emitters", "false")
 
 import jax
 import jax.numpy as jnp
