@@ -60,6 +60,9 @@ import pytest
 import relay_mjx
 from relay_mjx.envs.base import State
 
+# inert unless RELAY_MJX_COMPILE_PROFILE names a file (tests/compile_profile.py)
+pytest_plugins = ["compile_profile"]
+
 # XLA's default optimisation level, for a test's compute- or runtime-bound jitted work
 RUN_FAST = {"xla_backend_optimization_level": 2}
 
