@@ -5,9 +5,9 @@ compiles, persistent-cache hits and misses), from `jax.monitoring`'s events.
 
 (tests/conftest.py loads it; without the variable it does nothing.) Each worker appends one
 JSON line per test to ``<path>.<worker>``; when the run ends the controller merges them into
-``<path>``: per test and per file, the seconds of each event and the counts of cache hits and
-misses. Subprocesses and notebook kernels are not seen (their time shows as the waiting test's
-wall time only).
+``<path>`` (with the run's provenance): per test and per file, the seconds of each event and the
+counts of cache hits and misses. Subprocesses and notebook kernels are not seen (their time
+shows as the waiting test's wall time only).
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ import os
 import time
 
 import pytest
+
+from relay_mjx.provenance import provenance, write_json
 
 _ENV = "RELAY_MJX_COMPILE_PROFILE"
 _acc: collections.Counter = collections.Counter()
@@ -71,7 +73,8 @@ def pytest_unconfigure(config):
   if not path or "PYTEST_XDIST_WORKER" in os.environ:
     return  # the controller (or a run without workers) merges
   rows = []
-  for part in sorted(glob.glob(glob.escape(path) + ".*")):
+  parts = glob.glob(glob.escape(path) + ".gw*") + glob.glob(glob.escape(path) + ".main")
+  for part in sorted(parts):  # the workers' files (gw0, gw1, ...; main without xdist)
     with open(part, encoding="utf-8") as f:
       rows += [json.loads(line) for line in f if line.strip()]
     os.remove(part)
@@ -79,10 +82,10 @@ def pytest_unconfigure(config):
   for r in rows:
     agg = files.setdefault(r["test"].split("::")[0], collections.Counter())
     agg.update({k: v for k, v in r.items() if isinstance(v, (int, float))})
-  out = dict(tests=sorted(rows, key=lambda r: -r["wall_s"]),
+  out = dict(name="compile_profile", tests=sorted(rows, key=lambda r: -r["wall_s"]),
              files={k: {n: round(v, 2) for n, v in c.items()} for k, c in
                     sorted(files.items(), key=lambda kv: -kv[1]["wall_s"])},
              note="seconds in this pytest process tree's workers only: subprocesses and "
                   "notebook kernels show as wall_s of the test that waits for them")
-  with open(path, "w", encoding="utf-8") as f:
-    json.dump(out, f, indent=1)
+  command = " ".join(["python -m pytest", *config.invocation_params.args])
+  write_json(path, dict(out, **provenance(command=command)))
