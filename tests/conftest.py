@@ -38,8 +38,8 @@ def _default_xla_flag(flag: str, value: str) -> None:
 # which LLVM's optimiser dominates. Measured on a 2-core CPU, one process:
 # tests/test_affordance.py::test_train_py_corridor_l2_end_to_end (a train.py subprocess) takes
 # 48 s at level 0, 117 s at 1, 120 s at XLA's default (2); the whole suite 16 min 6 s at 0 and
-# 17 min 58 s at the default. Compute-bound code runs slower at 0 (the standby baseline test:
-# 55 s against 34 s), so a test whose jitted work is compute-bound compiles it with
+# 17 min 58 s at the default. Compute-bound code runs slower at 0 (the standby baseline test
+# does), so a test whose jitted work is compute-bound compiles it with
 # ``compiler_options=RUN_FAST`` (below; `evaluate_policy`, `evaluate_relay` and `trace_relay`
 # take them). The level changes no test's outcome; RELAY_MJX_TEST_XLA_OPT=N picks another
 # level, =default XLA's own.

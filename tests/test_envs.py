@@ -562,7 +562,7 @@ def test_training_env_resets_nonfinite_physics(wrapped, bad):
 def test_heuristic_solves_room_lesson_1(room1):
   env = room1.env
   # runtime-bound rollouts (to the last success, at most 250 steps): XLA's default level, not
-  # the suite's 0 (tests/conftest.py): 35 s against 63 s at 0 on a 2-core CPU
+  # the suite's 0 (tests/conftest.py), at which this test ran slower on a 2-core CPU
   res = evaluate_policy(env, make_heuristic(env), jax.random.PRNGKey(0), episodes=32,
                         compiler_options=RUN_FAST)
   assert res["success"].shape == (32,)

@@ -53,7 +53,7 @@ def test_reward_ranks_a_robot_on_the_path_below_one_beside_the_zone(env, step_wi
 def test_the_baseline_waits_where_the_zero_policy_does_not(env):
   key = jax.random.PRNGKey(1)
   # runtime-bound rollouts (to the last handover, ~70 steps): XLA's default level, not the
-  # suite's 0 (tests/conftest.py): 34 s against 55 s at 0 on a 2-core CPU
+  # suite's 0 (tests/conftest.py), at which this test ran slower on a 2-core CPU
   heuristic = make_standby_heuristic(env)
   # one rollout (one compile): the first 32 episodes run the baseline, the last 32 stay still
   both = evaluate_policy(env, lambda o: heuristic(o).at[32:].set(0.0), key, 64,
