@@ -117,6 +117,14 @@ def run_cases() -> dict:
   r = evaluate_policy(two.env.unwrapped, two.policy_apply, jax.random.PRNGKey(5), 64,
                       params=two.policy_params(ts))
   out["success"] = float(np.mean(r["success"]))
+  # the same episodes with the rollout on the mesh (as the training loop evaluates), an odd
+  # number of them: the batch is rounded up to the devices and padded, the results unchanged
+  plain = evaluate_policy(two.env.unwrapped, two.policy_apply, jax.random.PRNGKey(6), 63,
+                          params=two.policy_params(ts), episode_length=20)
+  meshed = evaluate_policy(two.env.unwrapped, two.policy_apply, jax.random.PRNGKey(6), 63,
+                           params=two.policy_params(ts), episode_length=20, mesh=two.mesh)
+  out["eval_mesh_shapes"] = {k: list(v.shape) for k, v in meshed.items()}
+  out["eval_mesh_max_diff"] = {k: float(np.max(np.abs(plain[k] - meshed[k]))) for k in plain}
 
   # 3. the scaling benchmark (weak scaling over 1 and 2 devices; 4 is not there)
   import importlib.util
@@ -179,6 +187,13 @@ def test_two_device_training_splits_envs_and_replay_and_learns(two_device_run):
   assert r["ts_copies_identical"]  # parameters stayed replicated through 400 train steps
   assert r["episodes_last_call"] > 0
   assert r["success"] >= 0.8, r["success"]  # one device: ~1.0 after ~5k env steps
+
+
+def test_evaluation_on_the_mesh_equals_the_plain_one(two_device_run):
+  r = two_device_run
+  assert r["eval_mesh_shapes"] == {k: [63] for k in ("success", "return", "length",
+                                                     "nonfinite")}, r["eval_mesh_shapes"]
+  assert r["eval_mesh_max_diff"] == {k: 0.0 for k in r["eval_mesh_max_diff"]}, r
 
 
 @pytest.mark.timeout(600)

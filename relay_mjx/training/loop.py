@@ -276,8 +276,10 @@ def _read_rows(path: str) -> list[dict[str, str]]:
 
 def _evaluate(env, agent, ts, key, episodes) -> dict[str, Any]:
   # params as an argument: every eval of the run reuses one compiled rollout (a policy closing
-  # over its params recompiled the env rollout at each eval)
-  r = evaluate_policy(env, agent.policy_apply, key, episodes, params=agent.policy_params(ts))
+  # over its params recompiled the env rollout at each eval); on the learner's mesh: its
+  # devices share the episodes, and the physics step traced for training is reused
+  r = evaluate_policy(env, agent.policy_apply, key, episodes, params=agent.policy_params(ts),
+                      mesh=agent.mesh)
   s = float(r["success"].mean())
   lo, hi = wilson_ci(float(r["success"].sum()), len(r["success"]))
   return dict(success=s, success_ci95=[lo, hi], episodes=int(len(r["success"])),

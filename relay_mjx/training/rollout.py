@@ -10,12 +10,13 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, PartitionSpec as P
 
 
 def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
                     episode_length: int | None = None, batch: int | None = None,
                     params: Any = None, compiler_options: dict | None = None,
-                    maps: np.ndarray | None = None) -> dict:
+                    maps: np.ndarray | None = None, mesh: Mesh | None = None) -> dict:
   """Runs ``episodes`` episodes of ``policy(obs) -> action`` (batched, deterministic given key).
 
   With ``params`` given, ``policy`` is ``policy(params, obs) -> action`` and the params are an
@@ -31,16 +32,26 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   the rollout's `jax.jit` (e.g. XLA's optimisation level; they change speed, not results).
   ``maps`` (episodes,), for an env on a batch of maps: the map of each episode (default: each
   reset draws one); such an env's results also hold ``map``, each episode's map.
+
+  ``mesh`` (a learner's `jax.sharding.Mesh`): the episodes of each batch are split over its
+  devices (``batch`` is rounded up to a multiple of their number) and ``params`` must be
+  replicated on it, as a training state is. The results are the same as without it. Besides
+  using every device, it traces the rollout in the same context as the learner's own
+  `shard_map` programs, so the physics step a training process has traced already (its jitted
+  `relay_mjx.sim.scene` step) is reused rather than traced again for its evaluations.
   """
   opts = tuple(sorted((compiler_options or {}).items()))  # hashable: part of the cache key
   episode_length = int(episode_length or env.config.episode_length)
   batch = int(batch or episodes)
+  if mesh is not None:
+    batch = -(-batch // mesh.devices.size) * mesh.devices.size
   if params is None:
     closed = policy
     run = functools.partial(_batched_rollout(env, lambda _, obs: closed(obs), episode_length,
-                                             opts), params=None)
+                                             opts, mesh), params=None)
   else:
-    run = functools.partial(_cached_rollout(env, policy, episode_length, opts), params=params)
+    run = functools.partial(_cached_rollout(env, policy, episode_length, opts, mesh),
+                            params=params)
   out = []
   # the env's data (a batch of maps' arrays) is an argument, so that an env that moved on to
   # other maps of the same sizes (`PushEnv.load`) reuses the compiled rollout
@@ -89,16 +100,27 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
   return jax.tree.map(np.asarray, jax.device_get(run(jax.random.split(key, episodes))))
 
 
-def _batched_rollout(env, policy, episode_length, opts=()):
+def _batched_rollout(env, policy, episode_length, opts=(), mesh=None):
   @functools.partial(jax.jit, compiler_options=dict(opts) or None)
   def run(keys, params, maps=None, env_params=None):
-    with _bound(env, env_params):
-      return rollout(keys, params, maps)
+    if mesh is None:
+      return rollout(reset(keys, maps, env_params), params, env_params)
+    # as the learner does it: the resets in one shard_map, the episodes in another that takes
+    # their states as split inputs. The physics step is then traced with the same types as in
+    # the learner's programs (whose env states are split inputs), and its traced form is reused.
+    split = P(mesh.axis_names)  # the episodes over every device of the mesh
+    on_mesh = functools.partial(jax.shard_map, mesh=mesh, check_vma=False)
+    state = on_mesh(reset, in_specs=(split, split, P()), out_specs=split)(keys, maps, env_params)
+    return on_mesh(rollout, in_specs=(split, P(), P()), out_specs=split)(state, params,
+                                                                         env_params)
 
-  def rollout(keys, params, maps):
-    state = (jax.vmap(env.reset)(keys) if maps is None
-             else jax.vmap(lambda k, m: env.reset(k, m))(keys, maps))
-    b = keys.shape[0]
+  def reset(keys, maps, env_params):
+    with _bound(env, env_params):
+      return (jax.vmap(env.reset)(keys) if maps is None
+              else jax.vmap(lambda k, m: env.reset(k, m))(keys, maps))
+
+  def rollout(state, params, env_params):
+    b = state.reward.shape[0]
     z = jnp.zeros(b, jnp.float32)
 
     def body(carry):
@@ -115,7 +137,8 @@ def _batched_rollout(env, policy, episode_length, opts=()):
       return (carry[0] < episode_length) & jnp.any(carry[2] > 0)
 
     init = (jnp.int32(0), state, jnp.ones(b, jnp.float32), z, z, z, z)
-    _, _, _, ret, length, succ, bad = jax.lax.while_loop(running, body, init)
+    with _bound(env, env_params):
+      _, _, _, ret, length, succ, bad = jax.lax.while_loop(running, body, init)
     out = {"success": succ, "return": ret, "length": length, "nonfinite": bad}
     if "map" in state.info:  # a batch of maps: which map each episode ran on
       out["map"] = state.info["map"]
