@@ -2,7 +2,8 @@
 variants of the standby heuristic, on the same episode starts.
 
     python benchmarks/relay_sweep.py --maps maps/heldout_relay maps/heldout_relay_b \
-        [--episodes 64] [--variants before,after] [--out results/relay_heuristic_standby_fix_cpu.json]
+        [--episodes 64] [--variants before,after] [--patience STEPS] \
+        [--out results/relay_heuristic_standby_fix_cpu.json]
 
 Variants of `relay_mjx.agents.heuristic.make_standby_heuristic`:
 - ``after``: today's heuristic (its defaults);
@@ -15,7 +16,9 @@ The room and corridor pushers are `make_heuristic`, as in the relay CLI's ``--he
 file holds, per map and variant, the report row of `relay_mjx.relay.run.summarise` (success
 with its 95% CI, time to delivery, handovers, collisions, interference, wait steps), and per
 folder and variant the pooled success. It is rewritten after every row; ``--resume`` keeps the
-rows of an earlier file of the same episodes and seed.
+rows of an earlier file of the same episodes, seed and handover patience. ``--patience``: the
+relay's ``handover_patience`` (default: the relay config's; 0: a parcel waits at a zone for
+ever, as every relay did before the rule; files without the field are of 0).
 """
 
 from __future__ import annotations
@@ -32,10 +35,10 @@ import jax
 
 from relay_mjx import compile_cache, provenance
 from relay_mjx.envs.relay import RelayEnv
-from relay_mjx.envs.relay import default_config as relay_config
 from relay_mjx.maps.layout import MapError, load_map
 from relay_mjx.relay.route import NoRelay, derive_route
-from relay_mjx.relay.run import _bind_heuristics, evaluate_relay, heuristic_skills, summarise
+from relay_mjx.relay.run import (_bind_heuristics, evaluate_relay, heuristic_skills,
+                                 relay_env_config, summarise)
 from relay_mjx.shipped import REPO
 from relay_mjx.training.rollout import pooled_success
 
@@ -61,7 +64,13 @@ def main(argv=None) -> dict:
   p.add_argument("--variants", default="before,after")
   p.add_argument("--out", default="results/relay_heuristic_standby_fix_cpu.json")
   p.add_argument("--resume", action="store_true")
+  p.add_argument("--patience", type=int, default=None, metavar="STEPS",
+                 help="the relay's handover_patience (default: its config's; 0: wait for ever)")
   a = p.parse_args(argv)
+  if a.patience is not None and a.patience < 0:
+    p.error("--patience must be at least 0")
+  rcfg = relay_env_config(a.patience)
+  patience = int(rcfg.handover_patience)
   variants = [v for v in a.variants.split(",") if v]
   bad = sorted(v for v in variants if v not in VARIANTS and not v.startswith("policy:"))
   if bad or not variants:
@@ -82,9 +91,11 @@ def main(argv=None) -> dict:
   if a.resume and os.path.exists(a.out):
     with open(a.out, encoding="utf-8") as f:
       old = json.load(f)
-    if old.get("episodes") == a.episodes and old.get("seed") == a.seed:
+    if (old.get("episodes") == a.episodes and old.get("seed") == a.seed
+        and old.get("handover_patience", 0) == patience):
       done = old.get("maps", {})
-  payload = dict(name="relay_sweep", episodes=a.episodes, seed=a.seed, variants={
+  payload = dict(name="relay_sweep", episodes=a.episodes, seed=a.seed,
+                 handover_patience=patience, variants={
       v: VARIANTS.get(v, "learned") for v in variants}, folders={g: [os.path.basename(f) for f in fs]
                                                    for g, fs in maps.items()}, maps=done)
   from relay_mjx.training.checkpoint import CheckpointError
@@ -108,12 +119,13 @@ def main(argv=None) -> dict:
         if v in row:
           continue
         t = time.time()
-        env = RelayEnv(layout, route, skills[v].configs, relay_config())
+        env = RelayEnv(layout, route, skills[v].configs, rcfg)
         sk = _bind_heuristics(env, skills[v])
         res = summarise(evaluate_relay(env, sk.act, key, a.episodes))
         row[v] = dict(res, wall_time_s=time.time() - t)
         print(f"[sweep] {name} {v}: success {res['success']:.3f}, wait "
-              f"{res['wait_steps']:.0f} steps, handovers {res['handovers']:.2f} "
+              f"{res['wait_steps']:.0f} steps, handovers {res['handovers']:.2f} (forced "
+              f"{res['forced_handovers']:.2f}) "
               f"({time.time() - t:.0f} s)", flush=True)
         payload["pooled"] = {g: {vv: pooled_success(
             r[vv] for f, r in payload["maps"].items() if f.startswith(g + "/") and vv in r)

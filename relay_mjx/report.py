@@ -299,11 +299,19 @@ def _stale(r: dict, row: str, v: dict) -> str | None:
   return None
 
 
+def _patience(r: dict) -> str:
+  """A relay or sweep report's handover patience: "none" for a report from before the rule
+  (its parcels waited at a zone for ever), as for a run with ``--patience 0``."""
+  p = int(r.get("handover_patience", 0))
+  return f"{p} steps" if p else "none"
+
+
 def _relay_table(res: str) -> str:
   """The relay reports (`python -m relay_mjx.relay --out`), one row per method and map."""
   lines = ["| relay map | method | skills (room / corridor / standby) | actions | success (95% CI) "
-           "| episodes | steps to delivery | handovers | collisions | interference | device | "
-           "commit | file |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "| episodes | steps to delivery | handovers | collisions | interference | handover "
+           "patience | device | commit | file |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
   again = []
   stale_rows = 0
   for path in sorted(glob.glob(os.path.join(res, "relay_*.json"))):
@@ -327,7 +335,7 @@ def _relay_table(res: str) -> str:
           f"| {r['map']} | {method} | {skills} | {v.get('actions', 'mean')} | {v['success']:.3f} "
           f"({lo:.3f}-{hi:.3f}) | {v['episodes']} | {'-' if t is None else f'{t:.0f}'} | "
           f"{v['handovers']:.2f} | {v['collisions']:.1f} | {v['interference']:.1f} | "
-          f"{r['device']} | {_commit(r)} | `results/{name}` |")
+          f"{_patience(r)} | {r['device']} | {_commit(r)} | `results/{name}` |")
   if not again:
     return ""
   note = (f"\n\n{stale_rows} rows are marked stale: code they ran has changed since, so they "
@@ -344,8 +352,8 @@ def _relay_table(res: str) -> str:
 def _relay_sweep_table(res: str) -> str:
   """benchmarks/relay_sweep.py: the heuristic relay per variant of the standby heuristic,
   pooled per folder of maps (files results/relay_heuristic_standby_*.json)."""
-  lines = ["| maps | standby heuristic | delivered (95% CI) | episodes | maps | device | commit | "
-           "file |", "|---|---|---|---|---|---|---|---|"]
+  lines = ["| maps | standby heuristic | delivered (95% CI) | episodes | maps | handover "
+           "patience | device | commit | file |", "|---|---|---|---|---|---|---|---|---|"]
   again = []
   for path in sorted(glob.glob(os.path.join(res, "relay_heuristic_standby_*.json"))):
     r = _load(path)
@@ -357,7 +365,8 @@ def _relay_sweep_table(res: str) -> str:
           continue
         lo, hi = pl["success_ci95"]
         lines.append(f"| {group} | {variant} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
-                     f"{pl['episodes']} | {pl['maps']} | {r['device']} | {_commit(r)} | "
+                     f"{pl['episodes']} | {pl['maps']} | {_patience(r)} | {r['device']} | "
+                     f"{_commit(r)} | "
                      f"`results/{name}` |")
   if not again:
     return ""

@@ -285,3 +285,7 @@ def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path,
   calls.clear()
   sweep.main(args + ["--resume"])
   assert calls == []  # every row was there
+  assert json.loads(out.read_text())["handover_patience"] == 150  # the relay config's default
+  # another handover patience is another sweep: --resume keeps none of its rows
+  r = sweep.main(args + ["--resume", "--patience", "0"])
+  assert len(calls) == 4 and r["handover_patience"] == 0

@@ -103,6 +103,28 @@ def test_coordinator_roles():
   np.testing.assert_allclose(np.asarray(a), [[1.0, 0.0], [0.0, 0.0]], atol=1e-6)
 
 
+def test_a_parcel_waits_for_its_next_robot_only_as_long_as_the_patience():
+  """`coordinator.handover`: a handover waits for the incoming robot, up to ``patience`` steps
+  of waiting; with patience 0 it waits for ever; the last leg's goal is no handover."""
+  b = jnp.bool_
+  def h(at_goal, last, in_place, waited, patience):
+    return tuple(bool(x) for x in C.handover(b(at_goal), b(last), b(in_place),
+                                             jnp.int32(waited), patience))
+  # (hand, waiting, forced)
+  assert h(True, False, True, 0, 150) == (True, False, False)  # in place: at once
+  assert h(True, False, False, 0, 150) == (False, True, False)  # not in place: wait
+  assert h(True, False, False, 149, 150) == (False, True, False)
+  assert h(True, False, False, 150, 150) == (True, False, True)  # patience spent: taken over
+  assert h(True, False, False, 10_000, 0) == (False, True, False)  # 0: for ever
+  assert h(False, False, False, 10_000, 150) == (False, False, False)  # not at the zone
+  assert h(True, True, False, 10_000, 150) == (False, False, False)  # the target: delivered
+  # vmapped over episodes, as the relay env runs it
+  hand, wait, forced = jax.vmap(lambda w: C.handover(b(True), b(False), b(False), w, 3))(
+      jnp.arange(6, dtype=jnp.int32))
+  assert hand.tolist() == forced.tolist() == [False] * 3 + [True] * 3
+  assert wait.tolist() == [True] * 3 + [False] * 3
+
+
 @pytest.fixture(scope="module")
 def corridor_relay():
   lay = load_map("corridor")
@@ -134,6 +156,10 @@ def test_the_heuristic_relay_delivers_on_the_straight_corridor(corridor_relay):
                      compiler_options=RUN_FAST)
   assert r["delivered"].mean() >= 0.75
   assert np.all(r["handovers"][r["delivered"]] == 2)  # P -> zone 0 -> zone 1 -> T
+  # each standby robot was in place in time: no handover was forced by the patience, and the
+  # parcel never waited as long as that at a zone
+  assert np.all(r["forced_handovers"] == 0)
+  assert np.all(r["wait_steps"] < env.config.handover_patience)
   assert np.all(r["t_delivered"][r["delivered"]] < 1200)
   # stopping once all have delivered (the default) changes no outcome: all 1200 steps, the
   # same compiled program
@@ -174,8 +200,10 @@ def test_the_cli_resumes_a_report_cut_short(tmp_path, capsys):
       name="relay", map="corridor", seeds=[0], episode_steps=3, commit="abc", device="gpu",
       skills=heuristic_skills().sources, relay=row, relay_heuristic=row,
       rows_pending=["single_robot_room"])))
-  args = ["--map", "corridor", "--heuristic", "--steps", "3", "--out", str(out), "--resume",
+  # (a report from before the handover patience: its parcels waited at a zone for ever)
+  base = ["--map", "corridor", "--heuristic", "--steps", "3", "--out", str(out), "--resume",
           "--baselines", "relay_heuristic"]
+  args = base + ["--patience", "0"]
   assert relay_main(args + ["--episodes", "2"]) == 0
   rep = json.loads(out.read_text())
   for name in ("relay", "relay_heuristic"):
@@ -191,3 +219,11 @@ def test_the_cli_resumes_a_report_cut_short(tmp_path, capsys):
   assert relay_main(args + ["--episodes", "2", "--impl", "warp"]) == 2
   err = capsys.readouterr().err.strip()
   assert "impl 'jax'" in err and "this run 'warp'" in err and len(err.splitlines()) == 1
+  # nor a run of another handover patience (the default, 150), nor a negative one
+  assert rep["handover_patience"] == 0
+  assert relay_main(base + ["--episodes", "2"]) == 2
+  err = capsys.readouterr().err.strip()
+  assert "handover_patience 0" in err and "this run 150" in err and len(err.splitlines()) == 1
+  with pytest.raises(SystemExit):
+    relay_main(base + ["--episodes", "2", "--patience", "-1"])
+  assert "--patience must be at least 0" in capsys.readouterr().err

@@ -198,5 +198,5 @@ def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path,
   assert len(lines) == 6 and len(stale) == 1  # only relay_a's relay row: the old heuristic
   assert f"relay **stale: run before {commit}" in stale[0] and "relay_a.json" in stale[0]
   assert "1 rows are marked stale" in readme.read_text()
-  assert ("| fresh | after | 0.750 (0.600-0.900) | 128 | 2 | cpu | eeeeeeeeee | "
+  assert ("| fresh | after | 0.750 (0.600-0.900) | 128 | 2 | none | cpu | eeeeeeeeee | "
           "`results/relay_heuristic_standby_fix_x.json` |") in readme.read_text()

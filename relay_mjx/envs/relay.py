@@ -52,6 +52,9 @@ def default_config() -> ml_collections.ConfigDict:
       # the room (the zone is the corridor's mouth: a parcel handed over there still stands in
       # the corridor, where the room robot cannot get behind it); 0: hand over in the zone
       handover_depth=0.35,
+      # steps a parcel at a zone waits for its next robot to be in place; then that robot takes
+      # it over from wherever it is (`coordinator.handover`); 0: wait for ever
+      handover_patience=150,
   ))
 
 
@@ -67,6 +70,8 @@ class RelayState:
   collisions: jax.Array  # () int32 robot-steps in collision
   interference: jax.Array  # () int32 robot-steps a waiting robot stood on the route ahead
   wait_steps: jax.Array  # () int32 steps the parcel waited at a zone for its next robot
+  waited: jax.Array  # () int32 steps it has waited at the current zone (0 after each handover)
+  forced_handovers: jax.Array  # () int32 handovers made when the patience ran out
   roles: jax.Array  # (R,) int32 each robot's role at the last step (coordinator.ROLES)
   key: jax.Array  # the episode's random stream (policies that sample draw from it)
 
@@ -144,7 +149,8 @@ class RelayEnv:
     return RelayState(data=data, leg=z, prev_action=jnp.zeros((r, 2), jnp.float32), steps=z,
                       delivered=jnp.bool_(False), t_delivered=jnp.int32(
                           self.config.episode_length), handovers=z, collisions=z,
-                      interference=z, wait_steps=z, roles=jnp.zeros(r, jnp.int32), key=key)
+                      interference=z, wait_steps=z, waited=z, forced_handovers=z,
+                      roles=jnp.zeros(r, jnp.int32), key=key)
 
   def step(self, state: RelayState, act: Callable[[str, jax.Array], jax.Array]) -> RelayState:
     data, k, prev = state.data, state.leg, state.prev_action
@@ -183,8 +189,8 @@ class RelayEnv:
     nxt = jnp.minimum(k + 1, n_legs - 1)
     incoming = self.leg_robot[nxt]
     in_place = (incoming == active) | sb_ready[incoming]
-    hand = at_goal & (k < n_legs - 1) & in_place
-    waiting = at_goal & (k < n_legs - 1) & ~in_place
+    hand, waiting, forced = C.handover(at_goal, k >= n_legs - 1, in_place, state.waited,
+                                       int(self.config.handover_patience))
     delivered = state.delivered | (at_goal & (k == n_legs - 1))
     # actions: the pusher pushes (holds while the parcel waits at the zone), standby robots
     # stand by, the rest hold still; nothing moves once delivered
@@ -214,4 +220,6 @@ class RelayEnv:
         interference=state.interference + live * jnp.sum(
             sb_way & (roles == C.STANDBY)).astype(jnp.int32),
         wait_steps=state.wait_steps + (live & waiting).astype(jnp.int32),
+        waited=jnp.where(waiting & live, state.waited + 1, 0).astype(jnp.int32),
+        forced_handovers=state.forced_handovers + (live & forced).astype(jnp.int32),
         roles=roles, key=key)

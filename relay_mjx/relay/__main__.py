@@ -33,9 +33,13 @@ def _earlier_rows(a, sources: dict) -> dict:
     raise ResumeError(f"--resume: {a.out} is not a readable report ({e}); move it away or "
                       "drop --resume") from None
   want = dict(map=a.map, skills=sources, seeds=[a.seed],
-              episode_steps=int(a.steps or default_config().episode_length), impl=a.impl)
+              episode_steps=int(a.steps or default_config().episode_length), impl=a.impl,
+              handover_patience=int(default_config().handover_patience if a.patience is None
+                                    else a.patience))
+  # reports before --impl ran on jax; before the handover patience, a parcel waited for ever
+  before = dict(impl="jax", handover_patience=0)
   for k, v in want.items():
-    if old.get(k, "jax" if k == "impl" else None) != v:  # reports before --impl ran on jax
+    if old.get(k, before.get(k)) != v:
       raise ResumeError(f"--resume: {a.out} is of another run ({k} {old.get(k)!r}, this run "
                         f"{v!r}); choose another --out or drop --resume")
   rows = {k: v for k, v in old.items() if isinstance(v, dict) and "success" in v}
@@ -67,6 +71,10 @@ def main(argv=None) -> int:
   p.add_argument("--episodes", type=int, default=1000, help="episodes (default: 1000)")
   p.add_argument("--steps", type=int, default=None, help="episode length (default: 2500)")
   p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--patience", type=int, default=None, metavar="STEPS",
+                 help="steps a parcel at a zone waits for its next robot before that robot "
+                      "takes it over from wherever it is (default: the relay config's, 150; 0: "
+                      "wait for ever)")
   p.add_argument("--no-baselines", action="store_true", help="the relay alone")
   p.add_argument("--baselines", default=",".join(BASELINES),
                  help="comma-separated baselines to run beside the relay (default: all, "
@@ -88,6 +96,8 @@ def main(argv=None) -> int:
     p.error("--episodes must be at least 1")
   if a.resume and not a.out:
     p.error("--resume needs --out (the report to continue)")
+  if a.patience is not None and a.patience < 0:
+    p.error("--patience must be at least 0 (0: a parcel waits at a zone for ever)")
   from relay_mjx import compile_cache, provenance
   compile_cache.enable()
   from relay_mjx.maps.layout import MapError, load_map
@@ -113,7 +123,7 @@ def main(argv=None) -> int:
                        baselines=() if a.no_baselines else [
                            b for b in a.baselines.split(",") if b],
                        log=(lambda *_: None) if a.json else print, on_row=on_row, done=done,
-                       impl=a.impl)
+                       impl=a.impl, patience=a.patience)
   except NoRelay as e:
     print(f"relay_mjx.relay: no valid relay: {e}", file=sys.stderr)
     return 2
@@ -121,7 +131,8 @@ def main(argv=None) -> int:
     print(f"relay_mjx.relay: error: {e}", file=sys.stderr)
     return 2
   if a.video:
-    media = relay_media(layout, skills, a.video, a.seed, a.steps, impl=a.impl)
+    media = relay_media(layout, skills, a.video, a.seed, a.steps, impl=a.impl,
+                        patience=a.patience)
     rep["media"] = media
     if not a.json:
       print(f"[relay] episode 0 drawn: {media['picture']}, {media['video']} "

@@ -6,6 +6,12 @@ still, or backs off the parcel while within ``clear_radius`` of it (`retreat`: a
 just handed the parcel over stands where the next pusher needs to be). A robot that serves two legs in a row stays ACTIVE across them. The parcel changes legs when
 it reaches the current leg's goal and the next leg's robot is in place (`RelayEnv.step`). Some
 robot is always ACTIVE while the parcel is undelivered, so the robots are never all idle.
+
+A parcel at a zone waits for its next robot at most ``patience`` steps (`handover`): a standby
+robot that cannot get in place (blocked, or its waiting spot unreachable) would otherwise hold
+the parcel there to the end of the episode while every other robot stands still. Past the
+patience the next robot takes the parcel over from wherever it is; its pushing skill brings it
+behind the parcel.
 """
 
 from __future__ import annotations
@@ -38,3 +44,17 @@ def retreat(robots_xy, parcel_xy, clear_radius: float):
   away = robots_xy - parcel_xy
   d = jnp.sqrt(jnp.sum(away * away, -1, keepdims=True) + 1e-12)
   return jnp.where(d < clear_radius, away / d, 0.0)
+
+
+def handover(at_goal, last_leg, in_place, waited, patience: int):
+  """The parcel at the current leg's goal: -> (hand, waiting, forced), () bools.
+
+  ``hand``: the next leg starts now: its robot is ``in_place`` (or the same robot), or the
+  parcel has waited ``patience`` steps for it (``forced``; ``patience`` 0: it waits for ever).
+  ``waiting``: the parcel waits at the zone this step (its pusher holds still). ``waited``:
+  steps the parcel has waited at this zone so far. Never both at the last leg's goal (the
+  parcel is delivered there)."""
+  due = at_goal & ~last_leg
+  forced = due & ~in_place & (patience > 0) & (waited >= patience)
+  hand = due & (in_place | forced)
+  return hand, due & ~hand, forced

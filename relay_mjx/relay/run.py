@@ -35,7 +35,8 @@ SKILLS = tuple(DEFAULT_SKILLS)  # ("room", "corridor", "standby")
 def _outcome(s) -> dict[str, jax.Array]:
   """An episode's outcome from its last `RelayState`."""
   return dict(delivered=s.delivered, t_delivered=s.t_delivered, handovers=s.handovers,
-              collisions=s.collisions, interference=s.interference, wait_steps=s.wait_steps)
+              collisions=s.collisions, interference=s.interference, wait_steps=s.wait_steps,
+              forced_handovers=s.forced_handovers)
 
 
 def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
@@ -96,7 +97,8 @@ def summarise(r: dict[str, np.ndarray]) -> dict[str, Any]:
   return dict(success=float(ok.mean()), success_ci95=[lo, hi], episodes=n,
               time_to_delivery_steps=mean(r["t_delivered"][ok]),
               handovers=mean(r["handovers"]), collisions=mean(r["collisions"]),
-              interference=mean(r["interference"]), wait_steps=mean(r["wait_steps"]))
+              interference=mean(r["interference"]), wait_steps=mean(r["wait_steps"]),
+              forced_handovers=mean(r.get("forced_handovers", np.zeros(n))))
 
 
 @dataclasses.dataclass
@@ -182,10 +184,12 @@ def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
 def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
                  steps: int | None = None, baselines=BASELINES, log=print,
                  on_row=None, done: dict[str, Any] | None = None,
-                 impl: str | None = None) -> dict[str, Any]:
+                 impl: str | None = None, patience: int | None = None) -> dict[str, Any]:
   """The relay with ``skills`` and the ``baselines`` (a subset of `BASELINES`; True: all of
   them, False: none) on the same episode starts, every row on MJX implementation ``impl``
-  (`on_backend`; None: the skills' own scenes). ``on_row(report, pending)``, if given, is
+  (`on_backend`; None: the skills' own scenes). ``patience``: the relay's
+  ``handover_patience`` (None: its default; 0: a parcel waits at a zone for ever).
+  ``on_row(report, pending)``, if given, is
   called after each row with the report so far and the names of the rows still to run (the
   CLI writes its file then, so a run cut short keeps the rows it finished). Rows named in
   ``done`` (name -> row, from an earlier report of the same map, skills, seed, episodes and
@@ -196,9 +200,11 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
     raise ValueError(f"unknown baseline(s) {unknown}: choose from {list(BASELINES)}")
   route = derive_route(layout)
   key = jax.random.PRNGKey(seed)
+  rcfg = relay_env_config(patience)
   out = dict(route=route.describe(), legs=[dataclasses.asdict(l) for l in route.legs],
-             skills=skills.sources, episode_steps=int(steps or relay_config().episode_length),
-             impl=impl or skills.configs["room"].scene.get("impl", "jax"))
+             skills=skills.sources, episode_steps=int(steps or rcfg.episode_length),
+             impl=impl or skills.configs["room"].scene.get("impl", "jax"),
+             handover_patience=int(rcfg.handover_patience))
   runs = [("relay", skills, route)]
   trained = any(v != "heuristic" for v in skills.sources.values())
   if "relay_policy_mean" in baselines and trained and skills.sample:  # their mean actions
@@ -215,7 +221,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
       log(f"[relay] {name}: kept from the earlier report (success {done[name]['success']:.3f})")
       continue
     t = time.time()
-    env = RelayEnv(layout, rt, sk.configs, relay_config())
+    env = RelayEnv(layout, rt, sk.configs, rcfg)
     sk = _bind_heuristics(env, sk)
     used = {l.skill for l in rt.legs} | {"standby"}
     res = summarise(evaluate_relay(env, sk.act, key, episodes, steps))
@@ -233,15 +239,27 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
   return out
 
 
+def relay_env_config(patience: int | None = None):
+  """The relay env's config, with ``handover_patience`` set (None: its default)."""
+  cfg = relay_config()
+  if patience is not None:
+    if int(patience) < 0:
+      raise ValueError(f"handover patience {patience}: give a number of steps >= 0 "
+                       "(0: a parcel waits at a zone for ever)")
+    cfg.handover_patience = int(patience)
+  return cfg
+
+
 def relay_media(layout, skills: Skills, out: str, seed: int = 0, steps: int | None = None,
-                every: int = 5, height: int = 240, impl: str | None = None) -> dict[str, Any]:
+                every: int = 5, height: int = 240, impl: str | None = None,
+                patience: int | None = None) -> dict[str, Any]:
   """One relay episode (the first of ``seed``'s key, run alone, on ``impl``: `on_backend`) as
   a top-down picture (``out`` with suffix .png) and a MuJoCo GIF (``out`` with suffix .gif,
   every ``every``-th step). Returns the paths and the episode's outcome."""
   from relay_mjx import render
   skills = on_backend(skills, impl, 1)
   route = derive_route(layout)
-  env = RelayEnv(layout, route, skills.configs, relay_config())
+  env = RelayEnv(layout, route, skills.configs, relay_env_config(patience))
   sk = _bind_heuristics(env, skills)
   tr = trace_relay(env, sk.act, jax.random.PRNGKey(seed), 1, steps)
   stem = os.path.splitext(out)[0]
