@@ -286,6 +286,10 @@ STALE_AFTER = (
     ("fb1f179", "2026-12-17T12:20:39+00:00", "the standby heuristic's fix",
      # single_robot_room has one leg: nobody stands by
      lambda row, v: row != "single_robot_room" and v.get("skills", {}).get("standby") == "heuristic"),
+    # a row whose parcels waited at zones 150 steps in all may hold an episode that waited the
+    # patience (150) at one zone: the rule would have changed it; one that waited less cannot
+    ("f9ecce7", "2026-12-18T01:21:56+00:00", "the handover patience",
+     lambda row, v: float(v.get("wait_steps") or 0) * int(v.get("episodes") or 0) >= 150),
 )
 
 

@@ -184,9 +184,20 @@ def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path,
                                      commit="d" * 40, relay=row(standby),
                                      single_robot_room=row(standby))
   commit, fixed = report.STALE_AFTER[0][:2]
+
+  def waited(date, steps):
+    r = relay(date, "standby_gen")
+    r["relay"] = dict(r["relay"], wait_steps=steps)
+    r["single_robot_room"] = dict(r["single_robot_room"], wait_steps=0.0)
+    return r
   readme = _repo(tmp_path, {"relay_a.json": relay("2026-01-01T00:00:00+00:00", "heuristic"),
                             "relay_b.json": relay("2026-01-01T00:00:00+00:00", "standby_gen"),
                             "relay_c.json": relay(fixed.replace("+", "1+"), "heuristic"),
+                            # parcels that waited 64 x 2.5 = 160 steps at zones, before the
+                            # handover patience (150) and after it
+                            "relay_d.json": waited("2026-12-18T00:00:00+00:00", 2.5),
+                            "relay_e.json": waited("2026-12-19T00:00:00+00:00", 2.5),
+                            "relay_f.json": waited("2026-12-18T00:00:00+00:00", 2.0),
                             "relay_heuristic_standby_fix_x.json": dict(
                                 device="cpu", commit="e" * 40, command="python b.py", pooled=dict(
                                     fresh=dict(after=dict(success=0.75, success_ci95=[0.6, 0.9],
@@ -195,8 +206,10 @@ def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path,
   assert report.main() == 0
   lines = [l for l in readme.read_text().splitlines() if l.startswith("| maze |")]
   stale = [l for l in lines if "**stale" in l]
-  assert len(lines) == 6 and len(stale) == 1  # only relay_a's relay row: the old heuristic
+  # relay_a's relay row (the old heuristic), and relay_d's (long waits before the patience)
+  assert len(lines) == 12 and len(stale) == 2, stale
   assert f"relay **stale: run before {commit}" in stale[0] and "relay_a.json" in stale[0]
-  assert "1 rows are marked stale" in readme.read_text()
+  assert "relay_d.json" in stale[1] and "(the handover patience)" in stale[1]
+  assert "2 rows are marked stale" in readme.read_text()
   assert ("| fresh | after | 0.750 (0.600-0.900) | 128 | 2 | none | cpu | eeeeeeeeee | "
           "`results/relay_heuristic_standby_fix_x.json` |") in readme.read_text()
