@@ -67,9 +67,10 @@ def main(argv=None) -> dict:
   p.add_argument("--patience", type=int, default=None, metavar="STEPS",
                  help="the relay's handover_patience (default: its config's; 0: wait for ever)")
   a = p.parse_args(argv)
-  if a.patience is not None and a.patience < 0:
-    p.error("--patience must be at least 0")
-  rcfg = relay_env_config(a.patience)
+  try:
+    rcfg = relay_env_config(a.patience)
+  except ValueError as e:  # a negative patience
+    p.error(f"--patience: {e}")
   patience = int(rcfg.handover_patience)
   variants = [v for v in a.variants.split(",") if v]
   bad = sorted(v for v in variants if v not in VARIANTS and not v.startswith("policy:"))

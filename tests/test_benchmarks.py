@@ -261,7 +261,7 @@ def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path,
                                  else episodes)
     z = np.zeros(episodes, np.int32)
     return dict(delivered=won, t_delivered=np.where(won, 300, 2500), handovers=z + 2,
-                collisions=z, interference=z, wait_steps=z)
+                collisions=z, interference=z, wait_steps=z, forced_handovers=z)
 
   monkeypatch.setattr(sweep, "evaluate_relay", fake)
   folder = tmp_path / "set"

@@ -23,7 +23,7 @@ def _earlier_rows(a, sources: dict) -> dict:
   """The finished rows of ``a.out`` when it is a report of this very run (map, skills, seed,
   episodes, episode length); none when there is no file yet; `ResumeError` otherwise."""
   import os
-  from relay_mjx.envs.relay import default_config
+  from relay_mjx.relay.run import relay_env_config
   if not os.path.exists(a.out):
     return {}
   try:
@@ -32,10 +32,10 @@ def _earlier_rows(a, sources: dict) -> dict:
   except (OSError, json.JSONDecodeError) as e:
     raise ResumeError(f"--resume: {a.out} is not a readable report ({e}); move it away or "
                       "drop --resume") from None
+  cfg = relay_env_config(a.patience)  # what this run's relay runs with
   want = dict(map=a.map, skills=sources, seeds=[a.seed],
-              episode_steps=int(a.steps or default_config().episode_length), impl=a.impl,
-              handover_patience=int(default_config().handover_patience if a.patience is None
-                                    else a.patience))
+              episode_steps=int(a.steps or cfg.episode_length), impl=a.impl,
+              handover_patience=int(cfg.handover_patience))
   # reports before --impl ran on jax; before the handover patience, a parcel waited for ever
   before = dict(impl="jax", handover_patience=0)
   for k, v in want.items():

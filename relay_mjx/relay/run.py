@@ -98,7 +98,7 @@ def summarise(r: dict[str, np.ndarray]) -> dict[str, Any]:
               time_to_delivery_steps=mean(r["t_delivered"][ok]),
               handovers=mean(r["handovers"]), collisions=mean(r["collisions"]),
               interference=mean(r["interference"]), wait_steps=mean(r["wait_steps"]),
-              forced_handovers=mean(r.get("forced_handovers", np.zeros(n))))
+              forced_handovers=mean(r["forced_handovers"]))
 
 
 @dataclasses.dataclass
