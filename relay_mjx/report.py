@@ -87,6 +87,14 @@ def table() -> str:
         lines.append(f"| {r['name']}: {row['name']} | {row['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                      f"- | {row['episodes']} | - | {row['wall_time_s']:.0f} s | {r['device']} | "
                      f"{_commit(r)} | `results/{name}` |")
+    elif "run" in r and "success" in r:  # `python -m relay_mjx.evaluate --out`: one policy, one map
+      title = os.path.splitext(name)[0]
+      again.append((title, r.get("command")))
+      lo, hi = r["success_ci95"]
+      lines.append(f"| {title}: {r['run']} on {r['map']}, lesson {r['lesson']}"
+                   + "".join(f" `{o}`" for o in r.get("overrides", []))
+                   + f" | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | - | {r['episodes']} | - | - | "
+                   f"{r['device']} | {_commit(r)} | `results/{name}` |")
     elif "success" in r:
       again.append((r["name"], r.get("command")))
       lo, hi = r["success_ci95"]

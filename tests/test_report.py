@@ -30,6 +30,20 @@ def test_table_copies_the_result_files(tmp_path, monkeypatch):
   assert "old table" not in text and text.startswith("# title") and text.endswith("tail text\n")
 
 
+def test_an_evaluation_file_gets_a_row_named_by_its_file(tmp_path, monkeypatch):
+  # what `python -m relay_mjx.evaluate --out` writes: no name, no env steps, the run and map
+  readme = _repo(tmp_path, {"room_l9_on_map_7.json": dict(
+      run="results/policies/room_l9", lesson=3, overrides=["env.goal=0"], map="maps/m7.txt",
+      episodes=128, success=0.1484375, success_ci95=[0.097, 0.220], device="cpu",
+      commit="abc" * 5, command="python -m relay_mjx.evaluate --run results/policies/room_l9")})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert ("| room_l9_on_map_7: results/policies/room_l9 on maps/m7.txt, lesson 3 `env.goal=0` | "
+          "0.148 (0.097-0.220) | - | 128 | - | - | cpu |") in text
+  assert "python -m relay_mjx.evaluate --run results/policies/room_l9" in text
+
+
 def test_perf_table_shows_each_target_and_whether_it_was_met(tmp_path, monkeypatch):
   readme = _repo(tmp_path, {"perf.json": dict(figures=dict(
       sac_vs_brax_sps_ratio=dict(value=1.17, target=">= 1.5", met=False, device="H100",
