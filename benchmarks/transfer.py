@@ -1,13 +1,16 @@
 """Skills on maps they never saw: generated held-out maps and the shipped maps, every relay leg.
 
     python benchmarks/transfer.py --kind room|corridor|standby [--policies room_l3,room_l3_gen]
-        [--heldout-seeds 9200-9299] [--episodes N] [--out results/transfer_<kind>_<device>.json]
+        [--heldout-seeds 9200-9299] [--episodes N] [--set env.KEY=VALUE ...]
+        [--out results/transfer_<kind>_<device>.json]
 
 Each policy runs every task its skill has in a relay on each map (``env.relay_legs=True``: the
 room legs P -> first zone and last zone -> T; the corridor legs zone -> zone; the standby tasks
 at every boundary between two legs), through
 ``relay_mjx.evaluate.evaluate_maps`` (one batch of maps per folder, ``--episodes`` per task, the
-same seed for every policy), on two sets:
+same seed for every policy; ``--set`` changes the env for every policy alike, e.g.
+``env.episode_length=1000``; the policy name ``heuristic`` is the heuristic pusher of a room or
+corridor, a reference of what the maps allow), on two sets:
 
 - ``heldout``: maps the generator makes from seeds in `HELDOUT_SEEDS` (9200-9299 by default;
   no config trains or tunes on 9000-9999), written to a temporary folder and recorded by seed;
@@ -28,6 +31,7 @@ import tempfile
 import time
 
 from relay_mjx import provenance
+from relay_mjx.agents.policy import HEURISTIC_PREFIX
 from relay_mjx.evaluate import evaluate_maps
 from relay_mjx.maps.generate import HELDOUT_SEEDS, generate_text
 from relay_mjx.maps.sets import generated_seeds
@@ -51,9 +55,12 @@ def main(argv=None) -> dict:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--kind", required=True, choices=("room", "corridor", "standby"))
   p.add_argument("--policies", default=None,
-                 help="names under results/policies (default: KIND's single-map and _gen ones)")
+                 help="names under results/policies, or heuristic (default: KIND's single-map "
+                      "and _gen ones)")
   p.add_argument("--heldout-seeds", default="9200-9299")
   p.add_argument("--episodes", type=int, default=16, help="episodes per task of each map")
+  p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE",
+                 help="an env setting for every policy's evaluation (repeatable)")
   p.add_argument("--out", default=None)
   p.add_argument("--picture", type=int, default=4, help="held-out maps drawn (0: none)")
   p.add_argument("--picture-only", action="store_true",
@@ -66,7 +73,9 @@ def main(argv=None) -> dict:
   single = dict(room="room_l3", corridor="corridor_l2", standby="standby")[a.kind]
   names = (a.policies or f"{single},{single}_gen").split(",")
   pol_dir = os.path.join(REPO, "results", "policies")
-  names = [n for n in names if os.path.isdir(os.path.join(pol_dir, n))]
+  if "heuristic" in names and a.kind == "standby":
+    p.error("the heuristic pusher has no standby task: use --policies standby,standby_gen")
+  names = [n for n in names if n == "heuristic" or os.path.isdir(os.path.join(pol_dir, n))]
   if not names:
     p.error("none of the policies is published under results/policies")
   prov = provenance.provenance(" ".join(["python benchmarks/transfer.py"]
@@ -77,7 +86,11 @@ def main(argv=None) -> dict:
   shipped = ("room",) * (a.kind == "room") + SHIPPED
   payload = dict(name=f"transfer_{a.kind}", kind=a.kind, episodes_per_task=a.episodes,
                  heldout_seeds=[seeds.start, seeds.stop - 1], shipped=list(shipped),
+                 overrides=list(a.overrides),
                  policies={}, method=__doc__.split("\n\n", 2)[2].strip(), **prov)
+  overrides = ["env.relay_legs=True", *a.overrides]
+  run_of = lambda n: (HEURISTIC_PREFIX + a.kind if n == "heuristic"
+                      else os.path.join(pol_dir, n))
   with tempfile.TemporaryDirectory() as tmp:
     sets = dict(heldout=os.path.join(tmp, "heldout"), shipped=os.path.join(tmp, "shipped"))
     write_maps(sets["heldout"], seeds)
@@ -95,8 +108,8 @@ def main(argv=None) -> dict:
       payload["policies"][name] = {}
       for split, folder in sets.items():
         t = time.time()
-        r = evaluate_maps(os.path.join(pol_dir, name), folder, episodes=a.episodes, seed=0,
-                          overrides=["env.relay_legs=True"], log=lambda *_: None)
+        r = evaluate_maps(run_of(name), folder, episodes=a.episodes, seed=0,
+                          overrides=overrides, log=lambda *_: None)
         row = dict(pooled=r["pooled"], maps=r["maps"], errors=r["errors"],
                    wall_time_s=time.time() - t)
         payload["policies"][name][split] = row
@@ -109,15 +122,15 @@ def main(argv=None) -> dict:
     if a.picture:
       maps = sorted(os.listdir(sets["heldout"]))[:a.picture]
       payload["picture"] = picture([os.path.join(sets["heldout"], m) for m in maps],
-                                   [os.path.join(pol_dir, n) for n in names],
-                                   os.path.splitext(out)[0] + ".png")
+                                   [run_of(n) for n in names],
+                                   os.path.splitext(out)[0] + ".png", overrides)
       if a.picture_only:
         payload["picture"]["provenance"] = prov
       provenance.write_json(out, payload)
   return payload
 
 
-def picture(map_paths, runs, png: str) -> dict:
+def picture(map_paths, runs, png: str, overrides=("env.relay_legs=True",)) -> dict:
   """One episode of each policy (columns) on each map (rows), every relay leg of its skill:
   the map from above, the parcel's path (orange) and the robot's (blue dashes)."""
   import jax
@@ -135,7 +148,7 @@ def picture(map_paths, runs, png: str) -> dict:
                            squeeze=False)
   drawn = []
   for j, run in enumerate(runs):
-    policy, cfg, _ = _prepare(run, None, ["env.relay_legs=True"])
+    policy, cfg, _ = _prepare(run, None, list(overrides))
     act = lambda o, policy=policy: policy.apply(policy.params, o)
     for i, path in enumerate(map_paths):
       env = make_env(cfg.env_kind, map=path, config=cfg.env).for_evaluation()

@@ -1,10 +1,11 @@
 """Evaluate a trained policy: python -m relay_mjx.evaluate --run DIR [--map FILE | --maps DIR]
 [--lesson N] [--episodes N] [--set env.KEY=VALUE ...] [--json] [--out FILE]
 
-``--run`` is a training workdir or a directory under results/policies/. ``--map`` takes any map
-file in the shipped format (held-out maps included); the policy's env kind and settings come from
-the run's saved config. ``--maps DIR`` evaluates it on every ``*.txt`` map of a folder and
-reports success per map and pooled over them, with 95% CIs; a map that fails to load or to
+``--run`` is a training workdir or a directory under results/policies/ (or ``heuristic:room``,
+``heuristic:corridor``: the heuristic pusher, a reference on the same episodes). ``--map`` takes
+any map file in the shipped format (held-out maps included); the policy's env kind and settings
+come from the run's saved config. ``--maps DIR`` evaluates it on every ``*.txt`` map of a folder
+and reports success per map and pooled over them, with 95% CIs; a map that fails to load or to
 build the env is reported by name with its error, and the others are evaluated.
 ``--set env.scene.max_geom_pairs=4`` and the like evaluate the policy in a changed env (scene
 fields newer than the run included); only ``env.*`` keys may be set.
@@ -24,13 +25,13 @@ def _prepare(run: str, lesson: int | None, overrides: list[str]):
   """(policy, env config with lesson and overrides applied, lesson) of ``run``."""
   import ml_collections
 
-  from relay_mjx.agents.policy import load_policy
+  from relay_mjx.agents.policy import load_any
   from relay_mjx.envs import default_config as env_default_config
   from relay_mjx.envs import lesson_config
   from relay_mjx.sim.scene import SceneSpec
   from relay_mjx.training.config import ConfigError, apply_overrides
 
-  policy = load_policy(run)
+  policy = load_any(run)
   cfg = ml_collections.ConfigDict(policy.config.to_dict())
   # scene fields added since the run was saved are built at SceneSpec's defaults (what a config
   # without them builds); written out here so that --set can reach them
@@ -154,7 +155,8 @@ def main(argv=None) -> int:
                                           "return and episode length.")
   p.add_argument("--run", required=True,
                  help="a training workdir (runs/NAME) or a published policy "
-                      "(results/policies/NAME); required")
+                      "(results/policies/NAME), or heuristic:room / heuristic:corridor (the "
+                      "heuristic pusher); required")
   where = p.add_mutually_exclusive_group()
   where.add_argument("--map", default=None,
                      help="a shipped map name or a map file (default: the run's own map)")

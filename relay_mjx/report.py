@@ -193,13 +193,17 @@ def _transfer_table(res: str) -> str:
         where = (f"{pl['maps']} held-out generated maps (seeds {r['heldout_seeds'][0]}-"
                  f"{r['heldout_seeds'][1]})" if split == "heldout" else
                  f"shipped: {', '.join(r['shipped'])}")
-        rows.append(f"| {r['kind']} | {name} | {where} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f})"
+        changed = " ".join(f"`{o}`" for o in r.get("overrides", []))
+        rows.append(f"| {r['kind']} | {name}{' ' + changed if changed else ''} | {where} | "
+                    f"{pl['success']:.3f} ({lo:.3f}-{hi:.3f})"
                     f" | {pl['episodes']} | {r['device']} | {_commit(r)} | "
                     f"`results/{os.path.basename(path)}` |")
   if not rows:
     return ""
   return ("Skills on maps they never saw (every relay leg of the skill on each map; "
-          "`benchmarks/transfer.py`; the bars: room >= 0.9, corridor >= 0.85 pooled):\n\n"
+          "`benchmarks/transfer.py`; the bars: room >= 0.9, corridor >= 0.85 pooled; "
+          "`heuristic` is the heuristic pusher, a reference of what the maps allow; an env "
+          "setting beside a policy's name changed that row's env, e.g. its episode length):\n\n"
           "| skill | policy | maps | pooled success (95% CI) | episodes | device | commit | file |"
           "\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))

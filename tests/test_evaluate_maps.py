@@ -46,3 +46,25 @@ def test_evaluate_maps_needs_a_folder_of_maps(tmp_path, capsys):
   assert "no such folder" in capsys.readouterr().err
   assert evaluate_main(["--run", ROOM_L1, "--maps", str(tmp_path)]) == 2
   assert "holds no *.txt map" in capsys.readouterr().err
+
+
+def test_the_heuristic_evaluates_as_a_run_and_a_kind_it_cannot_push_is_one_line(tmp_path,
+                                                                                 capsys):
+  # `--run heuristic:room`: the heuristic pusher where a trained policy would be (the transfer
+  # benchmark's reference row); on an open room it delivers, within the env's own episode length
+  d = tmp_path / "maps"
+  d.mkdir()
+  (d / "open.txt").write_text(_room(22, 18, (9, 6), (9, 15)))
+  out = tmp_path / "h.json"
+  assert evaluate_main(["--run", "heuristic:room", "--maps", str(d), "--episodes", "4",
+                        "--out", str(out)]) == 0
+  r = json.loads(out.read_text())
+  assert r["run"] == "heuristic:room" and r["lesson"] == 3
+  m = r["maps"]["open.txt"]
+  assert m["episodes"] == 4 and m["success"] >= 0.75, m
+  assert m["length"] < 250  # each success ended its episode early
+  capsys.readouterr()
+  assert evaluate_main(["--run", "heuristic:standby", "--maps", str(d)]) == 2
+  err = capsys.readouterr().err.strip().splitlines()
+  assert err == ["relay_mjx.evaluate: error: the heuristic pushes (room, corridor), not "
+                 "'standby'"], err

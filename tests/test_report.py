@@ -111,13 +111,22 @@ def test_the_transfer_table_shows_each_policy_on_held_out_and_shipped_maps(tmp_p
       name="transfer_room", kind="room", heldout_seeds=[9200, 9299], shipped=["room", "maze"],
       device="cpu", commit="e" * 40, command="python benchmarks/transfer.py --kind room",
       policies=dict(room_l3=dict(heldout=dict(pooled=pooled(0.23, 3200)),
-                                 shipped=dict(pooled=None))))})
+                                 shipped=dict(pooled=None)))),
+      # a run with a changed env: its rows say how
+      "transfer_room_long_cpu.json": dict(
+      name="transfer_room", kind="room", heldout_seeds=[9200, 9299], shipped=["room"],
+      device="cpu", commit="f" * 40, command="python benchmarks/transfer.py --kind room --set x",
+      overrides=["env.episode_length=1000"],
+      policies=dict(heuristic=dict(heldout=dict(pooled=pooled(0.8, 1600)))))})
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   text = readme.read_text()
   assert ("| room | room_l3 | 3 held-out generated maps (seeds 9200-9299) | 0.230 (0.130-0.280) "
           "| 3200 | cpu | eeeeeeeeee | `results/transfer_room_cpu.json` |") in text
   assert "shipped: room, maze" not in text  # a set with no episodes has no row
+  assert ("| room | heuristic `env.episode_length=1000` | 3 held-out generated maps (seeds "
+          "9200-9299) | 0.800 (0.700-0.850) | 1600 | cpu | ffffffffff | "
+          "`results/transfer_room_long_cpu.json` |") in text
 
 
 def test_the_map_batch_table_shows_the_step_ratio(tmp_path, monkeypatch):
