@@ -42,12 +42,22 @@ def device_name() -> str:
   return getattr(d, "device_kind", d.platform)
 
 
+def this_command() -> str:
+  """This process's command line, as typed: ``python -m NAME ...`` for a module run with ``-m``
+  (whose ``sys.argv[0]`` is the module's file path, not what was typed)."""
+  python = os.path.basename(sys.executable)
+  spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+  if spec is None or not spec.name:  # a script (or an interactive session)
+    return " ".join([python, *sys.argv])
+  name = spec.name.removesuffix(".__main__")  # a package's __main__: the package's name
+  return " ".join([python, "-m", name, *sys.argv[1:]])
+
+
 def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
   out = dict(
       commit=git_commit(), device=device_name(), jax=jax.__version__,
       num_devices=jax.device_count(),
-      command=command if command is not None else " ".join([os.path.basename(sys.executable)]
-                                                            + sys.argv),
+      command=command if command is not None else this_command(),
       date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
   if jax.config.jax_compilation_cache_dir:  # programs may have come from the persistent cache
     out["compile_cache"] = jax.config.jax_compilation_cache_dir
