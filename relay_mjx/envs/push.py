@@ -57,6 +57,12 @@ def base_config() -> ml_collections.ConfigDict:
       # field's direction at the parcel, as observed at the last step): with "field" every push
       # down a corridor looks alike whichever way the corridor runs
       obs_frame="world",
+      # residual policy learning: "heuristic" drives the robot with the heuristic pusher's
+      # action (relay_mjx.agents.heuristic, from the same observation) plus residual_scale
+      # times the policy's action, clipped to [-1, 1]: a policy at zero is the heuristic,
+      # whatever the map; "" (default): the policy's action alone
+      residual="",
+      residual_scale=0.5,
       scene=ml_collections.ConfigDict(dict(
           num_robots=1, robot_radius=0.08, robot_mass=3.0, robot_kv=60.0, max_speed=0.5,
           parcel_half=0.15, parcel_mass=2.0, parcel_damping=4.0, parcel_frictionloss=3.0,
@@ -477,10 +483,22 @@ class PushEnv(Env):
       info["map"] = m
     return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
+  def residual_action(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+    """The action that drives the robot, given the observation and the policy's action: with
+    ``residual`` set, the heuristic's action at ``obs`` plus ``residual_scale`` times
+    ``action``; both clipped to [-1, 1]. The relay applies the same to a residual skill."""
+    a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+    if not self.config.get("residual", ""):
+      return a
+    if getattr(self, "_base", None) is None:
+      from relay_mjx.agents.heuristic import make_heuristic
+      self._base = make_heuristic(self)
+    return jnp.clip(self._base(obs) + self.config.residual_scale * a, -1.0, 1.0)
+
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self.config
     m = state.info.get("map", 0)
-    a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+    a = self.residual_action(state.obs, action)
     ctrl = jnp.zeros(self.scene.mj_model.nu, jnp.float32)
     # the action is in the frame the last observation was in
     a_world = geo.from_frame(state.info["frame"], a)

@@ -156,6 +156,9 @@ class StandbyEnv(PushEnv):
     raise ValueError(f"{layout.source}: standby task {task}: no room beside zone {wait}")
 
   def __init__(self, config, layout=None, layouts=None, **batch):
+    if config.get("residual", ""):
+      raise ValueError("the standby env has no residual: env.residual is for the pushing "
+                       "skills (room, corridor)")
     super().__init__(config, layout, layouts, **batch)  # batch: sizes, headroom
     if self.spec.num_robots < 2:
       raise ValueError("standby env needs scene.num_robots >= 2 (a pusher and a waiting robot)")

@@ -171,13 +171,32 @@ def on_backend(sk: Skills, impl: str | None, episodes: int) -> Skills:
   return dataclasses.replace(sk, configs=configs)
 
 
+@dataclasses.dataclass(frozen=True)
+class ResidualSkill:
+  """A policy trained with ``env.residual`` as the relay runs it: its leg env's
+  `residual_action` (the heuristic's action plus the policy's, scaled) of the policy's action,
+  as in training."""
+  policy: Any
+  env: Any  # a leg env of the skill: its observation layout and residual settings
+
+  def __call__(self, obs):
+    return self.env.residual_action(obs, self.policy(obs))
+
+  def sample(self, obs, key):
+    draw = getattr(self.policy, "sample", None)
+    return self.env.residual_action(obs, draw(obs, key) if draw else self.policy(obs))
+
+
 def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
   """Heuristic pushers read the obs layout of the leg env they push in (same for every leg of
-  a skill)."""
+  a skill); so does the heuristic inside a residual policy (`ResidualSkill`)."""
   pol = dict(sk.policies)
   for leg, lenv in zip(env.legs, env.leg_envs):
     if sk.sources[leg.skill] == "heuristic" and leg.skill not in pol:
       pol[leg.skill] = make_heuristic(lenv)
+    elif (sk.configs[leg.skill].get("residual", "") and leg.skill in pol
+          and not isinstance(pol[leg.skill], ResidualSkill)):
+      pol[leg.skill] = ResidualSkill(pol[leg.skill], lenv)
   return dataclasses.replace(sk, policies=pol)
 
 

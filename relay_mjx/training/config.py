@@ -212,6 +212,8 @@ _CHECKS = {
     "sac.tau": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "sac.reward_scaling": (lambda v: v > 0, "> 0"),
     "env.episode_length": (lambda v: v > 0, _POSITIVE),
+    "env.residual": (lambda v: v in ("", "heuristic"), "'' (off) or 'heuristic'"),
+    "env.residual_scale": (lambda v: v > 0, "> 0"),
     "train.num_timesteps": (lambda v: v > 0, _POSITIVE),
     "train.max_wall_time_s": (lambda v: v > 0, "> 0 (seconds)"),
     "train.steps_per_call": (lambda v: v > 0, _POSITIVE),

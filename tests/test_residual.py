@@ -1,0 +1,86 @@
+"""Residual policy learning (``env.residual="heuristic"``): the robot moves at the heuristic
+pusher's action plus ``residual_scale`` times the policy's, in training, evaluation and the relay
+alike."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from relay_mjx import load_map, make_env
+from relay_mjx.agents.heuristic import make_heuristic
+from relay_mjx.envs.relay import RelayEnv
+from relay_mjx.relay.route import derive_route
+from relay_mjx.relay.run import ResidualSkill, _bind_heuristics, heuristic_skills
+from relay_mjx.training.config import ConfigError, load, validate
+
+STEPS, BATCH = 12, 4
+
+
+def _rollout(env, act):
+  """(qpos, obs) after each of STEPS steps of ``act(obs)``, for BATCH lesson-3 starts."""
+  def one(key):
+    def body(s, _):
+      s = env.step(s, act(s.obs))
+      return s, (s.data.qpos, s.obs)
+    return jax.lax.scan(body, env.reset(key), None, STEPS)[1]
+  return jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(7), BATCH))
+
+
+def test_a_residual_policy_at_zero_is_the_heuristic_step_for_step():
+  plain = make_env("room", lesson=3)
+  resid = make_env("room", lesson=3, residual="heuristic", residual_scale=0.5)
+  assert resid.observation_size == plain.observation_size  # the same observation
+  heuristic = make_heuristic(plain)
+  q_h, o_h = _rollout(plain, heuristic)
+  q_r, o_r = _rollout(resid, lambda obs: jnp.zeros(obs.shape[:-1] + (2,)))
+  np.testing.assert_allclose(np.asarray(q_r), np.asarray(q_h), atol=1e-5)
+  np.testing.assert_allclose(np.asarray(o_r), np.asarray(o_h), atol=1e-5)
+  assert float(jnp.abs(q_h[:, -1] - q_h[:, 0]).max()) > 0.05  # the robots did move
+  # a policy's action shifts the heuristic's by residual_scale times it, clipped to [-1, 1]
+  obs = o_h[:, 3]
+  a = jnp.asarray([[0.4, -0.2], [1.0, 1.0], [-3.0, 0.0], [0.0, 0.0]])
+  want = jnp.clip(heuristic(obs) + 0.5 * jnp.clip(a, -1, 1), -1, 1)
+  np.testing.assert_allclose(np.asarray(resid.residual_action(obs, a)), np.asarray(want),
+                             atol=1e-6)
+  np.testing.assert_allclose(np.asarray(plain.residual_action(obs, a)),
+                             np.asarray(jnp.clip(a, -1, 1)))
+
+
+def test_the_relay_runs_a_residual_skill_as_it_was_trained():
+  lay = load_map("corridor")
+  sk = heuristic_skills()
+  room_cfg = sk.configs["room"].copy_and_resolve_references()
+  room_cfg.residual = "heuristic"
+  policy = lambda obs: jnp.full(obs.shape[:-1] + (2,), 0.3)  # a stand-in trained policy
+  sk = dataclasses.replace(sk, configs=dict(sk.configs, room=room_cfg),
+                           policies=dict(sk.policies, room=policy),
+                           sources=dict(sk.sources, room="a_residual_policy"))
+  env = RelayEnv(lay, derive_route(lay), sk.configs)
+  bound = _bind_heuristics(env, sk)
+  assert isinstance(bound.policies["room"], ResidualSkill)
+  assert _bind_heuristics(env, bound).policies["room"] is bound.policies["room"]  # once
+  assert not isinstance(bound.policies["corridor"], ResidualSkill)  # heuristic: as it is
+  leg = next(l for l, e in zip(env.legs, env.leg_envs) if l.skill == "room")
+  lenv = env.leg_envs[env.legs.index(leg)]
+  obs = jax.random.normal(jax.random.PRNGKey(0), (3, lenv.observation_size))
+  want = jnp.clip(make_heuristic(lenv)(obs) + 0.5 * 0.3, -1, 1)
+  np.testing.assert_allclose(np.asarray(bound.act("room", obs, None)), np.asarray(want),
+                             atol=1e-6)
+
+
+def test_residual_settings_are_checked():
+  cfg = load("room_l3_gen_residual")
+  assert cfg.env.residual == "heuristic" and not cfg.init_from
+  validate(cfg)
+  with cfg.unlocked():
+    cfg.env.residual = "room_l3"
+  with pytest.raises(ConfigError, match="env.residual='room_l3': must be '' \\(off\\) or "
+                                        "'heuristic'"):
+    validate(cfg)
+  with pytest.raises(ValueError, match="the standby env has no residual"):
+    make_env("standby", residual="heuristic")
