@@ -5,6 +5,14 @@ learned nothing yet already pushes like the heuristic on any map, and what it le
 correction. Maps and legs as `room_l3_gen` (generator seeds 0-255, fresh seeds as it trains;
 9000-9999 held out). Fresh networks: a warm start from `room_l3` would add that policy's whole
 action to the heuristic's.
+
+The wall-contact penalty is a tenth of the room lessons' (-0.05 a step instead of -0.5). On
+training maps gen:0-15 (room legs, 64 episodes of 250 steps, `benchmarks/reward_terms.py`) the
+heuristic delivers 0.67 of its parcels and `room_l3` 0.28, yet the heuristic's return is the
+lower (-6.0 against +6.7): its 58 steps of wall contact an episode cost it -29, more than
+delivering earns (progress +9.8, success +6.7). At -0.5 the reward prefers keeping off the walls
+to delivering, and a first run of this config at -0.5 fell from the heuristic's success to
+0.3-0.47 on its training maps within 180k steps while its return rose.
 """
 
 from relay_mjx.training.config import train_config
@@ -16,5 +24,6 @@ def get_config():
   c.env.relay_legs = True
   c.env.residual = "heuristic"
   c.env.residual_scale = 0.5
+  c.env.reward.scales.collision = -0.05
   c.train.map_refresh_every = 2_000_000
   return c
