@@ -289,3 +289,20 @@ def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path,
   # another handover patience is another sweep: --resume keeps none of its rows
   r = sweep.main(args + ["--resume", "--patience", "0"])
   assert len(calls) == 4 and r["handover_patience"] == 0
+
+
+def test_reward_terms_add_up_to_the_return_and_refuse_held_out_maps(tmp_path, capsys):
+  bench = _load("reward_terms")
+  with pytest.raises(SystemExit):
+    bench.main(["--maps", "gen:9200-9201"])
+  assert "are held out; diagnose the reward on training seeds" in capsys.readouterr().err
+  out = tmp_path / "terms.json"
+  r = bench.main(["--maps", "gen:0-1", "--policies", "", "--episodes", "4",
+                  "--set", "env.episode_length=6", "--set", "env.reward.scales.collision=-2.0",
+                  "--out", str(out)])
+  assert json.loads(out.read_text())["policies"].keys() == {"heuristic"}
+  h = r["policies"]["heuristic"]
+  assert r["scales"]["collision"] == -2.0 and 0 < h["length"] <= 6
+  # the terms, scaled as the reward scales them, are the whole return
+  assert abs(sum(h["terms"].values()) - h["return"]) < 1e-4, h
+  assert h["terms"]["reach"] != 0.0  # the robots moved towards their push points

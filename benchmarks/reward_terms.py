@@ -1,0 +1,122 @@
+"""What each reward term adds up to in an episode, for the heuristic pusher and trained policies on
+the same starts: whether the reward ranks the policies as their success does.
+
+    python benchmarks/reward_terms.py [--kind room] [--maps gen:0-15] [--policies room_l3,...]
+        [--episodes 64] [--set env.KEY=VALUE ...] [--out results/reward_terms_<kind>_<device>.json]
+
+Every policy acts deterministically (its mean action) from the same ``--episodes`` starts of the
+kind's last lesson on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``; training
+seeds by default: a diagnosis of the reward must not look at held-out maps), each episode to its
+first ``done`` or ``env.episode_length`` steps. Per policy the file holds the success rate, the
+mean episode length and return, and each term's mean sum per episode, scaled as the reward
+scales it (``env.reward.scales``; a `--set env.reward.scales.KEY=V` changes them for every
+policy alike).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+from relay_mjx import make_env, provenance
+from relay_mjx.agents.policy import HEURISTIC_PREFIX, load_any
+from relay_mjx.envs import LESSONS, default_config
+from relay_mjx.shipped import REPO
+from relay_mjx.training.config import ConfigError, apply_overrides
+from relay_mjx.maps.generate import HELDOUT_SEEDS
+from relay_mjx.maps.sets import generated_seeds
+
+
+def episode_terms(env, act, key, episodes: int) -> dict[str, float]:
+  """Means over ``episodes`` episodes of ``act(obs)`` on ``env``: success, length, return and
+  each reward term's scaled sum."""
+  steps = int(env.config.episode_length)
+
+  def run(keys):
+    def body(c, _):
+      s, alive = c
+      ns = jax.vmap(env.step)(s, act(s.obs))
+      out = {k.split("/", 1)[1]: v * alive for k, v in ns.metrics.items()
+             if k.startswith("reward/")}
+      out.update(success=ns.metrics["success"] * alive, length=alive, reward=ns.reward * alive)
+      return (ns, alive * (1.0 - ns.done)), out
+    s0 = jax.vmap(env.reset)(keys)
+    _, per_step = jax.lax.scan(body, (s0, jnp.ones(keys.shape[0])), None, steps)
+    return jax.tree.map(lambda x: x.sum(0).mean(), per_step)
+
+  r = jax.jit(run)(jax.random.split(key, episodes))
+  scales = env.config.reward.scales
+  return dict(success=float(r["success"]), length=float(r["length"]),
+              **{"return": float(r["reward"])},
+              terms={k: float(r[k]) * float(scales[k]) for k in scales})
+
+
+def main(argv=None) -> dict:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--kind", default="room", choices=("room", "corridor"))
+  p.add_argument("--maps", default="gen:0-15")
+  p.add_argument("--policies", default="room_l3,room_l3_gen",
+                 help="names under results/policies, beside the heuristic")
+  p.add_argument("--episodes", type=int, default=64)
+  p.add_argument("--seed", type=int, default=1)
+  p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE")
+  p.add_argument("--out", default=None)
+  a = p.parse_args(argv)
+  if a.maps.startswith("gen:") and any(s in HELDOUT_SEEDS for s in generated_seeds(a.maps)):
+    p.error(f"--maps {a.maps}: seeds {HELDOUT_SEEDS.start}-{HELDOUT_SEEDS.stop - 1} are held "
+            "out; diagnose the reward on training seeds")
+  prov = provenance.provenance(" ".join(["python benchmarks/reward_terms.py"]
+                                        + (argv if argv is not None else sys.argv[1:])))
+  lesson = max(LESSONS[a.kind])
+  cfg = default_config(a.kind, lesson)
+  with cfg.unlocked():
+    cfg.maps, cfg.relay_legs = a.maps, True
+  try:
+    env_cfg = apply_overrides(_wrap(cfg), a.overrides).env
+  except ConfigError as e:
+    p.error(str(e))
+  env = make_env(a.kind, config=env_cfg)
+  names = [n for n in a.policies.split(",") if n]
+  pol_dir = os.path.join(REPO, "results", "policies")
+  rows = {}
+  for name in ["heuristic", *names]:
+    t = time.time()
+    pol = load_any(HEURISTIC_PREFIX + a.kind if name == "heuristic"
+                   else os.path.join(pol_dir, name))
+    if pol.env_kind != a.kind:
+      p.error(f"{name}: a {pol.env_kind} policy, not a {a.kind} one")
+    # the policy's own env settings where they change what it is (a residual policy acts
+    # through the heuristic); the reward and the episodes stay this run's, the same for all
+    penv = env
+    if pol.config.env.get("residual", ""):
+      pcfg = env_cfg.copy_and_resolve_references()
+      pcfg.residual, pcfg.residual_scale = pol.config.env.residual, pol.config.env.residual_scale
+      penv = make_env(a.kind, config=pcfg)
+    act = (lambda o, pol=pol: pol.apply(pol.params, o))
+    rows[name] = dict(episode_terms(penv, act, jax.random.PRNGKey(a.seed), a.episodes),
+                      wall_time_s=time.time() - t)
+    r = rows[name]
+    print(f"[reward_terms] {name}: success {r['success']:.3f}, return {r['return']:.2f}, "
+          + ", ".join(f"{k} {v:+.2f}" for k, v in r["terms"].items()), flush=True)
+  out = a.out or os.path.join(REPO, "results", f"reward_terms_{a.kind}_"
+                              f"{'cpu' if jax.devices()[0].platform == 'cpu' else 'gpu'}.json")
+  payload = dict(name=f"reward_terms_{a.kind}", kind=a.kind, lesson=lesson, maps=a.maps,
+                 episodes=a.episodes, seed=a.seed, overrides=list(a.overrides),
+                 scales=env.config.reward.scales.to_dict(), policies=rows,
+                 method=__doc__.split("\n\n", 2)[2].strip(), **prov)
+  provenance.write_json(out, payload)
+  return payload
+
+
+def _wrap(env_cfg):
+  import ml_collections
+  return ml_collections.ConfigDict(dict(env=env_cfg))
+
+
+if __name__ == "__main__":
+  main()
