@@ -162,8 +162,8 @@ def table() -> str:
             f"notebook at full size {n['notebook_s']:.0f} s; {n['total_s']:.0f} s in all, "
             f"{'with' if n['video_shown'] else 'without'} the video of a trained policy "
             f"(the bar: {n['bar_s']:.0f} s).")
-  out += "".join("\n\n" + t for t in (_transfer_table(res), _map_batch_table(res),
-                                       _backend_table(res)) if t)
+  out += "".join("\n\n" + t for t in (_transfer_table(res), _reward_terms_table(res),
+                                       _map_batch_table(res), _backend_table(res)) if t)
   relay = _relay_table(res)
   if relay:
     out += "\n\n" + relay
@@ -206,6 +206,34 @@ def _transfer_table(res: str) -> str:
           "setting beside a policy's name changed that row's env, e.g. its episode length):\n\n"
           "| skill | policy | maps | pooled success (95% CI) | episodes | device | commit | file |"
           "\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+          + _reproduce_list(again))
+
+
+def _reward_terms_table(res: str) -> str:
+  """benchmarks/reward_terms.py: what each reward term adds up to in an episode, per policy on
+  the same starts, beside its success."""
+  rows, again = [], []
+  for path in sorted(glob.glob(os.path.join(res, "reward_terms_*.json"))):
+    r = _load(path)
+    if "policies" not in r:
+      continue
+    name = f"`results/{os.path.basename(path)}`"
+    again.append((name, r.get("command")))
+    terms = list(r["scales"])
+    changed = " ".join(f"`{o}`" for o in r.get("overrides", [])) or "-"
+    for pol, row in r["policies"].items():
+      rows.append(f"| {r['kind']} | {r['maps']} | {changed} | {pol} | {row['success']:.3f} | "
+                  f"{row['return']:+.2f} | "
+                  + " | ".join(f"{row['terms'][t]:+.2f}" for t in terms)
+                  + f" | {r['episodes']} | {r['device']} | {_commit(r)} | {name} |")
+  if not rows:
+    return ""
+  return ("What the reward pays for (`benchmarks/reward_terms.py`: every reward term's sum per "
+          "episode, as scaled, mean over the same starts; the policies act with their mean "
+          "action; training maps, every relay leg):\n\n"
+          f"| skill | maps | reward changed | policy | success rate | return | "
+          + " | ".join(f"{t} term" for t in terms) + " | episodes | device | commit | file |\n|"
+          + "---|" * (10 + len(terms)) + "\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))
 
 
