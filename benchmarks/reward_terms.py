@@ -4,8 +4,8 @@ the same starts: whether the reward ranks the policies as their success does.
     python benchmarks/reward_terms.py [--kind room] [--maps gen:0-15] [--policies room_l3,...]
         [--episodes 64] [--set env.KEY=VALUE ...] [--out results/reward_terms_<kind>_<device>.json]
 
-Every policy acts deterministically (its mean action) from the same ``--episodes`` starts of the
-kind's last lesson on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``; training
+Every policy acts deterministically (its mean action), in the env it was trained in (its
+observation frame, residual, scene), from the same ``--episodes`` starts of the kind's last lesson on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``; training
 seeds by default: a diagnosis of the reward must not look at held-out maps), each episode to its
 first ``done`` or ``env.episode_length`` steps. Per policy the file holds the success rate, the
 mean episode length and return, and each term's mean sum per episode, scaled as the reward
@@ -86,17 +86,11 @@ def main(argv=None) -> dict:
   rows = {}
   for name in ["heuristic", *names]:
     t = time.time()
-    pol = load_any(HEURISTIC_PREFIX + a.kind if name == "heuristic"
-                   else os.path.join(pol_dir, name))
+    run = HEURISTIC_PREFIX + a.kind if name == "heuristic" else os.path.join(pol_dir, name)
+    pol = load_any(run)
     if pol.env_kind != a.kind:
       p.error(f"{name}: a {pol.env_kind} policy, not a {a.kind} one")
-    # the policy's own env settings where they change what it is (a residual policy acts
-    # through the heuristic); the reward and the episodes stay this run's, the same for all
-    penv = env
-    if pol.config.env.get("residual", ""):
-      pcfg = env_cfg.copy_and_resolve_references()
-      pcfg.residual, pcfg.residual_scale = pol.config.env.residual, pol.config.env.residual_scale
-      penv = make_env(a.kind, config=pcfg)
+    penv = env if name == "heuristic" else make_env(a.kind, config=_acting(run, env_cfg))
     act = (lambda o, pol=pol: pol.apply(pol.params, o))
     rows[name] = dict(episode_terms(penv, act, jax.random.PRNGKey(a.seed), a.episodes),
                       wall_time_s=time.time() - t)
@@ -111,6 +105,24 @@ def main(argv=None) -> dict:
                  method=__doc__.split("\n\n", 2)[2].strip(), **prov)
   provenance.write_json(out, payload)
   return payload
+
+
+# what the benchmark sets for every policy alike (the task: maps, starts, episode length,
+# reward); the rest of the env (what a policy observes and how its action moves the robot: the
+# observation frame, a residual, the scene) is each policy's own, as it was trained
+TASK_KEYS = ("map", "maps", "relay_legs", "lesson", "start", "episode_length", "reward")
+
+
+def _acting(run: str, env_cfg):
+  """The env config policy ``run`` runs in here: its own, with this run's task (`TASK_KEYS`)."""
+  from relay_mjx.evaluate import _prepare
+  _, cfg, _ = _prepare(run, None, [])
+  own = cfg.env.copy_and_resolve_references()
+  with own.unlocked():
+    for k in TASK_KEYS:
+      if k in env_cfg:
+        own[k] = env_cfg[k]
+  return own
 
 
 def _wrap(env_cfg):

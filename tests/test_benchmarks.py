@@ -306,3 +306,17 @@ def test_reward_terms_add_up_to_the_return_and_refuse_held_out_maps(tmp_path, ca
   # the terms, scaled as the reward scales them, are the whole return
   assert abs(sum(h["terms"].values()) - h["return"]) < 1e-4, h
   assert h["terms"]["reach"] != 0.0  # the robots moved towards their push points
+
+
+def test_reward_terms_runs_each_policy_in_its_own_frame_on_the_shared_task():
+  bench = _load("reward_terms")
+  from relay_mjx.envs import default_config
+  task = default_config("corridor", 2)
+  with task.unlocked():
+    task.maps, task.relay_legs = "gen:0-3", True
+    task.reward.scales.collision = -7.0
+  own = bench._acting(os.path.join(ROOT, "results", "policies", "corridor_l2"), task)
+  assert own.obs_frame == "field" != task.obs_frame  # it was trained in the field frame
+  # the task is the benchmark's: the same starts, maps and reward for every policy
+  assert own.start.to_dict() == task.start.to_dict() and own.maps == "gen:0-3"
+  assert own.reward.scales.collision == -7.0 and own.relay_legs
