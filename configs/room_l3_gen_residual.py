@@ -11,8 +11,8 @@ training maps gen:0-15 (room legs, 64 episodes of 250 steps, `benchmarks/reward_
 heuristic delivers 0.67 of its parcels and `room_l3` 0.28, yet the heuristic's return is the
 lower (-6.0 against +6.7): its 58 steps of wall contact an episode cost it -29, more than
 delivering earns (progress +9.8, success +6.7). At -0.5 the reward prefers keeping off the walls
-to delivering, and a first run of this config at -0.5 fell from the heuristic's success to
-0.3-0.47 on its training maps within 180k steps while its return rose.
+to delivering, and a first run of this config at -0.5 stayed at 0.30-0.47 on its training maps
+for 300k steps while its return rose (results/checks/room_l3_gen_residual_collision0.5_cpu/).
 """
 
 from relay_mjx.training.config import train_config
