@@ -24,7 +24,8 @@ import jax
 import jax.numpy as jnp
 
 from relay_mjx import make_env, provenance
-from relay_mjx.agents.policy import HEURISTIC_PREFIX, load_any
+from relay_mjx.agents.heuristic import PUSHERS
+from relay_mjx.agents.policy import load_any
 from relay_mjx.envs import LESSONS, default_config
 from relay_mjx.shipped import REPO
 from relay_mjx.training.config import ConfigError, apply_overrides
@@ -61,7 +62,7 @@ def main(argv=None) -> dict:
   p.add_argument("--kind", default="room", choices=("room", "corridor"))
   p.add_argument("--maps", default="gen:0-15")
   p.add_argument("--policies", default="room_l3,room_l3_gen",
-                 help="names under results/policies, beside the heuristic")
+                 help="names under results/policies (or heuristic_walls), beside the heuristic")
   p.add_argument("--episodes", type=int, default=64)
   p.add_argument("--seed", type=int, default=1)
   p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE")
@@ -84,13 +85,13 @@ def main(argv=None) -> dict:
   names = [n for n in a.policies.split(",") if n]
   pol_dir = os.path.join(REPO, "results", "policies")
   rows = {}
-  for name in ["heuristic", *names]:
+  for name in ["heuristic", *[n for n in names if n != "heuristic"]]:
     t = time.time()
-    run = HEURISTIC_PREFIX + a.kind if name == "heuristic" else os.path.join(pol_dir, name)
+    run = f"{name}:{a.kind}" if name in PUSHERS else os.path.join(pol_dir, name)
     pol = load_any(run)
     if pol.env_kind != a.kind:
       p.error(f"{name}: a {pol.env_kind} policy, not a {a.kind} one")
-    penv = env if name == "heuristic" else make_env(a.kind, config=_acting(run, env_cfg))
+    penv = env if name in PUSHERS else make_env(a.kind, config=_acting(run, env_cfg))
     act = (lambda o, pol=pol: pol.apply(pol.params, o))
     rows[name] = dict(episode_terms(penv, act, jax.random.PRNGKey(a.seed), a.episodes),
                       wall_time_s=time.time() - t)

@@ -10,7 +10,8 @@ at every boundary between two legs), through
 ``relay_mjx.evaluate.evaluate_maps`` (one batch of maps per folder, ``--episodes`` per task, the
 same seed for every policy; ``--set`` changes the env for every policy alike, e.g.
 ``env.episode_length=1000``; the policy name ``heuristic`` is the heuristic pusher of a room or
-corridor, a reference of what the maps allow), on two sets:
+corridor, a reference of what the maps allow, and ``heuristic_walls`` the one that slides along
+walls), on two sets:
 
 - ``heldout``: maps the generator makes from seeds in `HELDOUT_SEEDS` (9200-9299 by default;
   no config trains or tunes on 9000-9999), written to a temporary folder and recorded by seed;
@@ -31,7 +32,7 @@ import tempfile
 import time
 
 from relay_mjx import provenance
-from relay_mjx.agents.policy import HEURISTIC_PREFIX
+from relay_mjx.agents.heuristic import PUSHERS
 from relay_mjx.evaluate import evaluate_maps
 from relay_mjx.maps.generate import HELDOUT_SEEDS, generate_text
 from relay_mjx.maps.sets import generated_seeds
@@ -55,8 +56,8 @@ def main(argv=None) -> dict:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--kind", required=True, choices=("room", "corridor", "standby"))
   p.add_argument("--policies", default=None,
-                 help="names under results/policies, or heuristic (default: KIND's single-map "
-                      "and _gen ones)")
+                 help="names under results/policies, or heuristic / heuristic_walls (default: "
+                      "KIND's single-map and _gen ones)")
   p.add_argument("--heldout-seeds", default="9200-9299")
   p.add_argument("--episodes", type=int, default=16, help="episodes per task of each map")
   p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE",
@@ -73,9 +74,9 @@ def main(argv=None) -> dict:
   single = dict(room="room_l3", corridor="corridor_l2", standby="standby")[a.kind]
   names = (a.policies or f"{single},{single}_gen").split(",")
   pol_dir = os.path.join(REPO, "results", "policies")
-  if "heuristic" in names and a.kind == "standby":
+  if any(n in PUSHERS for n in names) and a.kind == "standby":
     p.error("the heuristic pusher has no standby task: use --policies standby,standby_gen")
-  names = [n for n in names if n == "heuristic" or os.path.isdir(os.path.join(pol_dir, n))]
+  names = [n for n in names if n in PUSHERS or os.path.isdir(os.path.join(pol_dir, n))]
   if not names:
     p.error("none of the policies is published under results/policies")
   prov = provenance.provenance(" ".join(["python benchmarks/transfer.py"]
@@ -89,8 +90,7 @@ def main(argv=None) -> dict:
                  overrides=list(a.overrides),
                  policies={}, method=__doc__.split("\n\n", 2)[2].strip(), **prov)
   overrides = ["env.relay_legs=True", *a.overrides]
-  run_of = lambda n: (HEURISTIC_PREFIX + a.kind if n == "heuristic"
-                      else os.path.join(pol_dir, n))
+  run_of = lambda n: f"{n}:{a.kind}" if n in PUSHERS else os.path.join(pol_dir, n)
   with tempfile.TemporaryDirectory() as tmp:
     sets = dict(heldout=os.path.join(tmp, "heldout"), shipped=os.path.join(tmp, "shipped"))
     write_maps(sets["heldout"], seeds)

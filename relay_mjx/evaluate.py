@@ -2,9 +2,10 @@
 [--lesson N] [--episodes N] [--set env.KEY=VALUE ...] [--json] [--out FILE]
 
 ``--run`` is a training workdir or a directory under results/policies/ (or ``heuristic:room``,
-``heuristic:corridor``: the heuristic pusher, a reference on the same episodes). ``--map`` takes
-any map file in the shipped format (held-out maps included); the policy's env kind and settings
-come from the run's saved config. ``--maps DIR`` evaluates it on every ``*.txt`` map of a folder
+``heuristic:corridor``: the heuristic pusher, a reference on the same episodes;
+``heuristic_walls:room``: the one that slides along walls, `relay_mjx.agents.heuristic`).
+``--map`` takes any map file in the shipped format (held-out maps included); the policy's env
+kind and settings come from the run's saved config. ``--maps DIR`` evaluates it on every ``*.txt`` map of a folder
 and reports success per map and pooled over them, with 95% CIs; a map that fails to load or to
 build the env is reported by name with its error, and the others are evaluated.
 ``--set env.scene.max_geom_pairs=4`` and the like evaluate the policy in a changed env (scene
@@ -156,7 +157,7 @@ def main(argv=None) -> int:
   p.add_argument("--run", required=True,
                  help="a training workdir (runs/NAME) or a published policy "
                       "(results/policies/NAME), or heuristic:room / heuristic:corridor (the "
-                      "heuristic pusher); required")
+                      "heuristic pusher; heuristic_walls:KIND slides along walls); required")
   where = p.add_mutually_exclusive_group()
   where.add_argument("--map", default=None,
                      help="a shipped map name or a map file (default: the run's own map)")

@@ -80,7 +80,7 @@ def test_residual_settings_are_checked():
   with cfg.unlocked():
     cfg.env.residual = "room_l3"
   with pytest.raises(ConfigError, match="env.residual='room_l3': must be '' \\(off\\) or "
-                                        "'heuristic'"):
+                                        "a heuristic pusher: 'heuristic', 'heuristic_walls'"):
     validate(cfg)
   with pytest.raises(ValueError, match="the standby env has no residual"):
     make_env("standby", residual="heuristic")

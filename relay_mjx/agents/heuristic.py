@@ -8,6 +8,13 @@ any learned one: the baseline, and later a source of affordance training data.
   ``clear`` metres from the parcel centre, and then behind it.
 - Push: once on the push line behind the parcel, drive along ``u`` plus a correction that pulls
   the robot back onto the line through the parcel centre (which keeps the push torque-free).
+- Walls (``walls=True``, the pusher ``heuristic_walls``): the approach above is a straight line
+  and ignores walls, so a wall or an obstacle between the robot and its target holds it there for
+  the rest of the episode (most of the room failures on training maps). With ``walls`` the robot,
+  while it is not touching the parcel, slides along a wall it is about to drive into instead,
+  reading the wall from the observation's occupancy patch.
+
+`PUSHERS` names the variants; ``env.residual`` and ``--run NAME:KIND`` take these names.
 """
 
 from __future__ import annotations
@@ -20,8 +27,72 @@ from relay_mjx.envs import geometry as geo
 def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
                    line_tol: float = 0.04, margin: float = 0.06,
                    direct_angle: float = 0.6, orbit_step: float = 1.0,
-                   standoff: float = -0.03):
-  """-> ``policy(obs (..., obs_size)) -> action (..., 2)`` for ``env`` (a PushEnv)."""
+                   standoff: float = -0.03, walls: bool = False, wall_near: float = 0.15,
+                   wall_reach: float = 0.3, wall_keep: float = 0.3):
+  """-> ``policy(obs (..., obs_size)) -> action (..., 2)`` for ``env`` (a PushEnv).
+
+  ``walls``: see the module's docstring; ``wall_near`` (m) is how close a wall sample of the
+  occupancy patch must be for the robot to slide, ``wall_reach`` (m) how far out samples count
+  towards the wall's normal, ``wall_keep`` how far along the wall the previous action must
+  have gone for the robot to keep its direction. With ``walls``, room lesson 3 on the training
+  maps gen:0-15 (every room leg, 256 episodes) went from 0.754 to 0.840 success."""
+  pusher = _make_pusher(env, push_gain, approach_gain, line_tol, margin, direct_angle,
+                        orbit_step, standoff)
+  if not walls:
+    return pusher
+  return _slide_along_walls(env, pusher, wall_near, wall_reach, wall_keep)
+
+
+# the heuristic pushers by name: `make_pusher(name, env)`
+PUSHERS = {"heuristic": {}, "heuristic_walls": dict(walls=True)}
+
+
+def make_pusher(name: str, env):
+  """The heuristic pusher ``name`` (a key of `PUSHERS`) for ``env``."""
+  if name not in PUSHERS:
+    raise ValueError(f"unknown heuristic pusher {name!r}; one of {', '.join(PUSHERS)}")
+  return make_heuristic(env, **PUSHERS[name])
+
+
+def _slide_along_walls(env, pusher, near: float, reach: float, keep: float):
+  """``pusher`` with its action turned along a wall the robot is about to drive into.
+
+  The wall's normal (pointing away from it) is the sum of the directions from the occupied
+  samples of the occupancy patch to the robot, weighted by how far inside ``reach`` each is. When
+  a sample is nearer than ``near``, the action heads into the wall and the robot is not touching
+  the parcel, the robot goes along the wall at the action's speed (pressed against it: adding
+  a step off the wall took it out of ``near`` and lost the direction below), in the direction
+  along the wall its previous action went (the observation's ``prev_action``), when that went
+  along it by more than ``keep``, else in the one the action leans to. Without the first rule
+  a robot whose target lies straight behind a wall's face dithered there: each slide turned the
+  action's lean back towards the middle of the face."""
+  lay = env.unwrapped.obs_layout
+  patch = env.unwrapped._patch  # (K, 2) sample offsets from the robot, in the observation frame
+  pd = jnp.linalg.norm(patch, axis=-1)
+
+  def policy(obs):
+    v = pusher(obs)
+    occ = obs[..., lay["occupancy"]]
+    w = occ * jnp.clip(reach - pd, 0.0, None)
+    n = geo.safe_unit(-jnp.sum(w[..., None] * patch / jnp.maximum(pd, 1e-3)[:, None], -2))
+    nearest = jnp.min(jnp.where(occ > 0.5, pd, jnp.inf), -1, keepdims=True)
+    into = jnp.sum(v * n, -1, keepdims=True)
+    t = jnp.stack([-n[..., 1], n[..., 0]], -1)
+    speed = geo.safe_norm(v, keepdims=True)
+    vt = jnp.sum(v * t, -1, keepdims=True)
+    prev_t = jnp.sum(obs[..., lay["prev_action"]] * t, -1, keepdims=True)
+    lean = jnp.where(vt >= 0, 1.0, -1.0)
+    side = jnp.where(jnp.abs(prev_t) > keep, jnp.sign(prev_t), lean)
+    touching = obs[..., lay["contact"]][..., :1] > 0.5
+    slide = (nearest < near) & (into < 0) & ~touching
+    out = jnp.where(slide, side * speed * t, v)
+    return out / jnp.maximum(geo.safe_norm(out, keepdims=True), 1.0)
+
+  return policy
+
+
+def _make_pusher(env, push_gain, approach_gain, line_tol, margin, direct_angle, orbit_step,
+                 standoff):
   lay = env.unwrapped.obs_layout
   spec = env.unwrapped.spec
   clear = spec.parcel_radius + spec.robot_radius + margin

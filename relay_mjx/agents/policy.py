@@ -150,28 +150,38 @@ def load_policy(run: str) -> Policy:
 HEURISTIC_PREFIX = "heuristic:"  # `--run heuristic:room` (or `:corridor`): the heuristic pusher
 
 
-def heuristic_policy(kind: str, lesson: int | None = None) -> Policy:
-  """The heuristic pusher (`relay_mjx.agents.heuristic.make_heuristic`) as a `Policy` of env
-  kind ``kind`` ("room" or "corridor") at ``lesson`` (default: the kind's last), so that
-  evaluation can run it wherever it runs a trained policy (a reference: what the task asks is
-  possible on these maps with these episode lengths). It acts on the observation alone and has
-  no parameters; its action is the same whether sampled or not."""
-  from relay_mjx.agents.heuristic import make_heuristic
+def heuristic_policy(kind: str, lesson: int | None = None, pusher: str = "heuristic") -> Policy:
+  """The heuristic pusher ``pusher`` (a name of `relay_mjx.agents.heuristic.PUSHERS`) as a
+  `Policy` of env kind ``kind`` ("room" or "corridor") at ``lesson`` (default: the kind's last),
+  so that evaluation can run it wherever it runs a trained policy (a reference: what the task
+  asks is possible on these maps with these episode lengths). It acts on the observation alone
+  and has no parameters; its action is the same whether sampled or not."""
+  from relay_mjx.agents.heuristic import make_pusher
   from relay_mjx.envs import LESSONS, default_config, make_env
   if kind not in ("room", "corridor"):
     raise ValueError(f"the heuristic pushes (room, corridor), not {kind!r}")
   lesson = int(lesson if lesson is not None else max(LESSONS[kind]))
   cfg = ml_collections.ConfigDict(dict(env_kind=kind, env=default_config(kind, lesson)))
   # the observation's layout is the kind's, whatever the map: the default map's env gives it
-  act = make_heuristic(make_env(kind, lesson=lesson))
+  act = make_pusher(pusher, make_env(kind, lesson=lesson))
   apply = lambda p, obs: act(obs)
   return Policy(apply=apply, apply_sample=lambda p, obs, key: act(obs), params=(), config=cfg,
-                meta=dict(name="heuristic", env_kind=kind, lesson=lesson),
-                path=HEURISTIC_PREFIX + kind)
+                meta=dict(name=pusher, env_kind=kind, lesson=lesson),
+                path=f"{pusher}:{kind}")
+
+
+def heuristic_run(run: str) -> tuple[str, str] | None:
+  """``(pusher, kind)`` when ``run`` names a heuristic pusher (``heuristic:room``,
+  ``heuristic_walls:corridor``, ...: a name of `PUSHERS`, a colon, an env kind), else None."""
+  from relay_mjx.agents.heuristic import PUSHERS
+  name, sep, kind = run.partition(":")
+  return (name, kind) if sep and name in PUSHERS else None
 
 
 def load_any(run: str) -> Policy:
-  """`load_policy(run)`, or `heuristic_policy(KIND)` for ``run == "heuristic:KIND"``."""
-  if run.startswith(HEURISTIC_PREFIX):
-    return heuristic_policy(run[len(HEURISTIC_PREFIX):])
+  """`load_policy(run)`, or `heuristic_policy(KIND, pusher=NAME)` for ``run == "NAME:KIND"``
+  (`heuristic_run`)."""
+  h = heuristic_run(run)
+  if h is not None:
+    return heuristic_policy(h[1], pusher=h[0])
   return load_policy(run)

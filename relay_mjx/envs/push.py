@@ -60,7 +60,8 @@ def base_config() -> ml_collections.ConfigDict:
       # residual policy learning: "heuristic" drives the robot with the heuristic pusher's
       # action (relay_mjx.agents.heuristic, from the same observation) plus residual_scale
       # times the policy's action, clipped to [-1, 1]: a policy at zero is the heuristic,
-      # whatever the map; "" (default): the policy's action alone
+      # whatever the map; "heuristic_walls": the same on the pusher that slides along walls
+      # (any name of heuristic.PUSHERS); "" (default): the policy's action alone
       residual="",
       residual_scale=0.5,
       scene=ml_collections.ConfigDict(dict(
@@ -491,8 +492,8 @@ class PushEnv(Env):
     if not self.config.get("residual", ""):
       return a
     if getattr(self, "_base", None) is None:
-      from relay_mjx.agents.heuristic import make_heuristic
-      self._base = make_heuristic(self)
+      from relay_mjx.agents.heuristic import make_pusher
+      self._base = make_pusher(self.config.residual, self)
     return jnp.clip(self._base(obs) + self.config.residual_scale * a, -1.0, 1.0)
 
   def step(self, state: State, action: jax.Array) -> State:
