@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from relay_mjx import load_map, make_env
-from relay_mjx.agents.heuristic import make_heuristic
+from relay_mjx.agents.heuristic import make_heuristic, make_pusher
 from relay_mjx.envs.relay import RelayEnv
 from relay_mjx.relay.route import derive_route
 from relay_mjx.relay.run import ResidualSkill, _bind_heuristics, heuristic_skills
@@ -84,3 +84,28 @@ def test_residual_settings_are_checked():
     validate(cfg)
   with pytest.raises(ValueError, match="the standby env has no residual"):
     make_env("standby", residual="heuristic")
+
+
+@pytest.mark.parametrize("zero", [False, True])
+def test_a_zero_initialised_mean_makes_the_untrained_residual_policy_the_heuristic(zero):
+  from relay_mjx.agents import sac
+  from relay_mjx.envs.wrappers import TrainingEnv
+  env = make_env("room", lesson=3, residual="heuristic_walls")
+  c = sac.default_config()
+  c.num_envs, c.batch_size, c.min_replay_size, c.max_replay_size = 4, 32, 0, 1000
+  c.hidden_sizes, c.zero_init_mean = (16, 16), zero
+  agent = sac.SAC(TrainingEnv(env, 50), c)
+  ts, es, _ = agent.init(jax.random.PRNGKey(0))
+  params = agent.policy_params(ts)
+  obs = es.obs
+  mean = np.asarray(agent.make_policy(params, deterministic=True)(obs))
+  drawn = np.asarray(agent.make_policy(params, deterministic=False)(obs, jax.random.PRNGKey(1)))
+  assert np.abs(drawn).min() > 1e-4  # it still explores
+  if zero:
+    np.testing.assert_array_equal(mean, 0.0)
+    np.testing.assert_allclose(np.asarray(env.residual_action(obs, mean)),
+                               np.asarray(make_pusher("heuristic_walls", env)(obs)), atol=1e-6)
+  else:
+    assert np.abs(mean).max() > 1e-3  # a random correction on top of the heuristic
+  assert load("room_l3_gen_residual_walls").sac.zero_init_mean
+  assert not load("room_l3_gen_residual").sac.zero_init_mean  # as it was trained

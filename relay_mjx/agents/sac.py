@@ -92,6 +92,10 @@ def default_config() -> ml_collections.ConfigDict:
       max_replay_size=1_000_000,
       min_replay_size=16384,  # transitions collected before learning (and after a bufferless resume)
       init_log_alpha=-2.3,  # alpha = 0.1: the shaped rewards are ~0.1-0.5 per step
+      # start the policy's mean action at zero everywhere (its last layer's mean half zeroed):
+      # with env.residual, the untrained policy is then the heuristic itself, not the
+      # heuristic plus a random correction
+      zero_init_mean=False,
   ))
 
 
@@ -167,6 +171,19 @@ def network_inputs(aux, aux_params, obs):
   if aux is None:
     return obs
   return jnp.concatenate([obs, aux.features(aux_params, obs)], -1)
+
+
+def zero_mean_head(policy_params, action_size: int):
+  """Brax's SAC policy parameters with the mean half of the last layer zeroed (kernel and bias):
+  its output is (mean, scale) of the action's distribution, so the mean action is tanh(0) = 0
+  for every observation, while the scale half (the exploration) keeps its initialisation."""
+  layers = policy_params["params"]
+  last = max(layers, key=lambda k: int(k.rsplit("_", 1)[1]))
+  head = layers[last]
+  assert head["bias"].shape == (2 * action_size,), head["bias"].shape
+  head = dict(kernel=head["kernel"].at[:, :action_size].set(0.0),
+              bias=head["bias"].at[:action_size].set(0.0))
+  return dict(policy_params, params=dict(layers, **{last: head}))
 
 
 def _squeeze(tree):  # a device's block of a leading-device-axis tree -> that device's own tree
@@ -260,6 +277,8 @@ class SAC:
     """-> (TrainingState, env_state, buffer_state), all fresh and placed on the mesh."""
     k_pol, k_q, k_env, k_buf, k_run = jax.random.split(key, 5)
     policy_params = self.networks.policy_network.init(k_pol)
+    if self.config.get("zero_init_mean", False):
+      policy_params = zero_mean_head(policy_params, self.action_size)
     q_params = self.networks.q_network.init(k_q)
     log_alpha = jnp.asarray(self.config.init_log_alpha, jnp.float32)
     aux_params, aux_opt = {}, {}
