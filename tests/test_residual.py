@@ -31,11 +31,12 @@ def _rollout(env, act):
   return jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(7), BATCH))
 
 
-def test_a_residual_policy_at_zero_is_the_heuristic_step_for_step():
+@pytest.mark.parametrize("pusher", ["heuristic", "heuristic_walls"])
+def test_a_residual_policy_at_zero_is_the_heuristic_step_for_step(pusher):
   plain = make_env("room", lesson=3)
-  resid = make_env("room", lesson=3, residual="heuristic", residual_scale=0.5)
+  resid = make_env("room", lesson=3, residual=pusher, residual_scale=0.5)
   assert resid.observation_size == plain.observation_size  # the same observation
-  heuristic = make_heuristic(plain)
+  heuristic = make_pusher(pusher, plain)
   q_h, o_h = _rollout(plain, heuristic)
   q_r, o_r = _rollout(resid, lambda obs: jnp.zeros(obs.shape[:-1] + (2,)))
   np.testing.assert_allclose(np.asarray(q_r), np.asarray(q_h), atol=1e-5)

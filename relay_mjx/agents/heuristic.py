@@ -20,6 +20,7 @@ any learned one: the baseline, and later a source of affordance training data.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from relay_mjx.envs import geometry as geo
 
@@ -67,14 +68,16 @@ def _slide_along_walls(env, pusher, near: float, reach: float, keep: float):
   a robot whose target lies straight behind a wall's face dithered there: each slide turned the
   action's lean back towards the middle of the face."""
   lay = env.unwrapped.obs_layout
-  patch = env.unwrapped._patch  # (K, 2) sample offsets from the robot, in the observation frame
-  pd = jnp.linalg.norm(patch, axis=-1)
+  # (K, 2) sample offsets from the robot, in the observation frame; numpy, since the pusher may
+  # first be built inside a jitted step (a residual env's) and must not keep its tracers
+  patch = np.asarray(env.unwrapped._patch, np.float32)
+  pd = np.linalg.norm(patch, axis=-1)
 
   def policy(obs):
     v = pusher(obs)
     occ = obs[..., lay["occupancy"]]
     w = occ * jnp.clip(reach - pd, 0.0, None)
-    n = geo.safe_unit(-jnp.sum(w[..., None] * patch / jnp.maximum(pd, 1e-3)[:, None], -2))
+    n = geo.safe_unit(-jnp.sum(w[..., None] * (patch / np.maximum(pd, 1e-3)[:, None]), -2))
     nearest = jnp.min(jnp.where(occ > 0.5, pd, jnp.inf), -1, keepdims=True)
     into = jnp.sum(v * n, -1, keepdims=True)
     t = jnp.stack([-n[..., 1], n[..., 0]], -1)
