@@ -94,3 +94,30 @@ def test_pushers_are_named_runs_and_residual_bases():
     cfg.env.residual = "bogus"
   with pytest.raises(ConfigError, match="'heuristic', 'heuristic_walls'"):
     validate(cfg)
+
+
+def test_the_relay_runs_a_named_pusher_in_a_pushing_role(env):
+  from relay_mjx import load_map
+  from relay_mjx.envs.relay import RelayEnv
+  from relay_mjx.relay.route import derive_route
+  from relay_mjx.relay.run import _bind_heuristics, trained_skills
+  sk = trained_skills("results/policies", dict(room="heuristic_walls", corridor="heuristic",
+                                               standby="heuristic"))
+  assert sk.sources == dict(room="heuristic_walls", corridor="heuristic", standby="heuristic")
+  lay = load_map("corridor")
+  relay = RelayEnv(lay, derive_route(lay), sk.configs)
+  bound = _bind_heuristics(relay, sk)
+  room_leg = next(i for i, l in enumerate(relay.legs) if l.skill == "room")
+  lenv = relay.leg_envs[room_leg]
+  # the relay's room pusher is heuristic_walls on the leg's observation, not the straight one:
+  # the stuck robot of the room map above (an observation reads alike in any room leg), and
+  # the leg's own random starts
+  stuck = _start(env, PARCEL, (1.6 - env.spec.robot_radius, 1.9)).obs
+  obs = jnp.concatenate([stuck[None], jax.vmap(lambda k: lenv.reset(k).obs)(
+      jax.random.split(jax.random.PRNGKey(0), 16))])
+  got = bound.policies["room"](obs)
+  assert float(jnp.abs(got[0] - make_pusher("heuristic", lenv)(obs[0])).max()) > 0.5
+  np.testing.assert_allclose(np.asarray(got),
+                             np.asarray(make_pusher("heuristic_walls", lenv)(obs)), atol=1e-6)
+  with pytest.raises(ValueError, match="heuristic_walls pushes"):
+    trained_skills("results/policies", dict(standby="heuristic_walls"))

@@ -62,8 +62,10 @@ def main(argv=None) -> int:
   for skill, what in (("room", "room skill"), ("corridor", "corridor skill"),
                       ("standby", "standby skill (standby, standby_gen)")):
     p.add_argument(f"--{skill}", default=DEFAULT_SKILLS[skill],
-                   help=f"{what}: a policy name or 'heuristic' (default: "
-                        f"{DEFAULT_SKILLS[skill]})")
+                   help=f"{what}: a policy name or 'heuristic'"
+                        + (" or 'heuristic_walls' (the pusher that slides along walls)"
+                           if skill != "standby" else "")
+                        + f" (default: {DEFAULT_SKILLS[skill]})")
   p.add_argument("--heuristic", action="store_true", help="the heuristic in every role")
   p.add_argument("--mean", action="store_true",
                  help="trained skills act with their mean action (default: sampled, as SAC's "

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from relay_mjx.agents.heuristic import make_heuristic, make_standby_heuristic
+from relay_mjx.agents.heuristic import PUSHERS, make_pusher, make_standby_heuristic
 from relay_mjx.envs import default_config
 from relay_mjx.envs.relay import RelayEnv
 from relay_mjx.envs.relay import default_config as relay_config
@@ -134,7 +134,8 @@ def heuristic_skills(**standby) -> Skills:
 
 def trained_skills(runs: str, names: dict[str, str] | None = None, sample: bool = True) -> Skills:
   """Policies ``runs/NAME``, or the heuristic, per skill: ``names`` (skill -> policy name or
-  'heuristic') over `DEFAULT_SKILLS`. ``sample``: see `Skills`."""
+  'heuristic'; a pushing skill also takes any heuristic pusher of `PUSHERS`, e.g.
+  'heuristic_walls') over `DEFAULT_SKILLS`. ``sample``: see `Skills`."""
   from relay_mjx.agents.policy import load_policy
   unknown = sorted(set(names or {}) - set(SKILLS))
   if unknown:
@@ -144,6 +145,11 @@ def trained_skills(runs: str, names: dict[str, str] | None = None, sample: bool 
   for skill in SKILLS:
     name = chosen[skill]
     if name == "heuristic":
+      continue
+    if name in PUSHERS:
+      if skill == "standby":
+        raise ValueError(f"{name} pushes; the standby skill is a policy or 'heuristic'")
+      sk.sources[skill] = name  # built per leg env by `_bind_heuristics`
       continue
     pol = load_policy(os.path.join(runs, name) if not os.path.isdir(name) else name)
     if pol.env_kind != skill:
@@ -192,8 +198,8 @@ def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
   a skill); so does the heuristic inside a residual policy (`ResidualSkill`)."""
   pol = dict(sk.policies)
   for leg, lenv in zip(env.legs, env.leg_envs):
-    if sk.sources[leg.skill] == "heuristic" and leg.skill not in pol:
-      pol[leg.skill] = make_heuristic(lenv)
+    if sk.sources[leg.skill] in PUSHERS and leg.skill not in pol:
+      pol[leg.skill] = make_pusher(sk.sources[leg.skill], lenv)
     elif (sk.configs[leg.skill].get("residual", "") and leg.skill in pol
           and not isinstance(pol[leg.skill], ResidualSkill)):
       pol[leg.skill] = ResidualSkill(pol[leg.skill], lenv)
@@ -225,7 +231,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
              impl=impl or skills.configs["room"].scene.get("impl", "jax"),
              handover_patience=int(rcfg.handover_patience))
   runs = [("relay", skills, route)]
-  trained = any(v != "heuristic" for v in skills.sources.values())
+  trained = any(v not in PUSHERS for v in skills.sources.values())
   if "relay_policy_mean" in baselines and trained and skills.sample:  # their mean actions
     runs.append(("relay_policy_mean", dataclasses.replace(skills, sample=False), route))
   if "relay_heuristic" in baselines:
@@ -245,7 +251,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
     used = {l.skill for l in rt.legs} | {"standby"}
     res = summarise(evaluate_relay(env, sk.act, key, episodes, steps))
     res.update(wall_time_s=time.time() - t, route=rt.describe(),
-               actions=("heuristic" if all(sk.sources[s] == "heuristic" for s in used)
+               actions=("heuristic" if all(sk.sources[s] in PUSHERS for s in used)
                         else "sampled" if sk.sample else "mean"),
                skills={s: sk.sources[s] for s in sorted(used)})
     out[name] = res
