@@ -981,3 +981,24 @@ def test_checkpoint_resumes_on_another_device_count(layouts, case, before, after
   assert differing(saved["ts"]["policy_params"], end["ts"]["policy_params"])
   # env states are global arrays: the checkpoint's, whatever the layout
   assert end["env"]["obs"].shape == saved["env"]["obs"].shape == (NUM_ENVS, end["env"]["obs"].shape[1])
+
+
+def test_critic_warmup_holds_the_policy_and_alpha_while_the_critics_learn():
+  c = pm_config()
+  c.critic_warmup_steps = 3 * c.grad_updates_per_step  # the first 3 train steps
+  agent = SAC(TrainingEnv(PointMass(), PM_EPISODE), c)
+  ts0, es, bs = agent.init(jax.random.PRNGKey(0))
+  ts0, es, bs, _ = agent.collect(ts0, es, bs, PM_PREFILL, False)
+  ts0 = jax.device_get(ts0)
+  ts, es, bs, _ = agent.train_steps(ts0, es, bs, 3)
+  ts = jax.device_get(ts)
+  same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a),
+                                                               jax.tree.leaves(b)))
+  assert int(ts.grad_steps) == c.critic_warmup_steps
+  assert same(ts.policy_params, ts0.policy_params) and float(ts.log_alpha) == float(
+      ts0.log_alpha)
+  assert not same(ts.q_params, ts0.q_params)  # the critics learned
+  ts, es, bs, _ = agent.train_steps(ts, es, bs, 1)  # past the warm-up: the policy moves
+  ts = jax.device_get(ts)
+  assert not same(ts.policy_params, ts0.policy_params)
+  assert float(ts.log_alpha) != float(ts0.log_alpha)

@@ -96,6 +96,10 @@ def default_config() -> ml_collections.ConfigDict:
       # with env.residual, the untrained policy is then the heuristic itself, not the
       # heuristic plus a random correction
       zero_init_mean=False,
+      # SGD steps in which only the critics learn (the policy and alpha held): the critics
+      # first learn the value of the policy as it starts (with env.residual and
+      # zero_init_mean, the heuristic's) before the policy follows their gradient
+      critic_warmup_steps=0,
   ))
 
 
@@ -472,6 +476,14 @@ class SAC:
     policy_params = optax.apply_updates(ts.policy_params, u)
     u, alpha_opt = self.alpha_optimizer.update(g_alpha, ts.alpha_optimizer_state)
     log_alpha = optax.apply_updates(ts.log_alpha, u)
+    warmup = int(self.config.get("critic_warmup_steps", 0))
+    if warmup:  # only the critics learn at first: the policy and alpha stay as they are
+      keep = ts.grad_steps < warmup
+      hold = lambda new, old: jax.tree.map(lambda n, o: jnp.where(keep, o, n), new, old)
+      policy_params, policy_opt = hold((policy_params, policy_opt),
+                                       (ts.policy_params, ts.policy_optimizer_state))
+      log_alpha, alpha_opt = hold((log_alpha, alpha_opt),
+                                  (ts.log_alpha, ts.alpha_optimizer_state))
     tau = self.config.tau
     target = jax.tree.map(lambda t, q: t * (1 - tau) + q * tau, ts.target_q_params, q_params)
     ts = ts.replace(policy_params=policy_params, policy_optimizer_state=policy_opt,
