@@ -15,17 +15,14 @@ pusher (``env.residual="heuristic_walls"``, `relay_mjx.agents.heuristic`): as
   the heuristic's value.
 """
 
-from relay_mjx.training.config import train_config
+from relay_mjx.training.config import load
 
 
 def get_config():
-  c = train_config("room_l3_gen_residual_walls", "room", lesson=3)
-  c.env.maps = "gen:0-255"
-  c.env.relay_legs = True
+  c = load("room_l3_gen_residual")
+  c.unlock()
+  c.name = "room_l3_gen_residual_walls"
   c.env.residual = "heuristic_walls"
-  c.env.residual_scale = 0.5
-  c.env.reward.scales.collision = -0.05
   c.sac.zero_init_mean = True
   c.sac.critic_warmup_steps = 50_000
-  c.train.map_refresh_every = 2_000_000
   return c
