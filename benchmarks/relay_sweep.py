@@ -1,5 +1,6 @@
-"""The relay with the heuristic in every role on every map of some folders, for one or more
-variants of the standby heuristic, on the same episode starts.
+"""The relay on every map of some folders, for one or more variants of its skills (the
+heuristic in every role with each variant of the standby heuristic, or named skills), on the
+same episode starts.
 
     python benchmarks/relay_sweep.py --maps maps/heldout_relay maps/heldout_relay_b \
         [--episodes 64] [--variants before,after] [--patience STEPS] \
@@ -10,9 +11,13 @@ Variants of `relay_mjx.agents.heuristic.make_standby_heuristic`:
 - ``before``: ``cross_clear=inf, slide=False``, the heuristic before it could cross the route
   far ahead of the parcel or slide along it (docs/relay.md, "Held-out maps");
 - ``policy:NAME``: the learned standby policy ``results/policies/NAME`` (sampled, as the relay
-  CLI runs it) in place of the heuristic standby.
+  CLI runs it) in place of the heuristic standby;
+- ``skills:room=A,corridor=B,standby=C``: any skills, as the relay CLI's ``--room A
+  --corridor B --standby C`` (policy names under results/policies, ``heuristic``, or a
+  pusher such as ``heuristic_walls``; a skill left out is the relay's default).
 
-The room and corridor pushers are `make_heuristic`, as in the relay CLI's ``--heuristic``. The
+Except under ``skills:``, the room and corridor pushers are `make_heuristic`, as in the relay
+CLI's ``--heuristic``. The
 file holds, per map and variant, the report row of `relay_mjx.relay.run.summarise` (success
 with its 95% CI, time to delivery, handovers, collisions, interference, wait steps), and per
 folder and variant the pooled success. It is rewritten after every row; ``--resume`` keeps the
@@ -46,6 +51,12 @@ VARIANTS = {"after": {}, "before": dict(cross_clear=float("inf"), slide=False)}
 
 
 def skills_for(variant: str):
+  if variant.startswith("skills:"):
+    from relay_mjx.relay.run import trained_skills
+    pairs = [kv.split("=", 1) for kv in variant.split(":", 1)[1].split(",") if kv]
+    if any(len(kv) != 2 for kv in pairs):
+      raise ValueError(f"{variant}: give skills as skills:room=A,corridor=B,standby=C")
+    return trained_skills(os.path.join(REPO, "results", "policies"), dict(pairs))
   if variant.startswith("policy:"):
     from relay_mjx.relay.run import trained_skills
     return trained_skills(os.path.join(REPO, "results", "policies"), dict(
@@ -73,9 +84,11 @@ def main(argv=None) -> dict:
     p.error(f"--patience: {e}")
   patience = int(rcfg.handover_patience)
   variants = [v for v in a.variants.split(",") if v]
-  bad = sorted(v for v in variants if v not in VARIANTS and not v.startswith("policy:"))
+  bad = sorted(v for v in variants if v not in VARIANTS
+               and not v.startswith(("policy:", "skills:")))
   if bad or not variants:
-    p.error(f"--variants: unknown {bad}; choose from {sorted(VARIANTS)}")
+    p.error(f"--variants: unknown {bad}; choose from {sorted(VARIANTS)}, policy:NAME or "
+            "skills:room=A,corridor=B,standby=C")
   if a.episodes < 1:
     p.error("--episodes must be at least 1")
   compile_cache.enable()

@@ -395,12 +395,13 @@ def _relay_table(res: str) -> str:
 
 
 def _relay_sweep_table(res: str) -> str:
-  """benchmarks/relay_sweep.py: the heuristic relay per variant of the standby heuristic,
-  pooled per folder of maps (files results/relay_heuristic_standby_*.json)."""
-  lines = ["| maps | standby heuristic | delivered (95% CI) | episodes | maps | handover "
+  """benchmarks/relay_sweep.py: the relay per variant of its skills, pooled per folder of maps
+  (files results/relay_heuristic_standby_*.json and results/relay_sweep_*.json)."""
+  lines = ["| maps | variant | delivered (95% CI) | episodes | maps | handover "
            "patience | device | commit | file |", "|---|---|---|---|---|---|---|---|---|"]
   again = []
-  for path in sorted(glob.glob(os.path.join(res, "relay_heuristic_standby_*.json"))):
+  for path in sorted(glob.glob(os.path.join(res, "relay_heuristic_standby_*.json"))
+                     + glob.glob(os.path.join(res, "relay_sweep_*.json"))):
     r = _load(path)
     name = os.path.basename(path)
     again.append((f"`results/{name}`", r.get("command")))
@@ -415,9 +416,10 @@ def _relay_sweep_table(res: str) -> str:
                      f"`results/{name}` |")
   if not again:
     return ""
-  return ("\n\nThe heuristic pushers with each standby: the heuristic before and after its "
-          "fix (fb1f179), or a learned policy (`policy:NAME`) (`benchmarks/relay_sweep.py`, the "
-          "same starts; each file holds every map's row). `heldout_relay` was used to find the "
+  return ("\n\nThe relay per variant of its skills (`benchmarks/relay_sweep.py`, the same "
+          "starts; each file holds every map's row): the heuristic pushers with each standby, the "
+          "heuristic before and after its fix (fb1f179) or a learned policy (`policy:NAME`), or "
+          "named skills in every role (`skills:room=A,corridor=B,standby=C`). `heldout_relay` was used to find the "
           "fix; `heldout_relay_b` was made after it:\n\n"
           + "\n".join(lines) + "\n\n" + _reproduce_list(again))
 
