@@ -12,9 +12,9 @@ Variants of `relay_mjx.agents.heuristic.make_standby_heuristic`:
   far ahead of the parcel or slide along it (docs/relay.md, "Held-out maps");
 - ``policy:NAME``: the learned standby policy ``results/policies/NAME`` (sampled, as the relay
   CLI runs it) in place of the heuristic standby;
-- ``skills:room=A,corridor=B,standby=C``: any skills, as the relay CLI's ``--room A
-  --corridor B --standby C`` (policy names under results/policies, ``heuristic``, or a
-  pusher such as ``heuristic_walls``; a skill left out is the relay's default).
+- ``skills:ROOM/CORRIDOR/STANDBY``: any skills, as the relay CLI's ``--room ROOM --corridor
+  CORRIDOR --standby STANDBY`` (policy names under results/policies, ``heuristic``, or a
+  pusher such as ``heuristic_walls``), in the order of the relay table's skills column.
 
 Except under ``skills:``, the room and corridor pushers are `make_heuristic`, as in the relay
 CLI's ``--heuristic``. The
@@ -53,10 +53,11 @@ VARIANTS = {"after": {}, "before": dict(cross_clear=float("inf"), slide=False)}
 def skills_for(variant: str):
   if variant.startswith("skills:"):
     from relay_mjx.relay.run import trained_skills
-    pairs = [kv.split("=", 1) for kv in variant.split(":", 1)[1].split(",") if kv]
-    if any(len(kv) != 2 for kv in pairs):
-      raise ValueError(f"{variant}: give skills as skills:room=A,corridor=B,standby=C")
-    return trained_skills(os.path.join(REPO, "results", "policies"), dict(pairs))
+    names = variant.split(":", 1)[1].split("/")
+    if len(names) != 3 or not all(names):
+      raise ValueError(f"{variant}: give the skills as skills:ROOM/CORRIDOR/STANDBY")
+    return trained_skills(os.path.join(REPO, "results", "policies"),
+                          dict(zip(("room", "corridor", "standby"), names)))
   if variant.startswith("policy:"):
     from relay_mjx.relay.run import trained_skills
     return trained_skills(os.path.join(REPO, "results", "policies"), dict(
@@ -88,7 +89,7 @@ def main(argv=None) -> dict:
                and not v.startswith(("policy:", "skills:")))
   if bad or not variants:
     p.error(f"--variants: unknown {bad}; choose from {sorted(VARIANTS)}, policy:NAME or "
-            "skills:room=A,corridor=B,standby=C")
+            "skills:ROOM/CORRIDOR/STANDBY")
   if a.episodes < 1:
     p.error("--episodes must be at least 1")
   compile_cache.enable()

@@ -293,13 +293,13 @@ def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path,
 
 def test_relay_sweep_runs_named_skills_and_refuses_a_malformed_variant(tmp_path, capsys):
   sweep = _load("relay_sweep")
-  sk = sweep.skills_for("skills:room=heuristic_walls,corridor=heuristic,standby=heuristic")
+  sk = sweep.skills_for("skills:heuristic_walls/heuristic/heuristic")
   assert sk.sources == dict(room="heuristic_walls", corridor="heuristic", standby="heuristic")
-  assert sweep.skills_for("skills:room=heuristic").sources["corridor"] == "corridor_l2"  # default
-  with pytest.raises(SystemExit):
-    sweep.main(["--maps", os.path.join(ROOT, "maps", "corridor.txt"), "--variants",
-                "skills:room", "--out", str(tmp_path / "x.json")])
-  assert "skills:room=A,corridor=B,standby=C" in capsys.readouterr().err
+  for bad in ("skills:heuristic", "skills:heuristic//heuristic"):
+    with pytest.raises(SystemExit):
+      sweep.main(["--maps", os.path.join(ROOT, "maps", "corridor.txt"), "--variants",
+                  f"after,{bad}", "--out", str(tmp_path / "x.json")])
+    assert "skills:ROOM/CORRIDOR/STANDBY" in capsys.readouterr().err
 
 
 def test_reward_terms_add_up_to_the_return_and_refuse_held_out_maps(tmp_path, capsys):
