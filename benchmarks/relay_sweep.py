@@ -17,13 +17,13 @@ Variants of `relay_mjx.agents.heuristic.make_standby_heuristic`:
   pusher such as ``heuristic_walls``), in the order of the relay table's skills column.
 
 Except under ``skills:``, the room and corridor pushers are `make_heuristic`, as in the relay
-CLI's ``--heuristic``. The
-file holds, per map and variant, the report row of `relay_mjx.relay.run.summarise` (success
-with its 95% CI, time to delivery, handovers, collisions, interference, wait steps), and per
-folder and variant the pooled success. It is rewritten after every row; ``--resume`` keeps the
-rows of an earlier file of the same episodes, seed and handover patience. ``--patience``: the
-relay's ``handover_patience`` (default: the relay config's; 0: a parcel waits at a zone for
-ever, as every relay did before the rule; files without the field are of 0).
+CLI's ``--heuristic``. The file holds, per map and variant, the report row of
+`relay_mjx.relay.run.summarise` (success with its 95% CI, time to delivery, handovers,
+collisions, interference, wait steps), and per folder and variant the pooled success. It is
+rewritten after every row; ``--resume`` keeps the rows of an earlier file of the same episodes,
+seed and handover patience. ``--patience``: the relay's ``handover_patience`` (default: the
+relay config's; 0: a parcel waits at a zone for ever, as every relay did before the rule; files
+without the field are of 0).
 """
 
 from __future__ import annotations
@@ -51,17 +51,14 @@ VARIANTS = {"after": {}, "before": dict(cross_clear=float("inf"), slide=False)}
 
 
 def skills_for(variant: str):
-  if variant.startswith("skills:"):
+  if variant.startswith(("skills:", "policy:")):  # named skills: ROOM/CORRIDOR/STANDBY
     from relay_mjx.relay.run import trained_skills
-    names = variant.split(":", 1)[1].split("/")
+    form, arg = variant.split(":", 1)
+    names = arg.split("/") if form == "skills" else ["heuristic", "heuristic", arg]
     if len(names) != 3 or not all(names):
       raise ValueError(f"{variant}: give the skills as skills:ROOM/CORRIDOR/STANDBY")
     return trained_skills(os.path.join(REPO, "results", "policies"),
                           dict(zip(("room", "corridor", "standby"), names)))
-  if variant.startswith("policy:"):
-    from relay_mjx.relay.run import trained_skills
-    return trained_skills(os.path.join(REPO, "results", "policies"), dict(
-        room="heuristic", corridor="heuristic", standby=variant.split(":", 1)[1]))
   sk = heuristic_skills(**VARIANTS[variant])
   return dataclasses.replace(sk, sources=dict(sk.sources, standby=f"heuristic ({variant})"))
 

@@ -5,9 +5,10 @@ the same starts: whether the reward ranks the policies as their success does.
         [--episodes 64] [--set env.KEY=VALUE ...] [--out results/reward_terms_<kind>_<device>.json]
 
 Every policy acts deterministically (its mean action), in the env it was trained in (its
-observation frame, residual, scene), from the same ``--episodes`` starts of the kind's last lesson on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``; training
-seeds by default: a diagnosis of the reward must not look at held-out maps), each episode to its
-first ``done`` or ``env.episode_length`` steps. Per policy the file holds the success rate, the
+observation frame, residual, scene), from the same ``--episodes`` starts of the kind's last
+lesson on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``; training seeds by
+default: a diagnosis of the reward must not look at held-out maps), each episode to its first
+``done`` or ``env.episode_length`` steps. Per policy the file holds the success rate, the
 mean episode length and return, and each term's mean sum per episode, scaled as the reward
 scales it (``env.reward.scales``; a `--set env.reward.scales.KEY=V` changes them for every
 policy alike).

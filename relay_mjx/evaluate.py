@@ -5,9 +5,10 @@
 ``heuristic:corridor``: the heuristic pusher, a reference on the same episodes;
 ``heuristic_walls:room``: the one that slides along walls, `relay_mjx.agents.heuristic`).
 ``--map`` takes any map file in the shipped format (held-out maps included); the policy's env
-kind and settings come from the run's saved config. ``--maps DIR`` evaluates it on every ``*.txt`` map of a folder
-and reports success per map and pooled over them, with 95% CIs; a map that fails to load or to
-build the env is reported by name with its error, and the others are evaluated.
+kind and settings come from the run's saved config. ``--maps DIR`` evaluates it on every
+``*.txt`` map of a folder and reports success per map and pooled over them, with 95% CIs; a map
+that fails to load or to build the env is reported by name with its error, and the others are
+evaluated.
 ``--set env.scene.max_geom_pairs=4`` and the like evaluate the policy in a changed env (scene
 fields newer than the run included); only ``env.*`` keys may be set.
 """

@@ -419,8 +419,8 @@ def _relay_sweep_table(res: str) -> str:
   return ("\n\nThe relay per variant of its skills (`benchmarks/relay_sweep.py`, the same "
           "starts; each file holds every map's row): the heuristic pushers with each standby, the "
           "heuristic before and after its fix (fb1f179) or a learned policy (`policy:NAME`), or "
-          "named skills in every role (`skills:ROOM/CORRIDOR/STANDBY`). `heldout_relay` was used to find the "
-          "fix; `heldout_relay_b` was made after it:\n\n"
+          "named skills in every role (`skills:ROOM/CORRIDOR/STANDBY`). `heldout_relay` was "
+          "used to find the fix; `heldout_relay_b` was made after it:\n\n"
           + "\n".join(lines) + "\n\n" + _reproduce_list(again))
 
 

@@ -36,7 +36,8 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
   occupancy patch must be for the robot to slide, ``wall_reach`` (m) how far out samples count
   towards the wall's normal, ``wall_keep`` how far along the wall the previous action must
   have gone for the robot to keep its direction. With ``walls``, room lesson 3 on the training
-  maps gen:0-15 (every room leg, 256 episodes) went from 0.754 to 0.840 success."""
+  maps gen:0-15 (every room leg, 256 episodes) went from 0.754 to 0.840 success
+  (results/reward_terms_room_walls_cpu.json)."""
   pusher = _make_pusher(env, push_gain, approach_gain, line_tol, margin, direct_angle,
                         orbit_step, standoff)
   if not walls:
@@ -72,12 +73,13 @@ def _slide_along_walls(env, pusher, near: float, reach: float, keep: float):
   # first be built inside a jitted step (a residual env's) and must not keep its tracers
   patch = np.asarray(env.unwrapped._patch, np.float32)
   pd = np.linalg.norm(patch, axis=-1)
+  towards_robot = -patch / np.maximum(pd, 1e-3)[:, None]  # unit, from each sample to the robot
 
   def policy(obs):
     v = pusher(obs)
     occ = obs[..., lay["occupancy"]]
     w = occ * jnp.clip(reach - pd, 0.0, None)
-    n = geo.safe_unit(-jnp.sum(w[..., None] * (patch / np.maximum(pd, 1e-3)[:, None]), -2))
+    n = geo.safe_unit(jnp.sum(w[..., None] * towards_robot, -2))
     nearest = jnp.min(jnp.where(occ > 0.5, pd, jnp.inf), -1, keepdims=True)
     into = jnp.sum(v * n, -1, keepdims=True)
     t = jnp.stack([-n[..., 1], n[..., 0]], -1)

@@ -147,9 +147,6 @@ def load_policy(run: str) -> Policy:
                 config=cfg, meta=meta, affordance=aux, q_params=params["q_params"], path=path)
 
 
-HEURISTIC_PREFIX = "heuristic:"  # `--run heuristic:room` (or `:corridor`): the heuristic pusher
-
-
 def heuristic_policy(kind: str, lesson: int | None = None, pusher: str = "heuristic") -> Policy:
   """The heuristic pusher ``pusher`` (a name of `relay_mjx.agents.heuristic.PUSHERS`) as a
   `Policy` of env kind ``kind`` ("room" or "corridor") at ``lesson`` (default: the kind's last),
