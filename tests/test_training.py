@@ -1002,3 +1002,27 @@ def test_critic_warmup_holds_the_policy_and_alpha_while_the_critics_learn():
   ts = jax.device_get(ts)
   assert not same(ts.policy_params, ts0.policy_params)
   assert float(ts.log_alpha) != float(ts0.log_alpha)
+
+
+def test_mean_penalty_pulls_the_mean_action_towards_zero():
+  """``sac.mean_penalty``: the actor loss gains the penalty's term (TD3+BC's normalised form),
+  and the same SGD steps from the same state leave a smaller mean action with it than without."""
+  def run(penalty):
+    c = pm_config()
+    c.mean_penalty = penalty
+    agent = SAC(TrainingEnv(PointMass(), PM_EPISODE), c)
+    ts, es, bs = agent.init(jax.random.PRNGKey(0))
+    ts, es, bs, _ = agent.collect(ts, es, bs, PM_PREFILL, False)
+    obs = np.asarray(es.obs)  # the train steps donate the env state
+    mean = lambda t: np.asarray(agent.make_policy(agent.policy_params(t), deterministic=True)(obs))
+    before = np.linalg.norm(mean(ts), axis=-1).mean()
+    ts, es, bs, _ = agent.train_steps(ts, es, bs, 10)
+    return before, np.linalg.norm(mean(ts), axis=-1).mean()
+
+  b0, free = run(0.0)
+  b1, held = run(5.0)
+  assert b0 == b1 > 0.05  # the same random start
+  assert held < 0.5 * b1 and held < free, (b1, held, free)
+  cfg = C.apply_overrides(C.load("room_l1"), ["sac.mean_penalty=-1"])
+  with pytest.raises(C.ConfigError, match="sac.mean_penalty"):
+    C.validate(cfg)

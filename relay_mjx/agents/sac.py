@@ -100,6 +100,12 @@ def default_config() -> ml_collections.ConfigDict:
       # first learn the value of the policy as it starts (with env.residual and
       # zero_init_mean, the heuristic's) before the policy follows their gradient
       critic_warmup_steps=0,
+      # the actor loss plus mean_penalty * mean|Q(s, a_pi)| (stopped) * mean |mean action|^2:
+      # TD3+BC's normalised behaviour-cloning term (Fujimoto & Gu 2021) with the zero action as
+      # the behaviour. With env.residual the zero action is the heuristic's, so the policy
+      # corrects its heuristic only where the critics' gain outweighs the penalty (TD3+BC's
+      # default, alpha = 2.5, is mean_penalty = 0.4); 0: off, SAC's actor loss
+      mean_penalty=0.0,
   ))
 
 
@@ -422,7 +428,12 @@ class SAC:
     target = sg(tr.reward * c.reward_scaling + tr.discount * c.discounting * next_v)
     critic_loss = 0.5 * jnp.mean(jnp.square(q - target[:, None]))
     # actor (eq. 7) and temperature (eq. 18), on one sampled action
-    actor_loss = jnp.mean(sg(alpha) * logp - jnp.min(q_pi, axis=-1))
+    q_min = jnp.min(q_pi, axis=-1)
+    actor_loss = jnp.mean(sg(alpha) * logp - q_min)
+    if self.config.get("mean_penalty", 0.0):  # keep the mean action near zero (see the config)
+      mean_action = dist.postprocess(d.loc[:b])
+      actor_loss += (self.config.mean_penalty * sg(jnp.mean(jnp.abs(q_min)))
+                     * jnp.mean(jnp.sum(jnp.square(mean_action), -1)))
     alpha_loss = jnp.mean(alpha * sg(-logp - self.target_entropy))
     parts = dict(critic_loss=critic_loss, actor_loss=actor_loss, alpha_loss=alpha_loss)
     return critic_loss + actor_loss + alpha_loss, parts

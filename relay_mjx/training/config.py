@@ -206,6 +206,7 @@ _CHECKS = {
     "sac.max_replay_size": (lambda v: v > 0, _POSITIVE),
     "sac.min_replay_size": (lambda v: v >= 0, "an integer >= 0"),
     "sac.critic_warmup_steps": (lambda v: v >= 0, "an integer >= 0"),
+    "sac.mean_penalty": (lambda v: v >= 0, ">= 0"),
     "sac.hidden_sizes": (lambda v: len(v) > 0 and all(int(h) > 0 for h in v),
                          "a non-empty tuple of layer sizes > 0"),
     "sac.learning_rate": (lambda v: v > 0, "> 0"),
