@@ -4,7 +4,8 @@ the same starts: whether the reward ranks the policies as their success does.
     python benchmarks/reward_terms.py [--kind room] [--maps gen:0-15] [--policies room_l3,...]
         [--episodes 64] [--set env.KEY=VALUE ...] [--out results/reward_terms_<kind>_<device>.json]
 
-Every policy acts deterministically (its mean action), in the env it was trained in (its
+Every policy acts with its mean action (``--sample``: its sampled action, a noisy pusher's noise
+included, with a key per episode and step), in the env it was trained in (its
 observation frame, residual, scene), from the same ``--episodes`` starts of the kind's last
 lesson on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``; training seeds by
 default: a diagnosis of the reward must not look at held-out maps), each episode to its first
@@ -34,21 +35,25 @@ from relay_mjx.maps.generate import HELDOUT_SEEDS
 from relay_mjx.maps.sets import generated_seeds
 
 
-def episode_terms(env, act, key, episodes: int) -> dict[str, float]:
-  """Means over ``episodes`` episodes of ``act(obs)`` on ``env``: success, length, return and
-  each reward term's scaled sum."""
+def episode_terms(env, act, key, episodes: int, sample: bool = False) -> dict[str, float]:
+  """Means over ``episodes`` episodes of ``act(obs)`` (``sample``: ``act(obs, key)``, one obs at
+  a time) on ``env``: success, length, return and each reward term's scaled sum."""
   steps = int(env.config.episode_length)
 
   def run(keys):
-    def body(c, _):
+    act_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
+
+    def body(c, t):
       s, alive = c
-      ns = jax.vmap(env.step)(s, act(s.obs))
+      a = (jax.vmap(act)(s.obs, jax.vmap(jax.random.fold_in, (0, None))(act_keys, t)) if sample
+           else act(s.obs))
+      ns = jax.vmap(env.step)(s, a)
       out = {k.split("/", 1)[1]: v * alive for k, v in ns.metrics.items()
              if k.startswith("reward/")}
       out.update(success=ns.metrics["success"] * alive, length=alive, reward=ns.reward * alive)
       return (ns, alive * (1.0 - ns.done)), out
     s0 = jax.vmap(env.reset)(keys)
-    _, per_step = jax.lax.scan(body, (s0, jnp.ones(keys.shape[0])), None, steps)
+    _, per_step = jax.lax.scan(body, (s0, jnp.ones(keys.shape[0])), jnp.arange(steps))
     return jax.tree.map(lambda x: x.sum(0).mean(), per_step)
 
   r = jax.jit(run)(jax.random.split(key, episodes))
@@ -67,6 +72,8 @@ def main(argv=None) -> dict:
   p.add_argument("--episodes", type=int, default=64)
   p.add_argument("--seed", type=int, default=1)
   p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE")
+  p.add_argument("--sample", action="store_true",
+                 help="every policy acts with its sampled action (default: its mean)")
   p.add_argument("--out", default=None)
   a = p.parse_args(argv)
   if a.maps.startswith("gen:") and any(s in HELDOUT_SEEDS for s in generated_seeds(a.maps)):
@@ -93,8 +100,10 @@ def main(argv=None) -> dict:
     if pol.env_kind != a.kind:
       p.error(f"{name}: a {pol.env_kind} policy, not a {a.kind} one")
     penv = env if name in PUSHERS else make_env(a.kind, config=_acting(run, env_cfg))
-    act = (lambda o, pol=pol: pol.apply(pol.params, o))
-    rows[name] = dict(episode_terms(penv, act, jax.random.PRNGKey(a.seed), a.episodes),
+    act = ((lambda o, k, pol=pol: pol.apply_sample(pol.params, o, k)) if a.sample
+           else (lambda o, pol=pol: pol.apply(pol.params, o)))
+    rows[name] = dict(episode_terms(penv, act, jax.random.PRNGKey(a.seed), a.episodes,
+                                    a.sample),
                       wall_time_s=time.time() - t)
     r = rows[name]
     print(f"[reward_terms] {name}: success {r['success']:.3f}, return {r['return']:.2f}, "
@@ -103,6 +112,7 @@ def main(argv=None) -> dict:
                               f"{'cpu' if jax.devices()[0].platform == 'cpu' else 'gpu'}.json")
   payload = dict(name=f"reward_terms_{a.kind}", kind=a.kind, lesson=lesson, maps=a.maps,
                  episodes=a.episodes, seed=a.seed, overrides=list(a.overrides),
+                 actions="sampled" if a.sample else "mean",
                  scales=env.config.reward.scales.to_dict(), policies=rows,
                  method=__doc__.split("\n\n", 2)[2].strip(), **prov)
   provenance.write_json(out, payload)

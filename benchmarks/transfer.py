@@ -10,8 +10,9 @@ at every boundary between two legs), through
 ``relay_mjx.evaluate.evaluate_maps`` (one batch of maps per folder, ``--episodes`` per task, the
 same seed for every policy; ``--set`` changes the env for every policy alike, e.g.
 ``env.episode_length=1000``; the policy name ``heuristic`` is the heuristic pusher of a room or
-corridor, a reference of what the maps allow, and ``heuristic_walls`` the one that slides along
-walls), on two sets:
+corridor, a reference of what the maps allow, ``heuristic_walls`` the one that slides along
+walls, ``heuristic_walls_noisy`` that one with noise in its sampled action; ``--sample``: every
+policy acts with its sampled action, SAC's own policy, instead of its mean), on two sets:
 
 - ``heldout``: maps the generator makes from seeds in `HELDOUT_SEEDS` (9200-9299 by default;
   no config trains or tunes on 9000-9999), written to a temporary folder and recorded by seed;
@@ -62,6 +63,8 @@ def main(argv=None) -> dict:
   p.add_argument("--episodes", type=int, default=16, help="episodes per task of each map")
   p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE",
                  help="an env setting for every policy's evaluation (repeatable)")
+  p.add_argument("--sample", action="store_true",
+                 help="every policy acts with its sampled action (default: its mean)")
   p.add_argument("--out", default=None)
   p.add_argument("--picture", type=int, default=4, help="held-out maps drawn (0: none)")
   p.add_argument("--picture-only", action="store_true",
@@ -87,6 +90,7 @@ def main(argv=None) -> dict:
   shipped = ("room",) * (a.kind == "room") + SHIPPED
   payload = dict(name=f"transfer_{a.kind}", kind=a.kind, episodes_per_task=a.episodes,
                  heldout_seeds=[seeds.start, seeds.stop - 1], shipped=list(shipped),
+                 actions="sampled" if a.sample else "mean",
                  overrides=list(a.overrides),
                  policies={}, method=__doc__.split("\n\n", 2)[2].strip(), **prov)
   overrides = ["env.relay_legs=True", *a.overrides]
@@ -109,7 +113,7 @@ def main(argv=None) -> dict:
       for split, folder in sets.items():
         t = time.time()
         r = evaluate_maps(run_of(name), folder, episodes=a.episodes, seed=0,
-                          overrides=overrides, log=lambda *_: None)
+                          overrides=overrides, log=lambda *_: None, sample=a.sample)
         row = dict(pooled=r["pooled"], maps=r["maps"], errors=r["errors"],
                    wall_time_s=time.time() - t)
         payload["policies"][name][split] = row
@@ -123,16 +127,18 @@ def main(argv=None) -> dict:
       maps = sorted(os.listdir(sets["heldout"]))[:a.picture]
       payload["picture"] = picture([os.path.join(sets["heldout"], m) for m in maps],
                                    [run_of(n) for n in names],
-                                   os.path.splitext(out)[0] + ".png", overrides)
+                                   os.path.splitext(out)[0] + ".png", overrides, a.sample)
       if a.picture_only:
         payload["picture"]["provenance"] = prov
       provenance.write_json(out, payload)
   return payload
 
 
-def picture(map_paths, runs, png: str, overrides=("env.relay_legs=True",)) -> dict:
+def picture(map_paths, runs, png: str, overrides=("env.relay_legs=True",),
+            sample: bool = False) -> dict:
   """One episode of each policy (columns) on each map (rows), every relay leg of its skill:
-  the map from above, the parcel's path (orange) and the robot's (blue dashes)."""
+  the map from above, the parcel's path (orange) and the robot's (blue dashes); ``sample``:
+  sampled actions, else the mean."""
   import jax
   import matplotlib
   matplotlib.use("Agg")
@@ -149,10 +155,11 @@ def picture(map_paths, runs, png: str, overrides=("env.relay_legs=True",)) -> di
   drawn = []
   for j, run in enumerate(runs):
     policy, cfg, _ = _prepare(run, None, list(overrides))
-    act = lambda o, policy=policy: policy.apply(policy.params, o)
+    act = ((lambda o, k, policy=policy: policy.apply_sample(policy.params, o, k)) if sample
+           else (lambda o, policy=policy: policy.apply(policy.params, o)))
     for i, path in enumerate(map_paths):
       env = make_env(cfg.env_kind, map=path, config=cfg.env).for_evaluation()
-      tr = trace_policy(env, act, jax.random.PRNGKey(i), 1)
+      tr = trace_policy(env, act, jax.random.PRNGKey(i), 1, sample=sample)
       done = np.asarray(tr["done"][0])
       t = int(np.argmax(done)) + 1 if done.any() else done.shape[0]
       ax = axes[i, j]

@@ -56,10 +56,17 @@ def _prepare(run: str, lesson: int | None, overrides: list[str]):
   return policy, cfg, lesson
 
 
+ACTIONS = {False: "mean", True: "sampled"}  # what the policy acted with (``sample``)
 MAPS_BATCH = 4096  # evaluate --maps runs its episodes in batches of at most this many
 
 
-def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
+def _acting(policy, sample: bool) -> dict:
+  """`evaluate_policy`'s policy arguments: the mean action, or (``sample``) the sampled one."""
+  return dict(policy=policy.apply_sample if sample else policy.apply, params=policy.params,
+              sample=bool(sample))
+
+
+def _evaluate(policy, cfg, map_file, episodes: int, seed: int, sample: bool = False) -> dict:
   from relay_mjx.envs import make_env
   from relay_mjx.sim.scene import size_warp_batch
   from relay_mjx.training.rollout import evaluate_policy, wilson_ci
@@ -71,32 +78,36 @@ def _evaluate(policy, cfg, map_file, episodes: int, seed: int) -> dict:
       cfg.env.maps = ""
   cfg.env = size_warp_batch(cfg.env, episodes)  # MJX-Warp's contact buffer: one batch
   env = make_env(cfg.env_kind, config=cfg.env).for_evaluation()  # the task's own starts
-  r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
-                      params=policy.params)
+  r = evaluate_policy(env, key=jax.random.PRNGKey(seed), episodes=episodes,
+                      **_acting(policy, sample))
   lo, hi = wilson_ci(float(r["success"].sum()), episodes)
-  return dict(map=cfg.env.map, episodes=episodes, success=float(r["success"].mean()),
+  return dict(map=cfg.env.map, actions=ACTIONS[sample], episodes=episodes,
+              success=float(r["success"].mean()),
               success_ci95=[lo, hi], **{"return": float(r["return"].mean())},
               length=float(r["length"].mean()), nonfinite=int(r["nonfinite"].sum()))
 
 
 def evaluate_run(run: str, map_file: str | None = None, lesson: int | None = None,
-                 episodes: int = 1000, seed: int = 0, overrides: list[str] = ()) -> dict:
+                 episodes: int = 1000, seed: int = 0, overrides: list[str] = (),
+                 sample: bool = False) -> dict:
   from relay_mjx import provenance
   policy, cfg, lesson = _prepare(run, lesson, list(overrides))
-  res = _evaluate(policy, cfg, map_file, episodes, seed)
+  res = _evaluate(policy, cfg, map_file, episodes, seed, sample)
   return dict(run=run, lesson=lesson, overrides=list(overrides), **res,
               **provenance.provenance())
 
 
 def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: int = 1000,
-                  seed: int = 0, overrides: list[str] = (), log=print) -> dict:
+                  seed: int = 0, overrides: list[str] = (), log=print,
+                  sample: bool = False) -> dict:
   """``run`` on every ``*.txt`` map of ``maps_dir``: per map and pooled (all maps' episodes
   together), each with its 95% CI. A map that fails to load or build is listed under
   ``errors`` by file name with its one-line error, and the others are evaluated.
 
   The maps are evaluated as one batch of maps (`relay_mjx.envs.push.PushEnv`: one compiled
   rollout for all of them), ``episodes`` per task of each map: one task, or with
-  ``env.relay_legs`` one per leg of the map's relay that the skill serves."""
+  ``env.relay_legs`` one per leg of the map's relay that the skill serves. ``sample``: the
+  policy acts with its sampled action (SAC's policy; a noisy pusher's noise), else its mean."""
   import glob
   import os
 
@@ -131,8 +142,9 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
     entries = getattr(env, "num_maps", 1)
     n = episodes * entries
     which = np.repeat(np.arange(entries), episodes)
-    r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), n, params=policy.params,
-                        batch=min(n, MAPS_BATCH), maps=which if entries > 1 else None)
+    r = evaluate_policy(env, key=jax.random.PRNGKey(seed), episodes=n,
+                        batch=min(n, MAPS_BATCH), maps=which if entries > 1 else None,
+                        **_acting(policy, sample))
     # each episode's map, as the rollout reports it (one map: no "map")
     of_map = np.asarray(env.map_index)[r["map"]] if "map" in r else np.zeros(n, int)
     for i, path in enumerate(ok):
@@ -147,7 +159,7 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
       log(f"[evaluate] {name}: success {per_map[name]['success']:.3f} ({lo:.3f}-{hi:.3f}), "
           f"{k} episodes")
   return dict(run=run, maps_dir=maps_dir, lesson=lesson, overrides=list(overrides),
-              episodes_per_task=episodes, seed=seed, pooled=pooled_success(per_map.values()), maps=per_map, errors=errors,
+              actions=ACTIONS[bool(sample)], episodes_per_task=episodes, seed=seed, pooled=pooled_success(per_map.values()), maps=per_map, errors=errors,
               **provenance.provenance())
 
 
@@ -158,7 +170,8 @@ def main(argv=None) -> int:
   p.add_argument("--run", required=True,
                  help="a training workdir (runs/NAME) or a published policy "
                       "(results/policies/NAME), or heuristic:room / heuristic:corridor (the "
-                      "heuristic pusher; heuristic_walls:KIND slides along walls); required")
+                      "heuristic pusher; heuristic_walls:KIND slides along walls, "
+                      "heuristic_walls_noisy:KIND adds noise to that when sampled); required")
   where = p.add_mutually_exclusive_group()
   where.add_argument("--map", default=None,
                      help="a shipped map name or a map file (default: the run's own map)")
@@ -172,6 +185,9 @@ def main(argv=None) -> int:
   p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE",
                  help="change an env setting for this evaluation, e.g. "
                       "env.scene.max_geom_pairs=-1 (repeatable; default: none)")
+  p.add_argument("--sample", action="store_true",
+                 help="act with the policy's sampled action (SAC's own policy; a noisy "
+                      "pusher's noise) instead of its mean (default: the mean)")
   p.add_argument("--json", action="store_true",
                  help="print the result as JSON on stdout (default: one line of text)")
   p.add_argument("--out", default=None, help="also write the result here (JSON, provenance)")
@@ -185,9 +201,10 @@ def main(argv=None) -> int:
     with quiet_orbax():  # a corrupt policy: one line below, not orbax's tracebacks
       if a.maps:
         res = evaluate_maps(a.run, a.maps, a.lesson, a.episodes, a.seed, a.overrides,
-                            log=(lambda *_: None) if a.json else print)
+                            log=(lambda *_: None) if a.json else print, sample=a.sample)
       else:
-        res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides)
+        res = evaluate_run(a.run, a.map, a.lesson, a.episodes, a.seed, a.overrides,
+                           sample=a.sample)
   except (FileNotFoundError, ValueError, CheckpointError) as e:  # ValueError: a bad --set too
     print(f"relay_mjx.evaluate: error: {e}", file=sys.stderr)
     return 2

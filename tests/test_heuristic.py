@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from relay_mjx import make_env
-from relay_mjx.agents.heuristic import PUSHERS, make_pusher
+from relay_mjx.agents.heuristic import PUSHERS, is_noisy, make_pusher
 from relay_mjx.agents.policy import heuristic_run, load_any
 from relay_mjx.training.config import ConfigError, load, validate
 
@@ -89,11 +89,36 @@ def test_pushers_are_named_runs_and_residual_bases():
   for name in PUSHERS:
     with cfg.unlocked():
       cfg.env.residual = name
-    validate(cfg)
+    if is_noisy(name):  # a residual's base is a function of the observation
+      with pytest.raises(ConfigError, match="without noise"):
+        validate(cfg)
+    else:
+      validate(cfg)
   with cfg.unlocked():
     cfg.env.residual = "bogus"
   with pytest.raises(ConfigError, match="'heuristic', 'heuristic_walls'"):
     validate(cfg)
+
+
+def test_the_noisy_pusher_is_heuristic_walls_in_its_mean_and_adds_noise_when_sampled(env):
+  noisy, walls = make_pusher("heuristic_walls_noisy", env), make_pusher("heuristic_walls", env)
+  assert is_noisy("heuristic_walls_noisy") and not is_noisy("heuristic_walls")
+  obs = jax.vmap(lambda k: env.reset(k).obs)(jax.random.split(jax.random.PRNGKey(0), 8))
+  np.testing.assert_allclose(np.asarray(noisy(obs)), np.asarray(walls(obs)), atol=1e-6)
+  key = jax.random.PRNGKey(1)
+  np.testing.assert_array_equal(np.asarray(walls.sample(obs, key)), np.asarray(walls(obs)))
+  draws = np.asarray(jax.vmap(lambda k: noisy.sample(obs[0], k))(jax.random.split(key, 2000)))
+  np.testing.assert_array_equal(draws[0], np.asarray(noisy.sample(obs[0], jax.random.split(
+      key, 2000)[0])))  # a key's draw is the same each time
+  assert np.abs(draws).max() <= 1.0
+  dev = draws - np.asarray(noisy(obs[0]))
+  inner = np.abs(draws) < 0.99  # unclipped draws
+  assert 0.3 < dev[inner].std() < noisy.noise + 0.02
+  pol = load_any("heuristic_walls_noisy:room")
+  np.testing.assert_allclose(np.asarray(pol.apply(pol.params, obs)), np.asarray(walls(obs)),
+                             atol=1e-6)
+  assert not np.allclose(np.asarray(pol.apply_sample(pol.params, obs, key)),
+                         np.asarray(walls(obs)))
 
 
 def test_the_relay_runs_a_named_pusher_in_a_pushing_role(env):

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from relay_mjx import render
 from relay_mjx.maps.layout import load_map
@@ -71,14 +72,17 @@ def test_importing_render_leaves_the_matplotlib_backend_alone():
   assert out == ["svg", "svg"]
 
 
-def test_trace_policy_returns_every_step_and_freezes_after_done():
+@pytest.mark.parametrize("sample", [False, True])
+def test_trace_policy_returns_every_step_and_freezes_after_done(sample):
   import jax
-  from relay_mjx.agents.heuristic import make_heuristic
+  from relay_mjx.agents.heuristic import make_pusher
   from relay_mjx.envs import make_env
   from relay_mjx.training.rollout import evaluate_policy, trace_policy
   env = make_env("room", lesson=1)
-  pol = make_heuristic(env)
-  tr = trace_policy(env, pol, jax.random.PRNGKey(1), 3, 120)
+  # sampled: the noisy pusher's draws, with the keys evaluate_policy gives them
+  pusher = make_pusher("heuristic_walls_noisy" if sample else "heuristic", env)
+  pol = pusher.sample if sample else pusher
+  tr = trace_policy(env, pol, jax.random.PRNGKey(1), 3, 120, sample=sample)
   assert tr["qpos"].shape[:2] == (3, 120) and tr["parcel_xy"].shape == (3, 120, 2)
   d = tr["done"]
   assert np.all(d[:, 1:] >= d[:, :-1])  # once done, done
@@ -89,5 +93,6 @@ def test_trace_policy_returns_every_step_and_freezes_after_done():
                                                                    tr["qpos"][e, t:].shape))
   assert np.linalg.norm(tr["parcel_xy"][:, -1] - tr["parcel_xy"][:, 0], axis=-1).max() > 0.1
   # the same episodes as evaluate_policy (same keys, same policy)
-  ev = evaluate_policy(env, pol, jax.random.PRNGKey(1), 3, episode_length=120)
+  ev = evaluate_policy(env, pol, jax.random.PRNGKey(1), 3, episode_length=120, sample=sample)
   np.testing.assert_array_equal(tr["success"], ev["success"] > 0)
+  np.testing.assert_array_equal(np.where(d.any(1), d.argmax(1) + 1, 120), ev["length"])

@@ -80,8 +80,9 @@ def test_residual_settings_are_checked():
   validate(cfg)
   with cfg.unlocked():
     cfg.env.residual = "room_l3"
-  with pytest.raises(ConfigError, match="env.residual='room_l3': must be '' \\(off\\) or "
-                                        "a heuristic pusher: 'heuristic', 'heuristic_walls'"):
+  with pytest.raises(ConfigError, match="env.residual='room_l3': must be '' \\(off\\) or a "
+                                        "heuristic pusher without noise: 'heuristic', "
+                                        "'heuristic_walls'"):
     validate(cfg)
   with pytest.raises(ValueError, match="the standby env has no residual"):
     make_env("standby", residual="heuristic")

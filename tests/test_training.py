@@ -983,6 +983,30 @@ def test_checkpoint_resumes_on_another_device_count(layouts, case, before, after
   assert end["env"]["obs"].shape == saved["env"]["obs"].shape == (NUM_ENVS, end["env"]["obs"].shape[1])
 
 
+def test_sampled_evaluation_draws_per_episode_and_step_keys():
+  """``evaluate_policy(sample=True)``: a policy ``policy(obs, key)`` sees one obs at a time with
+  a key of its episode and step, so an episode ends the same in any batch; the draws change
+  the outcome."""
+  from relay_mjx.training.rollout import evaluate_policy
+  env = PointMass()
+
+  def wobbly(obs, key):  # towards the goal at half speed plus noise as large
+    unit = obs[2:] / jnp.maximum(jnp.linalg.norm(obs[2:]), 1e-6)
+    return 0.5 * unit + 1.5 * jax.random.normal(key, (2,))
+
+  key, horizon = jax.random.PRNGKey(3), 40
+  one = evaluate_policy(env, wobbly, key, 12, episode_length=horizon, sample=True)
+  split = evaluate_policy(env, wobbly, key, 12, episode_length=horizon, sample=True, batch=4)
+  for k in ("success", "length", "return"):
+    np.testing.assert_allclose(one[k], split[k], rtol=1e-6)
+  other = evaluate_policy(env, wobbly, jax.random.PRNGKey(4), 12, episode_length=horizon,
+                          sample=True)
+  assert not np.allclose(one["return"], other["return"])
+  mean = evaluate_policy(env, lambda o: 0.5 * o[:, 2:] / jnp.maximum(
+      jnp.linalg.norm(o[:, 2:], axis=-1, keepdims=True), 1e-6), key, 12, episode_length=horizon)
+  assert not np.allclose(mean["return"], one["return"])
+
+
 def test_critic_warmup_holds_the_policy_and_alpha_while_the_critics_learn():
   c = pm_config()
   c.critic_warmup_steps = 3 * c.grad_updates_per_step  # the first 3 train steps

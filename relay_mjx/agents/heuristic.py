@@ -19,6 +19,7 @@ any learned one: the baseline, and later a source of affordance training data.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -45,15 +46,46 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
   return _slide_along_walls(env, pusher, wall_near, wall_reach, wall_keep)
 
 
-# the heuristic pushers by name: `make_pusher(name, env)`
-PUSHERS = {"heuristic": {}, "heuristic_walls": dict(walls=True)}
+# the heuristic pushers by name: `make_pusher(name, env)`. ``noise``: the standard deviation of
+# the Gaussian noise its sampled action adds to its action (`Pusher.sample`). On the training
+# maps gen:0-15 (every room leg, 256 episodes) heuristic_walls delivered 0.887 / 0.910 / 0.902 /
+# 0.875 / 0.832 with noise 0.2 / 0.35 / 0.5 / 0.65 / 0.8 against its 0.840 without: the noise
+# shakes a parcel wedged against a wall loose (`benchmarks/reward_terms.py --sample` writes the
+# chosen one's figure, results/reward_terms_room_noisy_cpu.json)
+PUSHERS = {"heuristic": {}, "heuristic_walls": dict(walls=True),
+           "heuristic_walls_noisy": dict(walls=True, noise=0.4)}
 
 
-def make_pusher(name: str, env):
+class Pusher:
+  """A heuristic pusher as a policy: ``pusher(obs)`` is its action, ``pusher.sample(obs, key)``
+  that action plus ``noise`` times standard Gaussian noise, clipped to [-1, 1] (itself when
+  ``noise`` is 0), as a trained policy has a mean and a sampled action."""
+
+  def __init__(self, act, noise: float = 0.0):
+    self.act, self.noise = act, float(noise)
+
+  def __call__(self, obs):
+    return self.act(obs)
+
+  def sample(self, obs, key):
+    a = self.act(obs)
+    if not self.noise:
+      return a
+    return jnp.clip(a + self.noise * jax.random.normal(key, a.shape, a.dtype), -1.0, 1.0)
+
+
+def is_noisy(name: str) -> bool:
+  """Whether pusher ``name``'s sampled action differs from its action."""
+  return bool(PUSHERS.get(name, {}).get("noise", 0.0))
+
+
+def make_pusher(name: str, env) -> Pusher:
   """The heuristic pusher ``name`` (a key of `PUSHERS`) for ``env``."""
   if name not in PUSHERS:
     raise ValueError(f"unknown heuristic pusher {name!r}; one of {', '.join(PUSHERS)}")
-  return make_heuristic(env, **PUSHERS[name])
+  spec = dict(PUSHERS[name])
+  noise = spec.pop("noise", 0.0)
+  return Pusher(make_heuristic(env, **spec), noise)
 
 
 def _slide_along_walls(env, pusher, near: float, reach: float, keep: float):

@@ -152,7 +152,8 @@ def heuristic_policy(kind: str, lesson: int | None = None, pusher: str = "heuris
   `Policy` of env kind ``kind`` ("room" or "corridor") at ``lesson`` (default: the kind's last),
   so that evaluation can run it wherever it runs a trained policy (a reference: what the task
   asks is possible on these maps with these episode lengths). It acts on the observation alone
-  and has no parameters; its action is the same whether sampled or not."""
+  and has no parameters; its sampled action is its action plus its noise (`Pusher.sample`:
+  none but for a noisy pusher)."""
   from relay_mjx.agents.heuristic import make_pusher
   from relay_mjx.envs import LESSONS, default_config, make_env
   if kind not in ("room", "corridor"):
@@ -162,7 +163,8 @@ def heuristic_policy(kind: str, lesson: int | None = None, pusher: str = "heuris
   # the observation's layout is the kind's, whatever the map: the default map's env gives it
   act = make_pusher(pusher, make_env(kind, lesson=lesson))
   apply = lambda p, obs: act(obs)
-  return Policy(apply=apply, apply_sample=lambda p, obs, key: act(obs), params=(), config=cfg,
+  return Policy(apply=apply, apply_sample=lambda p, obs, key: act.sample(obs, key), params=(),
+                config=cfg,
                 meta=dict(name=pusher, env_kind=kind, lesson=lesson),
                 path=f"{pusher}:{kind}")
 

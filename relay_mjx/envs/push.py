@@ -61,7 +61,7 @@ def base_config() -> ml_collections.ConfigDict:
       # action (relay_mjx.agents.heuristic, from the same observation) plus residual_scale
       # times the policy's action, clipped to [-1, 1]: a policy at zero is the heuristic,
       # whatever the map; "heuristic_walls": the same on the pusher that slides along walls
-      # (any name of heuristic.PUSHERS); "" (default): the policy's action alone
+      # (any name of heuristic.PUSHERS without noise); "" (default): the policy's action alone
       residual="",
       residual_scale=0.5,
       scene=ml_collections.ConfigDict(dict(

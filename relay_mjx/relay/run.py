@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from relay_mjx.agents.heuristic import PUSHERS, make_pusher, make_standby_heuristic
+from relay_mjx.agents.heuristic import PUSHERS, is_noisy, make_pusher, make_standby_heuristic
 from relay_mjx.envs import default_config
 from relay_mjx.envs.relay import RelayEnv
 from relay_mjx.envs.relay import default_config as relay_config
@@ -231,7 +231,8 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
              impl=impl or skills.configs["room"].scene.get("impl", "jax"),
              handover_patience=int(rcfg.handover_patience))
   runs = [("relay", skills, route)]
-  trained = any(v not in PUSHERS for v in skills.sources.values())
+  # skills whose sampled action is not their action: a trained policy's, a noisy pusher's
+  trained = any(v not in PUSHERS or is_noisy(v) for v in skills.sources.values())
   if "relay_policy_mean" in baselines and trained and skills.sample:  # their mean actions
     runs.append(("relay_policy_mean", dataclasses.replace(skills, sample=False), route))
   if "relay_heuristic" in baselines:
@@ -249,10 +250,10 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
     env = RelayEnv(layout, rt, sk.configs, rcfg)
     sk = _bind_heuristics(env, sk)
     used = {l.skill for l in rt.legs} | {"standby"}
+    fixed = all(sk.sources[s] in PUSHERS and not is_noisy(sk.sources[s]) for s in used)
     res = summarise(evaluate_relay(env, sk.act, key, episodes, steps))
     res.update(wall_time_s=time.time() - t, route=rt.describe(),
-               actions=("heuristic" if all(sk.sources[s] in PUSHERS for s in used)
-                        else "sampled" if sk.sample else "mean"),
+               actions="heuristic" if fixed else "sampled" if sk.sample else "mean",
                skills={s: sk.sources[s] for s in sorted(used)})
     out[name] = res
     log(f"[relay] {name}: success {res['success']:.3f} ({res['success_ci95'][0]:.3f}-"

@@ -10,7 +10,7 @@ import os
 import ml_collections
 
 from relay_mjx.agents import affordance, sac
-from relay_mjx.agents.heuristic import PUSHERS
+from relay_mjx.agents.heuristic import PUSHERS, is_noisy
 from relay_mjx.envs import default_config as env_default_config
 from relay_mjx.shipped import REPO, shipped_dir
 
@@ -215,8 +215,9 @@ _CHECKS = {
     "sac.tau": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "sac.reward_scaling": (lambda v: v > 0, "> 0"),
     "env.episode_length": (lambda v: v > 0, _POSITIVE),
-    "env.residual": (lambda v: v in ("", *PUSHERS), "'' (off) or a heuristic pusher: "
-                     + ", ".join(map(repr, PUSHERS))),
+    "env.residual": (lambda v: v == "" or (v in PUSHERS and not is_noisy(v)),
+                     "'' (off) or a heuristic pusher without noise: "
+                     + ", ".join(repr(n) for n in PUSHERS if not is_noisy(n))),
     "env.residual_scale": (lambda v: v > 0, "> 0"),
     "train.num_timesteps": (lambda v: v > 0, _POSITIVE),
     "train.max_wall_time_s": (lambda v: v > 0, "> 0 (seconds)"),

@@ -16,8 +16,13 @@ from jax.sharding import Mesh, PartitionSpec as P
 def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
                     episode_length: int | None = None, batch: int | None = None,
                     params: Any = None, compiler_options: dict | None = None,
-                    maps: np.ndarray | None = None, mesh: Mesh | None = None) -> dict:
+                    maps: np.ndarray | None = None, mesh: Mesh | None = None,
+                    sample: bool = False) -> dict:
   """Runs ``episodes`` episodes of ``policy(obs) -> action`` (batched, deterministic given key).
+
+  ``sample``: ``policy(obs, key) -> action`` draws the action (a SAC policy's sampled action,
+  `relay_mjx.agents.policy.Policy.apply_sample`), one obs at a time, with a key of its episode
+  and step (from the episode's key: an episode draws the same actions in any batch).
 
   With ``params`` given, ``policy`` is ``policy(params, obs) -> action`` and the params are an
   argument of the jitted rollout, which is cached per (env, policy, episode_length): evaluating
@@ -47,10 +52,10 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
     batch = -(-batch // mesh.devices.size) * mesh.devices.size
   if params is None:
     closed = policy
-    run = functools.partial(_batched_rollout(env, lambda _, obs: closed(obs), episode_length,
-                                             opts, mesh), params=None)
+    run = functools.partial(_batched_rollout(env, lambda _, *x: closed(*x), episode_length,
+                                             opts, mesh, sample), params=None)
   else:
-    run = functools.partial(_cached_rollout(env, policy, episode_length, opts, mesh),
+    run = functools.partial(_cached_rollout(env, policy, episode_length, opts, mesh, sample),
                             params=params)
   out = []
   # the env's data (a batch of maps' arrays) is an argument, so that an env that moved on to
@@ -70,9 +75,9 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
 
 
 def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
-                 episode_length: int | None = None) -> dict:
-  """Like `evaluate_policy`, and every step's poses, for pictures and videos: one jitted,
-  vmapped scan. Returns numpy arrays ``qpos`` (E, T, nq), ``parcel_xy`` (E, T, 2),
+                 episode_length: int | None = None, sample: bool = False) -> dict:
+  """Like `evaluate_policy` (``sample`` too: ``policy(obs, key)``, the same keys), and every
+  step's poses, for pictures and videos: one jitted, vmapped scan. Returns numpy arrays ``qpos`` (E, T, nq), ``parcel_xy`` (E, T, 2),
   ``robot_xy`` (E, T, 2) (the env's driven robot) and ``done`` (E, T) (True from the step that
   ended the episode on; the env stops moving its robot there), ``success`` (E,)."""
   episode_length = int(episode_length or env.config.episode_length)
@@ -82,9 +87,12 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
   @jax.jit
   def run(keys):
     def one(k):
-      def body(c, _):
+      k_act = jax.random.fold_in(k, 1)  # as `_batched_rollout` draws them
+
+      def body(c, t):
         s, done, ok = c
-        a = jnp.where(done, 0.0, policy(s.obs))
+        a = policy(s.obs, jax.random.fold_in(k_act, t)) if sample else policy(s.obs)
+        a = jnp.where(done, 0.0, a)
         s2 = env.step(s, a)
         s = jax.tree.map(lambda x, y: jnp.where(done, x, y), s, s2)
         ok = ok | (~done & (s.metrics["success"] > 0))
@@ -93,39 +101,47 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
         return (s, done, ok), dict(qpos=q, parcel_xy=q[sc.parcel_qpos[:2]], robot_xy=q[rob],
                                    done=done)
       s0 = env.reset(k)
-      (_, _, ok), tr = jax.lax.scan(body, (s0, jnp.bool_(False), jnp.bool_(False)), None,
-                                    length=episode_length)
+      (_, _, ok), tr = jax.lax.scan(body, (s0, jnp.bool_(False), jnp.bool_(False)),
+                                    jnp.arange(episode_length))
       return tr | dict(success=ok)
     return jax.vmap(one)(keys)
   return jax.tree.map(np.asarray, jax.device_get(run(jax.random.split(key, episodes))))
 
 
-def _batched_rollout(env, policy, episode_length, opts=(), mesh=None):
+def _batched_rollout(env, policy, episode_length, opts=(), mesh=None, sample=False):
   @functools.partial(jax.jit, compiler_options=dict(opts) or None)
   def run(keys, params, maps=None, env_params=None):
+    # the actions' keys: another stream of each episode's key than its reset's
+    act_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
     if mesh is None:
-      return rollout(reset(keys, maps, env_params), params, env_params)
+      return rollout(reset(keys, maps, env_params), act_keys, params, env_params)
     # as the learner does it: the resets in one shard_map, the episodes in another that takes
     # their states as split inputs. The physics step is then traced with the same types as in
     # the learner's programs (whose env states are split inputs), and its traced form is reused.
     split = P(mesh.axis_names)  # the episodes over every device of the mesh
     on_mesh = functools.partial(jax.shard_map, mesh=mesh, check_vma=False)
     state = on_mesh(reset, in_specs=(split, split, P()), out_specs=split)(keys, maps, env_params)
-    return on_mesh(rollout, in_specs=(split, P(), P()), out_specs=split)(state, params,
-                                                                         env_params)
+    return on_mesh(rollout, in_specs=(split, split, P(), P()), out_specs=split)(
+        state, act_keys, params, env_params)
 
   def reset(keys, maps, env_params):
     with _bound(env, env_params):
       return (jax.vmap(env.reset)(keys) if maps is None
               else jax.vmap(lambda k, m: env.reset(k, m))(keys, maps))
 
-  def rollout(state, params, env_params):
+  def act(params, obs, keys, t):
+    if not sample:
+      return policy(params, obs)
+    step_keys = jax.vmap(jax.random.fold_in, (0, None))(keys, t)
+    return jax.vmap(lambda o, k: policy(params, o, k))(obs, step_keys)
+
+  def rollout(state, act_keys, params, env_params):
     b = state.reward.shape[0]
     z = jnp.zeros(b, jnp.float32)
 
     def body(carry):
       t, s, alive, ret, length, succ, bad = carry
-      ns = jax.vmap(env.step)(s, policy(params, s.obs))
+      ns = jax.vmap(env.step)(s, act(params, s.obs, act_keys, t))
       ret = ret + alive * ns.reward
       length = length + alive
       succ = jnp.maximum(succ, alive * ns.metrics["success"])
