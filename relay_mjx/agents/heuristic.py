@@ -47,11 +47,11 @@ def make_heuristic(env, push_gain: float = 4.0, approach_gain: float = 6.0,
 
 
 # the heuristic pushers by name: `make_pusher(name, env)`. ``noise``: the standard deviation of
-# the Gaussian noise its sampled action adds to its action (`Pusher.sample`). On the training
-# maps gen:0-15 (every room leg, 256 episodes) heuristic_walls delivered 0.887 / 0.910 / 0.902 /
-# 0.875 / 0.832 with noise 0.2 / 0.35 / 0.5 / 0.65 / 0.8 against its 0.840 without: the noise
-# shakes a parcel wedged against a wall loose (`benchmarks/reward_terms.py --sample` writes the
-# chosen one's figure, results/reward_terms_room_noisy_cpu.json)
+# the Gaussian noise its sampled action adds to its action (`Pusher.sample`). Most of
+# heuristic_walls' failures on the training maps gen:0-15 are a parcel pressed against a wall
+# with its push point in the wall; noise shakes it loose. 0.4 was chosen on those maps (a sweep
+# of 0.2-0.8 by hand: 0.35-0.5 did best, 0.8 worse than none); its figure there is in
+# results/reward_terms_room_noisy_cpu.json (`benchmarks/reward_terms.py --sample`)
 PUSHERS = {"heuristic": {}, "heuristic_walls": dict(walls=True),
            "heuristic_walls_noisy": dict(walls=True, noise=0.4)}
 
