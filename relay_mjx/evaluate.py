@@ -159,7 +159,8 @@ def evaluate_maps(run: str, maps_dir: str, lesson: int | None = None, episodes: 
       log(f"[evaluate] {name}: success {per_map[name]['success']:.3f} ({lo:.3f}-{hi:.3f}), "
           f"{k} episodes")
   return dict(run=run, maps_dir=maps_dir, lesson=lesson, overrides=list(overrides),
-              actions=ACTIONS[bool(sample)], episodes_per_task=episodes, seed=seed, pooled=pooled_success(per_map.values()), maps=per_map, errors=errors,
+              actions=ACTIONS[bool(sample)], episodes_per_task=episodes, seed=seed,
+              pooled=pooled_success(per_map.values()), maps=per_map, errors=errors,
               **provenance.provenance())
 
 

@@ -194,7 +194,8 @@ def _transfer_table(res: str) -> str:
                  f"{r['heldout_seeds'][1]})" if split == "heldout" else
                  f"shipped: {', '.join(r['shipped'])}")
         changed = " ".join(f"`{o}`" for o in r.get("overrides", []))
-        rows.append(f"| {r['kind']} | {name}{' ' + changed if changed else ''} | {where} | "
+        rows.append(f"| {r['kind']} | {name}{' ' + changed if changed else ''} | "
+                    f"{r.get('actions', 'mean')} | {where} | "
                     f"{pl['success']:.3f} ({lo:.3f}-{hi:.3f})"
                     f" | {pl['episodes']} | {r['device']} | {_commit(r)} | "
                     f"`results/{os.path.basename(path)}` |")
@@ -203,10 +204,12 @@ def _transfer_table(res: str) -> str:
   return ("Skills on maps they never saw (every relay leg of the skill on each map; "
           "`benchmarks/transfer.py`; the bars: room >= 0.9, corridor >= 0.85 pooled; "
           "`heuristic` is the heuristic pusher, a reference of what the maps allow, "
-          "`heuristic_walls` the one that slides along walls; an env "
+          "`heuristic_walls` the one that slides along walls, `heuristic_walls_noisy` that one "
+          "with N(0, 0.4) noise on its sampled action; actions: the policy's mean action, or "
+          "its sampled one (`--sample`: SAC's own policy, as the relay runs it); an env "
           "setting beside a policy's name changed that row's env, e.g. its episode length):\n\n"
-          "| skill | policy | maps | pooled success (95% CI) | episodes | device | commit | file |"
-          "\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+          "| skill | policy | actions | maps | pooled success (95% CI) | episodes | device | "
+          "commit | file |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))
 
 
@@ -223,7 +226,8 @@ def _reward_terms_table(res: str) -> str:
     terms = list(r["scales"])
     changed = " ".join(f"`{o}`" for o in r.get("overrides", [])) or "-"
     for pol, row in r["policies"].items():
-      rows.append(f"| {r['kind']} | {r['maps']} | {changed} | {pol} | {row['success']:.3f} | "
+      rows.append(f"| {r['kind']} | {r['maps']} | {changed} | {pol} | "
+                  f"{r.get('actions', 'mean')} | {row['success']:.3f} | "
                   f"{row['return']:+.2f} | "
                   + " | ".join(f"{row['terms'][t]:+.2f}" for t in terms)
                   + f" | {r['episodes']} | {r['device']} | {_commit(r)} | {name} |")
@@ -231,10 +235,11 @@ def _reward_terms_table(res: str) -> str:
     return ""
   return ("What the reward pays for (`benchmarks/reward_terms.py`: every reward term's sum per "
           "episode, as scaled, mean over the same starts; the policies act with their mean "
-          "action; training maps, every relay leg):\n\n"
-          f"| skill | maps | reward changed | policy | success rate | return | "
+          "action, or their sampled one where actions say so; training maps, every relay "
+          "leg):\n\n"
+          f"| skill | maps | reward changed | policy | actions | success rate | return | "
           + " | ".join(f"{t} term" for t in terms) + " | episodes | device | commit | file |\n|"
-          + "---|" * (10 + len(terms)) + "\n" + "\n".join(rows) + "\n\n"
+          + "---|" * (11 + len(terms)) + "\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))
 
 

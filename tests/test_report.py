@@ -116,15 +116,17 @@ def test_the_transfer_table_shows_each_policy_on_held_out_and_shipped_maps(tmp_p
       "transfer_room_long_cpu.json": dict(
       name="transfer_room", kind="room", heldout_seeds=[9200, 9299], shipped=["room"],
       device="cpu", commit="f" * 40, command="python benchmarks/transfer.py --kind room --set x",
-      overrides=["env.episode_length=1000"],
+      overrides=["env.episode_length=1000"], actions="sampled",
       policies=dict(heuristic=dict(heldout=dict(pooled=pooled(0.8, 1600)))))})
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   text = readme.read_text()
-  assert ("| room | room_l3 | 3 held-out generated maps (seeds 9200-9299) | 0.230 (0.130-0.280) "
+  assert ("| room | room_l3 | mean | 3 held-out generated maps (seeds 9200-9299) | 0.230 "
+          "(0.130-0.280) "
           "| 3200 | cpu | eeeeeeeeee | `results/transfer_room_cpu.json` |") in text
   assert "shipped: room, maze" not in text  # a set with no episodes has no row
-  assert ("| room | heuristic `env.episode_length=1000` | 3 held-out generated maps (seeds "
+  assert ("| room | heuristic `env.episode_length=1000` | sampled | 3 held-out generated maps "
+          "(seeds "
           "9200-9299) | 0.800 (0.700-0.850) | 1600 | cpu | ffffffffff | "
           "`results/transfer_room_long_cpu.json` |") in text
 
@@ -249,8 +251,9 @@ def test_the_reward_terms_table_shows_each_term_beside_success(tmp_path, monkeyp
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   text = readme.read_text()
-  assert ("| skill | maps | reward changed | policy | success rate | return | collision term | "
-          "success term | episodes | device | commit | file |\n|" + "---|" * 12) in text
-  assert ("| room | gen:0-15 | - | heuristic | 0.672 | -5.97 | -29.18 | +23.21 | 64 | cpu | "
+  assert ("| skill | maps | reward changed | policy | actions | success rate | return | "
+          "collision term | success term | episodes | device | commit | file |\n|"
+          + "---|" * 13) in text
+  assert ("| room | gen:0-15 | - | heuristic | mean | 0.672 | -5.97 | -29.18 | +23.21 | 64 | cpu | "
           "aaaaaaaaaa | `results/reward_terms_room_cpu.json` |") in text
   assert "- `results/reward_terms_room_cpu.json`: `python benchmarks/reward_terms.py`" in text

@@ -77,9 +77,10 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
 def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
                  episode_length: int | None = None, sample: bool = False) -> dict:
   """Like `evaluate_policy` (``sample`` too: ``policy(obs, key)``, the same keys), and every
-  step's poses, for pictures and videos: one jitted, vmapped scan. Returns numpy arrays ``qpos`` (E, T, nq), ``parcel_xy`` (E, T, 2),
-  ``robot_xy`` (E, T, 2) (the env's driven robot) and ``done`` (E, T) (True from the step that
-  ended the episode on; the env stops moving its robot there), ``success`` (E,)."""
+  step's poses, for pictures and videos: one jitted, vmapped scan. Returns numpy arrays ``qpos``
+  (E, T, nq), ``parcel_xy`` (E, T, 2), ``robot_xy`` (E, T, 2) (the env's driven robot) and
+  ``done`` (E, T) (True from the step that ended the episode on; the env stops moving its robot
+  there), ``success`` (E,)."""
   episode_length = int(episode_length or env.config.episode_length)
   sc = env.unwrapped.scene if hasattr(env, "unwrapped") else env.scene
   rob = sc.robot_qpos[getattr(env, "active", 0)]
