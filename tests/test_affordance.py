@@ -376,7 +376,7 @@ def test_evaluate_at_another_lesson_runs_that_lessons_env(monkeypatch):
   import relay_mjx.training.rollout as R
   seen = {}
 
-  def fake(env, policy, key, episodes, params=None):
+  def fake(env, policy, key, episodes, params=None, sample=False):
     seen["cfg"] = env.config
     return {k: np.zeros(episodes) for k in ("success", "return", "length", "nonfinite")}
   monkeypatch.setattr(R, "evaluate_policy", fake)
