@@ -31,6 +31,7 @@ from relay_mjx.agents.policy import load_any
 from relay_mjx.envs import LESSONS, default_config
 from relay_mjx.shipped import REPO
 from relay_mjx.training.config import ConfigError, apply_overrides
+from relay_mjx.training.rollout import action_key
 from relay_mjx.maps.generate import HELDOUT_SEEDS
 from relay_mjx.maps.sets import generated_seeds
 
@@ -41,11 +42,9 @@ def episode_terms(env, act, key, episodes: int, sample: bool = False) -> dict[st
   steps = int(env.config.episode_length)
 
   def run(keys):
-    act_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
-
     def body(c, t):
       s, alive = c
-      a = (jax.vmap(act)(s.obs, jax.vmap(jax.random.fold_in, (0, None))(act_keys, t)) if sample
+      a = (jax.vmap(lambda o, k: act(o, action_key(k, t)))(s.obs, keys) if sample
            else act(s.obs))
       ns = jax.vmap(env.step)(s, a)
       out = {k.split("/", 1)[1]: v * alive for k, v in ns.metrics.items()
@@ -100,8 +99,7 @@ def main(argv=None) -> dict:
     if pol.env_kind != a.kind:
       p.error(f"{name}: a {pol.env_kind} policy, not a {a.kind} one")
     penv = env if name in PUSHERS else make_env(a.kind, config=_acting(run, env_cfg))
-    act = ((lambda o, k, pol=pol: pol.apply_sample(pol.params, o, k)) if a.sample
-           else (lambda o, pol=pol: pol.apply(pol.params, o)))
+    act = pol.sample if a.sample else pol
     rows[name] = dict(episode_terms(penv, act, jax.random.PRNGKey(a.seed), a.episodes,
                                     a.sample),
                       wall_time_s=time.time() - t)

@@ -155,8 +155,7 @@ def picture(map_paths, runs, png: str, overrides=("env.relay_legs=True",),
   drawn = []
   for j, run in enumerate(runs):
     policy, cfg, _ = _prepare(run, None, list(overrides))
-    act = ((lambda o, k, policy=policy: policy.apply_sample(policy.params, o, k)) if sample
-           else (lambda o, policy=policy: policy.apply(policy.params, o)))
+    act = policy.sample if sample else policy
     for i, path in enumerate(map_paths):
       env = make_env(cfg.env_kind, map=path, config=cfg.env).for_evaluation()
       tr = trace_policy(env, act, jax.random.PRNGKey(i), 1, sample=sample)

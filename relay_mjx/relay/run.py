@@ -206,6 +206,12 @@ def _bind_heuristics(env: RelayEnv, sk: Skills) -> Skills:
   return dataclasses.replace(sk, policies=pol)
 
 
+def _draws(source: str) -> bool:
+  """Whether the skill ``source`` (a `Skills.sources` value) has a sampled action other than
+  its action: a trained policy, a noisy pusher."""
+  return source not in PUSHERS or is_noisy(source)
+
+
 def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
                  steps: int | None = None, baselines=BASELINES, log=print,
                  on_row=None, done: dict[str, Any] | None = None,
@@ -231,8 +237,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
              impl=impl or skills.configs["room"].scene.get("impl", "jax"),
              handover_patience=int(rcfg.handover_patience))
   runs = [("relay", skills, route)]
-  # skills whose sampled action is not their action: a trained policy's, a noisy pusher's
-  trained = any(v not in PUSHERS or is_noisy(v) for v in skills.sources.values())
+  trained = any(map(_draws, skills.sources.values()))
   if "relay_policy_mean" in baselines and trained and skills.sample:  # their mean actions
     runs.append(("relay_policy_mean", dataclasses.replace(skills, sample=False), route))
   if "relay_heuristic" in baselines:
@@ -250,7 +255,7 @@ def relay_report(layout, skills: Skills, episodes: int, seed: int = 0,
     env = RelayEnv(layout, rt, sk.configs, rcfg)
     sk = _bind_heuristics(env, sk)
     used = {l.skill for l in rt.legs} | {"standby"}
-    fixed = all(sk.sources[s] in PUSHERS and not is_noisy(sk.sources[s]) for s in used)
+    fixed = not any(_draws(sk.sources[s]) for s in used)
     res = summarise(evaluate_relay(env, sk.act, key, episodes, steps))
     res.update(wall_time_s=time.time() - t, route=rt.describe(),
                actions="heuristic" if fixed else "sampled" if sk.sample else "mean",

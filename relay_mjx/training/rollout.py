@@ -74,6 +74,14 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   return res
 
 
+def action_key(episode_key: jax.Array, t) -> jax.Array:
+  """The key a sampled policy draws its action with at step ``t`` of the episode whose reset
+  key is ``episode_key`` (another stream of that key than its reset's). Every sampled rollout
+  (`evaluate_policy`, `trace_policy`, benchmarks/reward_terms.py) draws with it, so an episode
+  draws the same actions in any of them and in any batch."""
+  return jax.random.fold_in(jax.random.fold_in(episode_key, 1), t)
+
+
 def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
                  episode_length: int | None = None, sample: bool = False) -> dict:
   """Like `evaluate_policy` (``sample`` too: ``policy(obs, key)``, the same keys), and every
@@ -88,11 +96,9 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
   @jax.jit
   def run(keys):
     def one(k):
-      k_act = jax.random.fold_in(k, 1)  # as `_batched_rollout` draws them
-
       def body(c, t):
         s, done, ok = c
-        a = policy(s.obs, jax.random.fold_in(k_act, t)) if sample else policy(s.obs)
+        a = policy(s.obs, action_key(k, t)) if sample else policy(s.obs)
         a = jnp.where(done, 0.0, a)
         s2 = env.step(s, a)
         s = jax.tree.map(lambda x, y: jnp.where(done, x, y), s, s2)
@@ -112,10 +118,8 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
 def _batched_rollout(env, policy, episode_length, opts=(), mesh=None, sample=False):
   @functools.partial(jax.jit, compiler_options=dict(opts) or None)
   def run(keys, params, maps=None, env_params=None):
-    # the actions' keys: another stream of each episode's key than its reset's
-    act_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
     if mesh is None:
-      return rollout(reset(keys, maps, env_params), act_keys, params, env_params)
+      return rollout(reset(keys, maps, env_params), keys, params, env_params)
     # as the learner does it: the resets in one shard_map, the episodes in another that takes
     # their states as split inputs. The physics step is then traced with the same types as in
     # the learner's programs (whose env states are split inputs), and its traced form is reused.
@@ -123,26 +127,25 @@ def _batched_rollout(env, policy, episode_length, opts=(), mesh=None, sample=Fal
     on_mesh = functools.partial(jax.shard_map, mesh=mesh, check_vma=False)
     state = on_mesh(reset, in_specs=(split, split, P()), out_specs=split)(keys, maps, env_params)
     return on_mesh(rollout, in_specs=(split, split, P(), P()), out_specs=split)(
-        state, act_keys, params, env_params)
+        state, keys, params, env_params)
 
   def reset(keys, maps, env_params):
     with _bound(env, env_params):
       return (jax.vmap(env.reset)(keys) if maps is None
               else jax.vmap(lambda k, m: env.reset(k, m))(keys, maps))
 
-  def act(params, obs, keys, t):
+  def act(params, obs, keys, t):  # keys: the episodes' reset keys
     if not sample:
       return policy(params, obs)
-    step_keys = jax.vmap(jax.random.fold_in, (0, None))(keys, t)
-    return jax.vmap(lambda o, k: policy(params, o, k))(obs, step_keys)
+    return jax.vmap(lambda o, k: policy(params, o, action_key(k, t)))(obs, keys)
 
-  def rollout(state, act_keys, params, env_params):
+  def rollout(state, keys, params, env_params):
     b = state.reward.shape[0]
     z = jnp.zeros(b, jnp.float32)
 
     def body(carry):
       t, s, alive, ret, length, succ, bad = carry
-      ns = jax.vmap(env.step)(s, act(params, s.obs, act_keys, t))
+      ns = jax.vmap(env.step)(s, act(params, s.obs, keys, t))
       ret = ret + alive * ns.reward
       length = length + alive
       succ = jnp.maximum(succ, alive * ns.metrics["success"])
