@@ -150,7 +150,18 @@ def pm_run(tmp_path_factory):
   note(f"train_steps #{PM_CALLS} (restored)")
   out["trained"] = loop._evaluate(eval_env, agent, ts, key, 64)
   out.update(ts=jax.device_get(ts), metrics=jax.device_get(m), eval_traces=eval_traces.n)
+  out["trained_sampled"] = loop._evaluate(eval_env, agent, ts, key, 64, sample=True)
   return out
+
+
+def test_training_evaluation_can_act_on_sampled_actions(pm_run):
+  """``train.eval_sample``'s evaluation (`loop._evaluate(..., sample=True)`) draws the policy's
+  actions: same episodes, other returns than the mean action's, and labelled as sampled."""
+  mean, sampled = pm_run["trained"], pm_run["trained_sampled"]
+  assert (mean["actions"], sampled["actions"]) == ("mean", "sampled")
+  assert sampled["episodes"] == mean["episodes"] == 64
+  assert sampled["return"] != mean["return"]
+  assert sampled["success"] >= PM_SUCCESS  # a trained point mass still gets home
 
 
 def test_sac_solves_point_mass(pm_run):
@@ -460,24 +471,31 @@ def test_resume_may_train_longer_but_names_any_other_change(tmp_path):
   assert "train.num_timesteps:" not in msg and "parallel.devices:" not in msg, msg
 
 
-def test_resume_of_a_run_saved_before_an_env_option_existed(tmp_path):
-  """A run saved by older code lacks env options added since: at their defaults they build what
-  it was built with, so it resumes; set to anything else, the change is named."""
+def test_resume_of_a_run_saved_before_an_option_existed(tmp_path):
+  """A run saved by older code lacks options added since (env, sac, train): at their defaults
+  they build what it was built with, so it resumes; set to anything else, the change is named."""
   import json
   cfg = C.load("room_l1")
   old = json.loads(cfg.to_json_best_effort())
   for k in ("impl", "warp_batch", "naconmax", "njmax"):
     del old["env"]["scene"][k]
   del old["env"]["relay_legs"]
+  for k in ("mean_penalty", "target_entropy"):
+    del old["sac"][k]
+  del old["train"]["eval_sample"]
   path = tmp_path / "config.json"
   path.write_text(json.dumps(old))
   loop._check_resume_config(str(path), cfg)
   C.apply_overrides(cfg, ["env.scene.impl=warp"])
   with pytest.raises(loop.RunError, match=r"env.scene.impl: saved '\(none\)', now 'warp'"):
     loop._check_resume_config(str(path), cfg)
-  del old["sac"]["tau"]  # not an env option: a key the run never had is a change
+  for change in ("sac.target_entropy=0.3", "train.eval_sample=True"):
+    key = change.split("=")[0]
+    with pytest.raises(loop.RunError, match=rf"{key}: saved '\(none\)'"):
+      loop._check_resume_config(str(path), C.apply_overrides(C.load("room_l1"), [change]))
+  old["sac"]["tau"] = 0.01  # saved at another value than the code's: a change
   path.write_text(json.dumps(old))
-  with pytest.raises(loop.RunError, match=r"sac.tau: saved '\(none\)'"):
+  with pytest.raises(loop.RunError, match=r"sac.tau: saved 0.01, now 0.005"):
     loop._check_resume_config(str(path), C.load("room_l1"))
 
 
@@ -1050,3 +1068,28 @@ def test_mean_penalty_pulls_the_mean_action_towards_zero():
   cfg = C.apply_overrides(C.load("room_l1"), ["sac.mean_penalty=-1"])
   with pytest.raises(C.ConfigError, match="sac.mean_penalty"):
     C.validate(cfg)
+
+
+def test_target_entropy_sets_where_alpha_goes():
+  """``sac.target_entropy`` (per action dimension): the same SGD steps from the same state raise
+  alpha when the target is above the policy's entropy and lower it when below; a target a
+  squashed action can never reach (>= log 2 a dimension) is a one-line config error."""
+  def log_alpha(target):
+    c = pm_config()
+    c.target_entropy = target
+    agent = SAC(TrainingEnv(PointMass(), PM_EPISODE), c)
+    assert agent.target_entropy == pytest.approx(target * agent.action_size)
+    ts, es, bs = agent.init(jax.random.PRNGKey(0))
+    ts, es, bs, _ = agent.collect(ts, es, bs, PM_PREFILL, False)
+    start = float(ts.log_alpha)
+    ts, es, bs, _ = agent.train_steps(ts, es, bs, 10)
+    return start, float(ts.log_alpha)
+
+  s_hi, high = log_alpha(0.6)
+  s_lo, low = log_alpha(-5.0)
+  assert s_hi == s_lo
+  assert high > s_hi > low, (s_hi, high, low)
+  for bad in ("0.7", "-11"):
+    cfg = C.apply_overrides(C.load("room_l1"), [f"sac.target_entropy={bad}"])
+    with pytest.raises(C.ConfigError, match="sac.target_entropy"):
+      C.validate(cfg)

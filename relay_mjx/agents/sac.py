@@ -106,6 +106,10 @@ def default_config() -> ml_collections.ConfigDict:
       # corrects its heuristic only where the critics' gain outweighs the penalty (TD3+BC's
       # default, alpha = 2.5, is mean_penalty = 0.4); 0: off, SAC's actor loss
       mean_penalty=0.0,
+      # the entropy alpha steers the policy to, per action dimension (Brax's SAC: -0.5). A
+      # tanh-squashed action in [-1, 1] has at most log 2 = 0.693 nats a dimension, the
+      # uniform's; a higher target would drive alpha up for ever
+      target_entropy=-0.5,
   ))
 
 
@@ -233,7 +237,7 @@ class SAC:
       raise ValueError(f"sac.max_replay_size={c.max_replay_size} must be a multiple of "
                        f"sac.num_envs={c.num_envs} for {aux.name}'s replay windows")
     self.action_size = env.action_size
-    self.target_entropy = -0.5 * self.action_size  # as Brax's SAC
+    self.target_entropy = float(c.get("target_entropy", -0.5)) * self.action_size
     normalize = running_statistics.normalize if c.normalize_observations else (lambda x, y: x)
     self.networks = sac_networks.make_sac_networks(
         observation_size=self.input_size, action_size=self.action_size,
@@ -361,6 +365,10 @@ class SAC:
     """Deterministic action of ``params`` (`policy_params`) at ``obs``. A bound method is one
     stable function, so a jitted rollout taking ``params`` as an argument compiles once."""
     return self._acting_policy(params, True)(obs, jax.random.PRNGKey(0))[0]
+
+  def policy_sample(self, params, obs, key):
+    """Sampled action of ``params`` at ``obs`` (`policy_apply`'s stochastic twin)."""
+    return self._acting_policy(params, False)(obs, key)[0]
 
   # ---- acting (runs per device, inside shard_map) ----
   def _act(self, ts: TrainingState, env_state, buffer_state, key, explore: bool = True):

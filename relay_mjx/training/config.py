@@ -38,6 +38,9 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           eval_every=500_000,  # env steps between evaluations (each also checkpoints)
           eval_episodes=256,
           final_eval_episodes=1024,
+          # evaluations (and the final one, and the target's confirmation) act on the policy's
+          # sampled actions, not its mean: for a skill whose noise is part of how it works
+          eval_sample=False,
           target_success=0.9,  # stop early once an eval reaches it (when stop_at_target)
           stop_at_target=True,
           # before stopping (or advancing a curriculum) at the target, confirm it on a fresh
@@ -207,6 +210,8 @@ _CHECKS = {
     "sac.min_replay_size": (lambda v: v >= 0, "an integer >= 0"),
     "sac.critic_warmup_steps": (lambda v: v >= 0, "an integer >= 0"),
     "sac.mean_penalty": (lambda v: v >= 0, ">= 0"),
+    "sac.target_entropy": (lambda v: -10 <= v < 0.693,
+                           "in [-10, log 2 = 0.693) nats per action dimension"),
     "sac.hidden_sizes": (lambda v: len(v) > 0 and all(int(h) > 0 for h in v),
                          "a non-empty tuple of layer sizes > 0"),
     "sac.learning_rate": (lambda v: v > 0, "> 0"),

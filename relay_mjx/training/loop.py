@@ -274,17 +274,19 @@ def _read_rows(path: str) -> list[dict[str, str]]:
                              fieldnames=lines[0].split(",") if has_header else CSV_FIELDS))
 
 
-def _evaluate(env, agent, ts, key, episodes) -> dict[str, Any]:
+def _evaluate(env, agent, ts, key, episodes, sample: bool = False) -> dict[str, Any]:
   # params as an argument: every eval of the run reuses one compiled rollout (a policy closing
   # over its params recompiled the env rollout at each eval); on the learner's mesh: its
-  # devices share the episodes, and the physics step traced for training is reused
-  r = evaluate_policy(env, agent.policy_apply, key, episodes, params=agent.policy_params(ts),
-                      mesh=agent.mesh)
+  # devices share the episodes, and the physics step traced for training is reused.
+  # ``sample`` (train.eval_sample): the policy's sampled actions instead of its mean
+  r = evaluate_policy(env, agent.policy_sample if sample else agent.policy_apply, key,
+                      episodes, params=agent.policy_params(ts), mesh=agent.mesh,
+                      sample=bool(sample))
   s = float(r["success"].mean())
   lo, hi = wilson_ci(float(r["success"].sum()), len(r["success"]))
   return dict(success=s, success_ci95=[lo, hi], episodes=int(len(r["success"])),
               **{"return": float(r["return"].mean())}, length=float(r["length"].mean()),
-              nonfinite=int(r["nonfinite"].sum()))
+              nonfinite=int(r["nonfinite"].sum()), actions="sampled" if sample else "mean")
 
 
 def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
@@ -372,6 +374,7 @@ def _train(cfg, workdir, resume, command, stop):
   # the learner until the loop starts, the replay fill, the first train call, the first eval
   startup: dict[str, float] = dict(build_s=time.time() - t_start)
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
+  sampled = bool(cfg.train.get("eval_sample", False))  # evaluations act on sampled actions
   final_key = jax.random.PRNGKey(20_000 + cfg.seed)  # the final eval's (and confirmations')
   final_ev = None
   stopped_by = None
@@ -450,7 +453,7 @@ def _train(cfg, workdir, resume, command, stop):
       if steps >= next_eval or out_of_time or steps >= cfg.train.num_timesteps:
         next_eval += cfg.train.eval_every
         t_ev = time.time()
-        ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes)
+        ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes, sampled)
         startup.setdefault("first_eval_s", time.time() - t_ev)
         row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
         history.append(row)
@@ -463,7 +466,7 @@ def _train(cfg, workdir, resume, command, stop):
         goal = cfg.curriculum.advance_at if len(lessons) > 1 else cfg.train.target_success
         stop_here = ev["success"] >= goal and (cfg.train.stop_at_target or len(lessons) > 1)
         if stop_here and cfg.train.confirm_at_target:
-          fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes)
+          fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled)
           row = _eval_row(lesson, ts, fin, t_start, train_time, confirm=1)
           history.append(row)
           log.eval_row(row)
@@ -489,7 +492,7 @@ def _train(cfg, workdir, resume, command, stop):
       t_lesson = time.time()
       save()
   ev = final_ev if final_ev is not None else _evaluate(env, agent, ts, final_key,
-                                                       cfg.train.final_eval_episodes)
+                                                       cfg.train.final_eval_episodes, sampled)
   wall = time.time() - t_start
   final = dict(
       name=cfg.name, **ev, env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps),
@@ -730,11 +733,11 @@ def _check_resume_config(cfg_path: str, cfg) -> None:
   with open(cfg_path, encoding="utf-8") as f:
     saved = _flat(json.load(f))
   now = _flat(json.loads(cfg.to_json_best_effort()))
-  # env options added to the code since the run was saved, at their defaults, build what the
-  # run was built with: they are no change (the same rule as evaluating an older policy)
-  from relay_mjx.envs import default_config as env_default_config
-  added = _flat(json.loads(env_default_config(cfg.env_kind, cfg.env.get("lesson"))
-                           .to_json_best_effort()), "env.")
+  # options added to the code since the run was saved (env, sac, train, ...), at their
+  # defaults, build what the run was built with: they are no change (the same rule as
+  # evaluating an older policy)
+  added = _flat(json.loads(C.train_config(cfg.name, cfg.env_kind, cfg.env.get("lesson"))
+                           .to_json_best_effort()))
   missing = object()
   diff = [k for k in sorted(set(saved) | set(now))
           if k not in RESUMABLE and saved.get(k, missing) != now.get(k, missing)
