@@ -22,6 +22,7 @@ def get_config():
   c.unlock()
   c.name = "room_l3_gen_residual_walls_bc_ent"
   c.init_from = "results/policies/room_l3_gen_residual_walls_bc"
+  c.sac.hidden_sizes = (64, 64)  # the networks it starts from (a CPU-profile run)
   c.sac.critic_warmup_steps = 0  # the critics come trained with the policy
   c.sac.target_entropy = 0.3
   c.train.eval_sample = True
