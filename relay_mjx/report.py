@@ -70,6 +70,11 @@ def _reproduce_list(items: list[tuple[str, str | None]]) -> str:
   return "Reproduce each row (on the row's device):\n\n" + "\n".join(lines)
 
 
+def _sampled(r: dict) -> str:
+  """A result of sampled actions says so (older files, and every default, are of the mean)."""
+  return " (sampled actions)" if r.get("actions") == "sampled" else ""
+
+
 def table() -> str:
   res = os.path.join(REPO, "results")
   again: list[tuple[str, str | None]] = []
@@ -92,13 +97,13 @@ def table() -> str:
       again.append((title, r.get("command")))
       lo, hi = r["success_ci95"]
       lines.append(f"| {title}: {r['run']} on {r['map']}, lesson {r['lesson']}"
-                   + "".join(f" `{o}`" for o in r.get("overrides", []))
+                   + "".join(f" `{o}`" for o in r.get("overrides", [])) + _sampled(r)
                    + f" | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | - | {r['episodes']} | - | - | "
                    f"{r['device']} | {_commit(r)} | `results/{name}` |")
     elif "success" in r:
       again.append((r["name"], r.get("command")))
       lo, hi = r["success_ci95"]
-      lines.append(f"| {r['name']} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
+      lines.append(f"| {r['name']}{_sampled(r)} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                    f"{PAPER_BY_RESULT.get(r['name'], '-')} | {r['episodes']} | "
                    f"{r['env_steps']:,} | {r['wall_time_s']:.0f} s | {r['device']} | "
                    f"{_commit(r)} | `results/{name}` |")

@@ -20,12 +20,16 @@ def test_table_copies_the_result_files(tmp_path, monkeypatch):
   readme = _repo(tmp_path, {
       "room_l9.json": dict(name="room_l9", success=0.8125, success_ci95=[0.7, 0.9], episodes=16,
                            env_steps=12345, wall_time_s=42.0, device="cpu", commit="abc" * 5),
+      "room_l9_noisy.json": dict(name="room_l9_noisy", success=0.5, success_ci95=[0.4, 0.6],
+                                 episodes=16, env_steps=1, wall_time_s=1.0, device="cpu",
+                                 commit="abc" * 5, actions="sampled"),
       "env_throughput_gpu_x.json": dict(device="gpu", envs={"corridor": dict(
           best=dict(batch=64, physics_steps_per_s=1234.0), c_best=None)})})
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   text = readme.read_text()
   assert "| room_l9 | 0.812 (0.700-0.900) | - | 16 | 12,345 | 42 s | cpu |" in text
+  assert "| room_l9_noisy (sampled actions) | 0.500 (0.400-0.600) |" in text  # train.eval_sample
   assert "| corridor | gpu | 64 | 1,234 | nan | nan |" in text  # no C MuJoCo rows: nan, no crash
   assert "old table" not in text and text.startswith("# title") and text.endswith("tail text\n")
 
