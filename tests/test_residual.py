@@ -52,11 +52,13 @@ def test_a_residual_policy_at_zero_is_the_heuristic_step_for_step(pusher):
                              np.asarray(jnp.clip(a, -1, 1)))
 
 
-def test_the_relay_runs_a_residual_skill_as_it_was_trained():
+@pytest.mark.parametrize("scale", [0.5, 1.0])  # room_l3_gen_residual_walls_bc_wide: 1.0
+def test_the_relay_runs_a_residual_skill_as_it_was_trained(scale):
   lay = load_map("corridor")
   sk = heuristic_skills()
   room_cfg = sk.configs["room"].copy_and_resolve_references()
   room_cfg.residual = "heuristic"
+  room_cfg.residual_scale = scale  # the skill's own reach, from its config
   policy = lambda obs: jnp.full(obs.shape[:-1] + (2,), 0.3)  # a stand-in trained policy
   sk = dataclasses.replace(sk, configs=dict(sk.configs, room=room_cfg),
                            policies=dict(sk.policies, room=policy),
@@ -69,7 +71,7 @@ def test_the_relay_runs_a_residual_skill_as_it_was_trained():
   leg = next(l for l, e in zip(env.legs, env.leg_envs) if l.skill == "room")
   lenv = env.leg_envs[env.legs.index(leg)]
   obs = jax.random.normal(jax.random.PRNGKey(0), (3, lenv.observation_size))
-  want = jnp.clip(make_heuristic(lenv)(obs) + 0.5 * 0.3, -1, 1)
+  want = jnp.clip(make_heuristic(lenv)(obs) + scale * 0.3, -1, 1)
   np.testing.assert_allclose(np.asarray(bound.act("room", obs, None)), np.asarray(want),
                              atol=1e-6)
 
