@@ -842,10 +842,11 @@ def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatc
   apply_overrides(cfg, TINY + ["train.stop_at_target=True", "train.target_success=0.5",
                                "train.final_eval_episodes=16",
                                f"train.num_timesteps={END_STEPS + 4 * PER_CALL}"])
-  calls = []
+  calls, samples = [], []
 
-  def fake(env, agent, ts, key, episodes):
+  def fake(env, agent, ts, key, episodes, sample=False):
     calls.append((int(ts.env_steps), episodes))
+    samples.append(sample)
     confirmations = sum(e == 16 for _, e in calls)
     s = 1.0 if episodes == 8 else float(confirmations > 1)
     return dict(success=s, success_ci95=[s, s], episodes=episodes, length=1.0, nonfinite=0,
@@ -853,6 +854,7 @@ def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatc
   monkeypatch.setattr(loop, "_evaluate", fake)
   final = loop.train(cfg, str(tmp_path / "run"))
   assert calls == [(K_STEPS, 8), (K_STEPS, 16), (END_STEPS, 8), (END_STEPS, 16)]
+  assert samples == [False] * 4  # train.eval_sample off: every evaluation on the mean action
   assert final["success"] == 1.0 and final["episodes"] == 16 and final["env_steps"] == END_STEPS
   first = final["first_success_at_target"]
   assert first["env_steps"] == END_STEPS and first["episodes"] == 16
