@@ -202,9 +202,10 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   monkeypatch.setattr(loop, "SAC", lambda *a, **k: agents.append(real_sac(*a, **k)) or agents[-1])
   monkeypatch.setattr(SAC, "train_steps", steps)
   monkeypatch.setattr(SAC, "collect", steps)
-  monkeypatch.setattr(loop, "_evaluate", lambda env, agent, ts, key, episodes, sample=False:
-                      dict(success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0, nonfinite=0,
-      **{"return": 0.0}))
+  never = lambda env, agent, ts, key, episodes, sample=False: dict(
+      success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0, nonfinite=0,
+      **{"return": 0.0})
+  monkeypatch.setattr(loop, "_evaluate", never)
   final = loop.train(cfg, str(tmp_path / "run"))
   assert final["maps_trained_on"] == ["gen:0-1", "gen:2-3"]
   assert len(built) == 2 and not built[0] & built[1]  # the second batch: other maps
