@@ -212,20 +212,20 @@ def main(argv=None) -> int:
   if a.out:
     from relay_mjx import provenance
     provenance.write_json(a.out, res)
+  acted = " (sampled actions)" if a.sample else ""
   if a.json:
     print(json.dumps(res, indent=2))
   elif a.maps:
     pl = res["pooled"]
-    print(f"{res['run']} on {len(res['maps'])} maps of {a.maps}"
-          f"{' (sampled actions)' if a.sample else ''}: pooled success " + (
+    print(f"{res['run']} on {len(res['maps'])} maps of {a.maps}{acted}: pooled success " + (
         f"{pl['success']:.3f} (95% CI {pl['success_ci95'][0]:.3f}-{pl['success_ci95'][1]:.3f}),"
         f" {pl['episodes']} episodes" if pl else "- (no map could be evaluated)") +
         (f"; {len(res['errors'])} map(s) failed: {', '.join(res['errors'])}"
          if res["errors"] else ""))
   else:
-    print(f"{res['run']} on {res['map']} lesson {res['lesson']}"
-          f"{' (sampled actions)' if a.sample else ''}: success {res['success']:.3f} "
-          f"(95% CI {res['success_ci95'][0]:.3f}-{res['success_ci95'][1]:.3f}), return "
+    lo, hi = res["success_ci95"]
+    print(f"{res['run']} on {res['map']} lesson {res['lesson']}{acted}: success "
+          f"{res['success']:.3f} (95% CI {lo:.3f}-{hi:.3f}), return "
           f"{res['return']:.1f}, length {res['length']:.0f}, {res['episodes']} episodes")
   return 0
 

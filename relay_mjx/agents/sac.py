@@ -237,7 +237,7 @@ class SAC:
       raise ValueError(f"sac.max_replay_size={c.max_replay_size} must be a multiple of "
                        f"sac.num_envs={c.num_envs} for {aux.name}'s replay windows")
     self.action_size = env.action_size
-    self.target_entropy = float(c.get("target_entropy", -0.5)) * self.action_size
+    self.target_entropy = float(c.target_entropy) * self.action_size
     normalize = running_statistics.normalize if c.normalize_observations else (lambda x, y: x)
     self.networks = sac_networks.make_sac_networks(
         observation_size=self.input_size, action_size=self.action_size,
@@ -438,7 +438,7 @@ class SAC:
     # actor (eq. 7) and temperature (eq. 18), on one sampled action
     q_min = jnp.min(q_pi, axis=-1)
     actor_loss = jnp.mean(sg(alpha) * logp - q_min)
-    if self.config.get("mean_penalty", 0.0):  # keep the mean action near zero (see the config)
+    if self.config.mean_penalty:  # keep the mean action near zero (see the config)
       mean_action = dist.postprocess(d.loc[:b])
       actor_loss += (self.config.mean_penalty * sg(jnp.mean(jnp.abs(q_min)))
                      * jnp.mean(jnp.sum(jnp.square(mean_action), -1)))

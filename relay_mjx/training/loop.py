@@ -374,7 +374,7 @@ def _train(cfg, workdir, resume, command, stop):
   # the learner until the loop starts, the replay fill, the first train call, the first eval
   startup: dict[str, float] = dict(build_s=time.time() - t_start)
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
-  sampled = bool(cfg.train.get("eval_sample", False))  # evaluations act on sampled actions
+  sampled = bool(cfg.train.eval_sample)  # evaluations act on sampled actions
   final_key = jax.random.PRNGKey(20_000 + cfg.seed)  # the final eval's (and confirmations')
   final_ev = None
   stopped_by = None
