@@ -6,8 +6,9 @@ Why: on the training maps gen:0-15, ``heuristic_walls`` delivers 0.840 acting on
 0.891 with N(0, 0.4) noise on its action (``heuristic_walls_noisy``,
 results/reward_terms_room_noisy_cpu.json): most of its failures end with the parcel wedged
 against a wall, and noise shakes it loose. `room_l3_gen_residual_walls_bc`'s sampled actions
-spread about 0.08 around its mean (its residual's std ~0.155 times ``env.residual_scale`` 0.5),
-a fifth of that noise, because SAC's default target holds its entropy near -0.5 a dimension.
+spread about 0.08 around its mean (its residual's std ~0.155 times ``env.residual_scale`` 0.5;
+measured by sampling its actions at a few hundred observations, a one-off check, not a results
+file), a fifth of that noise, because SAC's default target holds its entropy near -0.5 a dimension.
 This run lets alpha raise the policy's spread to what the task rewards, the critics learning
 the value of the noisier policy as it goes. Its evaluations act on sampled actions
 (``train.eval_sample``; afterwards ``evaluate --sample``, ``benchmarks/transfer.py --sample``):
