@@ -166,8 +166,9 @@ def picture(map_paths, runs, png: str, overrides=("env.relay_legs=True",),
       render.plot_trajectory(ax, np.asarray(tr["parcel_xy"][0, :t]),
                              np.asarray(tr["robot_xy"][0, :t]))
       ok = bool(tr["success"][0])
-      ax.set_title(f"{os.path.basename(run)} on {os.path.basename(path)}: "
-                   f"{'delivered' if ok else 'not delivered'} ({t} steps)", fontsize=8)
+      # two short lines: one long line was cut off at the panel's edge
+      ax.set_title(f"{os.path.basename(run)}\n{os.path.basename(path)}: "
+                   f"{'delivered' if ok else 'not delivered'} in {t} steps", fontsize=8)
       drawn.append(dict(policy=os.path.basename(run), map=os.path.basename(path), success=ok,
                         steps=t))
   fig.tight_layout()
