@@ -393,7 +393,11 @@ def _relay_table(res: str) -> str:
           f"{_patience(r)} | {r['device']} | {_commit(r)} | `results/{name}` |")
   if not again:
     return ""
-  note = (f"\n\n{stale_rows} rows are marked stale: code they ran has changed since, so they "
+  note = ("\n\nSteps to delivery are the mean over the episodes that delivered (`-`: none did); "
+          "collisions and interference are robot-steps per episode: collisions of the robot "
+          "pushing and of the robots on standby (a robot holding still or backing off the "
+          "parcel is not counted), interference of standby robots on the parcel's route ahead.")
+  note += (f"\n\n{stale_rows} rows are marked stale: code they ran has changed since, so they "
           "no longer measure today's code; their files stay until they are run again."
           if stale_rows else "")
   # a recorded command ran the defaults of its day: the standby was the heuristic until it

@@ -71,6 +71,15 @@ def test_a_map_with_no_relay_raises_one_clear_line(chars, match):
     derive_route(load_map(text))
 
 
+def test_robots_numbered_with_a_gap_are_no_relay():
+  """The relay's scene holds robots 0..N-1: a map of robots 0, 2, 3 would get a robot 1 parked
+  at a spot no map chose, so it is refused, naming the missing robot."""
+  text = _corridor_text()
+  assert ".1.." in text
+  with pytest.raises(NoRelay, match=r"map's are 0, 2, 3 \(no robot 1\)"):
+    derive_route(load_map(text.replace(".1..", ".3..", 1)))
+
+
 def test_the_cli_reports_a_map_with_no_relay(tmp_path, capsys):
   path = tmp_path / "no_robots.txt"
   path.write_text(_strip(_corridor_text(), "012"))
@@ -191,15 +200,36 @@ def test_trained_skills_sample_and_the_mean_is_the_policy_itself():
     trained_skills("results/policies", dict(stanby="heuristic"))  # a typo is not ignored
 
 
+def test_a_policy_digest_names_its_files_not_their_place(tmp_path):
+  """The digest a relay report records per skill: the same for a copy of a policy elsewhere,
+  another when any of its files changes (a policy republished under the same name)."""
+  import shutil
+  from relay_mjx.agents.policy import policy_digest
+  from relay_mjx.relay.run import trained_skills
+  sk = trained_skills("results/policies", dict(room="room_l3", corridor="heuristic"))
+  assert sk.digests == dict(room=policy_digest("results/policies/room_l3"),
+                            standby=policy_digest("results/policies/standby_gen"))
+  assert sk.digests["room"] != sk.digests["standby"]
+  copy = tmp_path / "room_l3"
+  shutil.copytree("results/policies/room_l3", copy)
+  assert policy_digest(str(copy)) == sk.digests["room"]
+  marker = copy / "relay_mjx.json"
+  marker.write_text(marker.read_text() + " ")
+  assert policy_digest(str(copy)) != sk.digests["room"]
+
+
 def test_the_cli_resumes_a_report_cut_short(tmp_path, capsys):
   """--resume keeps the rows an earlier run of the same settings finished (not run again: no
   compile here) and names their commit; a report of other settings is refused in one line."""
+  from relay_mjx.relay.run import relay_env_config
   out = tmp_path / "r.json"
   row = dict(success=0.5, episodes=2, wall_time_s=-1.0)  # -1: a mark no fresh row has
-  out.write_text(json.dumps(dict(
-      name="relay", map="corridor", seeds=[0], episode_steps=3, commit="abc", device="gpu",
-      skills=heuristic_skills().sources, relay=row, relay_heuristic=row,
-      rows_pending=["single_robot_room"])))
+  old = dict(name="relay", map="corridor", seeds=[0], episode_steps=3, commit="abc",
+             device="gpu", route=derive_route(load_map("corridor")).describe(),
+             skills=heuristic_skills().sources, policy_digests={}, sample=True,
+             relay_config=json.loads(json.dumps(relay_env_config(0).to_dict())), relay=row,
+             relay_heuristic=row, rows_pending=["single_robot_room"])
+  out.write_text(json.dumps(old))
   # (a report from before the handover patience: its parcels waited at a zone for ever)
   base = ["--map", "corridor", "--heuristic", "--steps", "3", "--out", str(out), "--resume",
           "--baselines", "relay_heuristic"]
@@ -227,3 +257,43 @@ def test_the_cli_resumes_a_report_cut_short(tmp_path, capsys):
   with pytest.raises(SystemExit):
     relay_main(base + ["--episodes", "2", "--patience", "-1"])
   assert "--patience must be at least 0" in capsys.readouterr().err
+  # rows of other policy files under the same names (republished, or another --runs), of mean
+  # actions where this run samples, of another route or relay config are not kept either; a
+  # report from before these were recorded cannot be checked, and is refused too
+  for key, value, said in (("policy_digests", {"room": "0123"}, "policy_digests"),
+                           ("sample", False, "sample False"),
+                           ("route", "room P -> T (robot 0)", "route"),
+                           ("relay_config", {**old["relay_config"], "radius": 9.0},
+                            "relay_config")):
+    out.write_text(json.dumps({**old, key: value}))
+    assert relay_main(args + ["--episodes", "2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert said in err and "this run" in err and len(err.splitlines()) == 1, (key, err)
+    out.write_text(json.dumps({k: v for k, v in old.items() if k != key}))
+    assert relay_main(args + ["--episodes", "2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"written before reports recorded {key}" in err and len(err.splitlines()) == 1
+
+
+def test_the_cli_writes_its_last_row_before_drawing_the_video(tmp_path, monkeypatch):
+  """A failure while drawing --video (no display, Ctrl-C) loses no row: the report holds every
+  row it ran, none pending, before the drawing starts."""
+  import relay_mjx.relay.run as run
+  row = dict(success=1.0, episodes=2, wall_time_s=-1.0)
+
+  def fake_report(layout, skills, episodes, seed, steps, on_row=None, **kw):
+    rep = dict(route=derive_route(layout).describe(), skills=skills.sources, relay=row)
+    on_row(rep, [])
+    return rep
+
+  def no_display(*a, **kw):
+    raise RuntimeError("no display")
+
+  monkeypatch.setattr(run, "relay_report", fake_report)
+  monkeypatch.setattr(run, "relay_media", no_display)
+  out = tmp_path / "r.json"
+  with pytest.raises(RuntimeError, match="no display"):
+    relay_main(["--map", "corridor", "--heuristic", "--no-baselines", "--episodes", "2",
+                "--video", str(tmp_path / "v"), "--out", str(out)])
+  rep = json.loads(out.read_text())
+  assert rep["relay"] == row and "rows_pending" not in rep and rep["policy_digests"] == {}

@@ -499,6 +499,54 @@ def test_resume_of_a_run_saved_before_an_option_existed(tmp_path):
     loop._check_resume_config(str(path), C.load("room_l1"))
 
 
+def test_first_success_is_the_last_lessons_over_every_process_of_the_run(tmp_path):
+  """A curriculum's lesson-1 confirmation at advance_at is not the run's success; a target
+  confirmed before a resume is, though the resumed process never saw it."""
+  import csv
+  cfg = C.load("room_curriculum")
+  C.apply_overrides(cfg, ["train.target_success=0.9", "train.confirm_at_target=True"])
+  rows = [dict(lesson=1, env_steps=100, wall_time_s=5.0, success=0.95, episodes=1024,
+               confirm=1),
+          dict(lesson=3, env_steps=300, wall_time_s=20.0, success=0.5, episodes=256,
+               confirm=0),
+          dict(lesson=3, env_steps=400, wall_time_s=30.0, success=0.93, episodes=1024,
+               confirm=1),
+          dict(lesson=3, env_steps=500, wall_time_s=40.0, success=0.99, episodes=256,
+               confirm=0)]  # after the checkpoint a resume starts from: dropped
+  with open(tmp_path / "metrics.csv", "w", newline="", encoding="utf-8") as f:
+    w = csv.DictWriter(f, fieldnames=loop.CSV_FIELDS)
+    w.writeheader()
+    w.writerows(rows)
+  log = loop._Logger(str(tmp_path), upto=450)
+  log.close()
+  assert [r["env_steps"] for r in log.kept] == [100, 300, 400]
+  assert loop._first_success(log.kept, cfg, 3) == dict(env_steps=400, wall_time_s=30.0,
+                                                       episodes=1024)
+  assert loop._first_success(log.kept[:2], cfg, 3) is None  # lesson 1's is not the run's
+
+
+def test_a_lesson_out_of_time_says_what_a_resume_can_do(tmp_path):
+  """The budget line's advice is one a resume accepts: more wall time for the last lesson. An
+  earlier lesson moves on at once (its checkpoint is the next lesson's), so its line says that
+  a resume cannot give it more."""
+  import json
+  cfg = C.load("room_curriculum")
+  C.apply_overrides(cfg, ["curriculum.budget_s=(10.0,10.0,10.0)"])
+  n = len(cfg.curriculum.lessons)
+  early = loop._budget_note(cfg, 1, 100, 10.0, n, last=False)
+  assert "moving on to the next lesson" in early and "--resume" not in early, early
+  late = loop._budget_note(cfg, 3, 100, 10.0, n, last=True)
+  assert "--resume --set curriculum.budget_s=" in late, late
+  path = tmp_path / "config.json"
+  path.write_text(cfg.to_json_best_effort())
+  # the advice taken: the saved run resumes with a larger budget for its last lesson
+  loop._check_resume_config(str(path), C.apply_overrides(
+      C.load("room_curriculum"), ["curriculum.budget_s=(10.0,10.0,99.0)"]))
+  one = C.load("room_l1")
+  assert "--resume --set train.max_wall_time_s=SECONDS" in loop._budget_note(
+      one, 1, 100, 10.0, 1), one
+
+
 # ---------------------------------------------------------------------------------------------
 # train.py / evaluate end to end (subprocesses)
 
@@ -749,6 +797,19 @@ def test_a_fresh_run_into_a_used_workdir_refuses(runs):
   lines = p.stderr.strip().splitlines()
   assert len(lines) == 1 and "is not empty" in lines[0], p.stderr
   assert "--resume" in lines[0] and "--overwrite" in lines[0], p.stderr
+
+
+def test_overwrite_deletes_every_run_file_and_nothing_else(tmp_path):
+  """--overwrite removes an earlier run's files, its pre-trained affordance net and metrics
+  included (else `publish` would copy a stale affordance.json), and keeps what is not a run's."""
+  from relay_mjx.training.loop import _prepare_workdir
+  for d in ("checkpoints", "policy", "affordance"):
+    (tmp_path / d).mkdir()
+    (tmp_path / d / "x").write_text("x")
+  for f in ("config.json", "eval.json", "affordance.json", "events.out.tfevents.1", "mine.txt"):
+    (tmp_path / f).write_text("{}")
+  assert _prepare_workdir(str(tmp_path), resume=False, overwrite=True) is False
+  assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
 
 
 def test_resume_falls_back_from_a_corrupt_checkpoint_in_a_few_lines(runs):

@@ -65,6 +65,25 @@ def policy_dir(run: str) -> str:
   return inner if os.path.isdir(inner) else run
 
 
+def policy_digest(run: str) -> str:
+  """A digest of the files of ``run``'s policy directory (its parameters and marker): two
+  policies of one digest are the same policy, wherever their directories lie. A report that
+  resumes checks it, so that a policy republished or found under another ``--runs`` since is
+  not mixed into the rows of the one it replaced."""
+  import hashlib
+  root = policy_dir(run)
+  paths = []
+  for dirpath, dirs, files in os.walk(root):
+    dirs.sort()
+    paths += [os.path.join(dirpath, f) for f in files]
+  h = hashlib.sha256()
+  for path in sorted(paths):
+    h.update(os.path.relpath(path, root).encode() + b"\0")
+    with open(path, "rb") as f:
+      h.update(f.read())
+  return h.hexdigest()[:16]
+
+
 def read_marker(run: str) -> dict[str, Any]:
   path = policy_dir(run)
   marker = os.path.join(path, ckpt.MARKER)

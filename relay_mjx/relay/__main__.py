@@ -19,11 +19,30 @@ class ResumeError(Exception):
   """--resume found a report that is not of this run."""
 
 
-def _earlier_rows(a, sources: dict) -> dict:
-  """The finished rows of ``a.out`` when it is a report of this very run (map, skills, seed,
-  episodes, episode length); none when there is no file yet; `ResumeError` otherwise."""
-  import os
+def run_identity(a, skills, route: str) -> dict:
+  """What a report's rows depend on beyond the code: the map and its route, the skills by name
+  and by their policy files' digests, sampled or mean actions, the seed, the episode length,
+  the physics backend and the relay's whole config. Written into the report; a resume keeps
+  earlier rows only when every item matches (`_earlier_rows`)."""
   from relay_mjx.relay.run import relay_env_config
+  cfg = relay_env_config(a.patience)  # what this run's relay runs with
+  return dict(map=a.map, route=route, skills=skills.sources, policy_digests=skills.digests,
+              sample=skills.sample, seeds=[a.seed],
+              episode_steps=int(a.steps or cfg.episode_length), impl=a.impl,
+              handover_patience=int(cfg.handover_patience),
+              relay_config=json.loads(json.dumps(cfg.to_dict())))
+
+
+# reports before --impl ran on jax; before the handover patience, a parcel waited for ever
+_BEFORE = dict(impl="jax", handover_patience=0)
+
+
+def _earlier_rows(a, want: dict) -> dict:
+  """The finished rows of ``a.out`` when it is a report of this very run (every item of
+  ``want``, a `run_identity`, and the episodes); none when there is no file yet; `ResumeError`
+  otherwise, and for a report written before an item was recorded (its rows cannot be checked
+  against this run)."""
+  import os
   if not os.path.exists(a.out):
     return {}
   try:
@@ -32,14 +51,12 @@ def _earlier_rows(a, sources: dict) -> dict:
   except (OSError, json.JSONDecodeError) as e:
     raise ResumeError(f"--resume: {a.out} is not a readable report ({e}); move it away or "
                       "drop --resume") from None
-  cfg = relay_env_config(a.patience)  # what this run's relay runs with
-  want = dict(map=a.map, skills=sources, seeds=[a.seed],
-              episode_steps=int(a.steps or cfg.episode_length), impl=a.impl,
-              handover_patience=int(cfg.handover_patience))
-  # reports before --impl ran on jax; before the handover patience, a parcel waited for ever
-  before = dict(impl="jax", handover_patience=0)
   for k, v in want.items():
-    if old.get(k, before.get(k)) != v:
+    if k not in old and k not in _BEFORE:
+      raise ResumeError(f"--resume: {a.out} was written before reports recorded {k}, so its "
+                        "rows cannot be checked against this run; choose another --out or "
+                        "drop --resume")
+    if old.get(k, _BEFORE.get(k)) != v:
       raise ResumeError(f"--resume: {a.out} is of another run ({k} {old.get(k)!r}, this run "
                         f"{v!r}); choose another --out or drop --resume")
   rows = {k: v for k, v in old.items() if isinstance(v, dict) and "success" in v}
@@ -111,15 +128,20 @@ def main(argv=None) -> int:
       argv if argv is not None else sys.argv[1:])))
   try:
     layout = load_map(a.map)
-    derive_route(layout)  # a map with no valid relay fails here, before anything compiles
+    # a map with no valid relay fails here, before anything compiles
+    route = derive_route(layout).describe()
     skills = heuristic_skills() if a.heuristic else trained_skills(
         a.runs, dict(room=a.room, corridor=a.corridor, standby=a.standby), sample=not a.mean)
-    done = _earlier_rows(a, skills.sources) if a.resume else None
+    ident = run_identity(a, skills, route)
+    done = _earlier_rows(a, ident) if a.resume else None
+
+    def report(rep, **more):
+      return dict(name="relay", **{**ident, **rep}, **more, **prov)
 
     def on_row(rep, pending):  # the file after each row: a run cut short keeps what it finished
-      if a.out and pending:
-        provenance.write_json(a.out, dict(name="relay", map=a.map, seeds=[a.seed], **rep,
-                                          rows_pending=pending, **prov))
+      if a.out:  # the last row too, before anything else can fail (the video)
+        provenance.write_json(a.out, report(rep, **(dict(rows_pending=pending) if pending
+                                                    else {})))
 
     rep = relay_report(layout, skills, a.episodes, a.seed, a.steps,
                        baselines=() if a.no_baselines else [
@@ -139,7 +161,7 @@ def main(argv=None) -> int:
     if not a.json:
       print(f"[relay] episode 0 drawn: {media['picture']}, {media['video']} "
             f"({media['frames']} frames)")
-  rep = dict(name="relay", map=a.map, seeds=[a.seed], **rep, **prov)
+  rep = report(rep)
   if a.out:
     provenance.write_json(a.out, rep)
   if a.json:

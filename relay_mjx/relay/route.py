@@ -100,6 +100,12 @@ def _reachable(layout: Layout, goal_rc, robots: dict, blocked) -> dict[int, floa
 
 
 def derive_route(layout: Layout) -> Route:
+  have = sorted(layout.robot_starts)
+  if have and have != list(range(len(have))):  # the relay's scene has robots 0..max
+    missing = sorted(set(range(have[-1] + 1)) - set(have))
+    raise NoRelay(f"{layout.source}: the relay numbers its robots 0 to {len(have) - 1} without "
+                  f"gaps; this map's are {', '.join(map(str, have))} (no robot "
+                  f"{', '.join(map(str, missing))})")
   path = parcel_way(layout)
   zones = zones_on(layout, path)
   corridors = {frozenset(p): p for p in corridor_zones(layout, strict=False)}

@@ -114,6 +114,7 @@ class Skills:
   policies: dict[str, Callable]
   sources: dict[str, str]
   sample: bool = True
+  digests: dict[str, str] = dataclasses.field(default_factory=dict)  # skill -> policy_digest
 
   def act(self, skill, obs, key):
     pol = self.policies[skill]
@@ -136,7 +137,7 @@ def trained_skills(runs: str, names: dict[str, str] | None = None, sample: bool 
   """Policies ``runs/NAME``, or the heuristic, per skill: ``names`` (skill -> policy name or
   'heuristic'; a pushing skill also takes any heuristic pusher of `PUSHERS`, e.g.
   'heuristic_walls') over `DEFAULT_SKILLS`. ``sample``: see `Skills`."""
-  from relay_mjx.agents.policy import load_policy
+  from relay_mjx.agents.policy import load_policy, policy_digest
   unknown = sorted(set(names or {}) - set(SKILLS))
   if unknown:
     raise ValueError(f"trained_skills: unknown skill(s) {unknown}; the skills are {list(SKILLS)}")
@@ -151,12 +152,14 @@ def trained_skills(runs: str, names: dict[str, str] | None = None, sample: bool 
         raise ValueError(f"{name} pushes; the standby skill is a policy or 'heuristic'")
       sk.sources[skill] = name  # built per leg env by `_bind_heuristics`
       continue
-    pol = load_policy(os.path.join(runs, name) if not os.path.isdir(name) else name)
+    path = os.path.join(runs, name) if not os.path.isdir(name) else name
+    pol = load_policy(path)
     if pol.env_kind != skill:
       raise ValueError(f"{name}: a {pol.env_kind} policy, not a {skill} one")
     sk.configs[skill] = pol.config.env
     sk.policies[skill] = pol
     sk.sources[skill] = name
+    sk.digests[skill] = policy_digest(path)
   return sk
 
 

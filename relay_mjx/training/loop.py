@@ -52,11 +52,12 @@ from relay_mjx.training.rollout import evaluate_policy, wilson_ci
 
 # what a run writes in its workdir (``overwrite`` deletes these, and nothing else)
 RUN_FILES = ("config.json", "metrics.csv", "metrics.csv.tmp", "eval.json", "eval.json.tmp",
-             "train.log", "checkpoints", "policy", "policy.tmp", "policy.old")
+             "train.log", "checkpoints", "policy", "policy.tmp", "policy.old", "affordance",
+             "affordance.tmp", "affordance.old", "affordance.json", "affordance.json.tmp")
 TB_PREFIX = "events.out.tfevents."
 # config keys a resume may change: how long to train, and how the run is done (not what)
-RESUMABLE = ("train.num_timesteps", "train.max_wall_time_s", "train.progress_bar",
-             "checkpoint.keep", "checkpoint.every_s", "parallel.devices")
+RESUMABLE = ("train.num_timesteps", "train.max_wall_time_s", "curriculum.budget_s",
+             "train.progress_bar", "checkpoint.keep", "checkpoint.every_s", "parallel.devices")
 
 CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s", "success",
               "success_ci95_low", "success_ci95_high", "return", "length", "episodes",
@@ -231,6 +232,7 @@ class _Logger:
       w.writeheader()
       w.writerows({k: r.get(k) for k in CSV_FIELDS} for r in rows)
     os.replace(tmp, self.csv_path)
+    self.kept = [_typed_row(r) for r in rows]  # the evaluations of the processes before this
     self._csv = open(self.csv_path, "a", newline="", encoding="utf-8")
     self._writer = csv.DictWriter(self._csv, fieldnames=CSV_FIELDS)
     try:
@@ -259,6 +261,14 @@ def _int(v):
     return int(float(v))
   except (TypeError, ValueError):
     return None
+
+
+def _typed_row(r: dict[str, str]) -> dict[str, Any]:
+  """A metrics.csv row with the numbers `_first_at_target` reads as numbers."""
+  num = lambda v: float(v) if v not in (None, "") else float("nan")
+  return dict(r, lesson=_int(r.get("lesson")), env_steps=_int(r.get("env_steps")),
+              episodes=_int(r.get("episodes")), confirm=_int(r.get("confirm")) or 0,
+              success=num(r.get("success")), wall_time_s=num(r.get("wall_time_s")))
 
 
 def _read_rows(path: str) -> list[dict[str, str]]:
@@ -365,7 +375,8 @@ def _train(cfg, workdir, resume, command, stop):
   ts, env_state, buffer_state = agent.shard(ts, env_state, buffer_state)
   log = _Logger(workdir, upto=restored_from)
   prov = provenance.provenance(command)
-  history: list[dict[str, Any]] = []
+  # every evaluation of the run, those of the processes before a resume included
+  history: list[dict[str, Any]] = list(log.kept)
   blocks = [map_block(cfg.env.maps, block)] if cfg.env.get("maps", "") else []
   refreshes: list[dict[str, Any]] = []  # each move on to fresh maps: when, and what it cost
   train_time = train_time0
@@ -480,7 +491,8 @@ def _train(cfg, workdir, resume, command, stop):
           break
         if out_of_time:
           stopped_by = "wall_time"
-          say(_budget_note(cfg, lesson, steps, budgets[lesson_idx], len(lessons)))
+          say(_budget_note(cfg, lesson, steps, budgets[lesson_idx], len(lessons),
+                           last=lesson_idx == len(lessons) - 1))
           break
       elif cfg.checkpoint.every_s and time.time() - last_save >= cfg.checkpoint.every_s:
         save()
@@ -497,8 +509,7 @@ def _train(cfg, workdir, resume, command, stop):
   final = dict(
       name=cfg.name, **ev, env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps),
       wall_time_s=wall, train_time_s=train_time, compile_s=compile_s, startup=startup,
-      first_success_at_target=_first_at_target(history, cfg.train.target_success,
-                                               bool(cfg.train.confirm_at_target)),
+      first_success_at_target=_first_success(history, cfg, lessons[-1]),
       lesson=lessons[-1], seeds=[int(cfg.seed)], resumed_from_step=restored_from,
       stopped_by=stopped_by, config=json.loads(cfg.to_json_best_effort()), **prov)
   if blocks:  # the batches of maps trained on, in order (this process's)
@@ -549,8 +560,17 @@ def _eval_row(lesson, ts, ev, t_start, train_time, confirm):
               confirm=confirm, **ev)
 
 
+def _first_success(history, cfg, last_lesson):
+  """The run's first (confirmed) success at ``train.target_success``: in its last lesson, over
+  every process of the run (``history`` holds the evaluations of those before a resume)."""
+  return _first_at_target([r for r in history if r["lesson"] == last_lesson],
+                          cfg.train.target_success, bool(cfg.train.confirm_at_target))
+
+
 def _first_at_target(history, target, confirmed):
-  """The first eval at ``target`` (with ``confirmed``: the first confirmation at it)."""
+  """The first eval at ``target`` (with ``confirmed``: the first confirmation at it). The
+  caller passes the last lesson's evaluations: an earlier lesson's confirmation at the
+  curriculum's ``advance_at`` is not the run's success."""
   for row in history:
     if row["success"] >= target and (row["confirm"] or not confirmed):
       return dict(env_steps=row["env_steps"], wall_time_s=row["wall_time_s"],
@@ -641,12 +661,20 @@ class _Progress:
       self.bar = None
 
 
-def _budget_note(cfg, lesson, steps, budget_s, n_lessons) -> str:
+def _budget_note(cfg, lesson, steps, budget_s, n_lessons, last: bool = True) -> str:
+  """What a lesson out of wall time says. Only the last lesson can be trained on by a resume:
+  an earlier one moves on to the next lesson at once, which its checkpoint records."""
   key = "curriculum.budget_s" if tuple(cfg.curriculum.budget_s) else "train.max_wall_time_s"
   share = f" ({key} / {n_lessons} lessons)" if n_lessons > 1 and key.startswith("train") else ""
-  return (f"[budget] lesson {lesson}: its wall-time budget of {budget_s:.0f} s{share} is spent, at "
-          f"env step {steps:,} of {int(cfg.train.num_timesteps):,}; to train on, add --resume "
-          f"--set {key}=SECONDS (more than now)")
+  head = (f"[budget] lesson {lesson}: its wall-time budget of {budget_s:.0f} s{share} is spent, "
+          f"at env step {steps:,} of {int(cfg.train.num_timesteps):,}")
+  if not last:
+    return (f"{head}; moving on to the next lesson (a lesson is not revisited: for more time "
+            f"in this one, start the run over with a larger {key})")
+  if key.startswith("curriculum"):
+    return (f"{head}; to train on, add --resume --set {key}=(...,SECONDS) (this lesson's "
+            "entry, the last, more than now)")
+  return f"{head}; to train on, add --resume --set {key}=SECONDS (more than now)"
 
 
 class _StopRequest:
