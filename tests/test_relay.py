@@ -178,6 +178,60 @@ def test_the_heuristic_relay_delivers_on_the_straight_corridor(corridor_relay):
     np.testing.assert_array_equal(r[k], v, err_msg=k)
 
 
+def test_relay_episodes_in_chunks_end_as_in_one_batch():
+  """On a CPU the relay steps its episodes in chunks (`cpu_chunk`: jaxlib's batched Cholesky
+  deadlocked a 2-core machine at 1000 episodes): each episode's outcome is that of the one
+  batch, every chunk one call of one compiled program (the last padded), and the chunk follows
+  the scene's size."""
+  from typing import NamedTuple
+  from relay_mjx.relay.run import cpu_chunk
+
+  class S(NamedTuple):
+    x: jax.Array
+    key: jax.Array
+    steps: jax.Array
+    delivered: jax.Array
+    t_delivered: jax.Array
+    handovers: jax.Array
+    collisions: jax.Array
+    interference: jax.Array
+    wait_steps: jax.Array
+    forced_handovers: jax.Array
+
+  traced = []
+
+  class Fake:  # a parcel delivered once a random walk passes 1; counters stop then, as in RelayEnv
+    config = dataclasses.make_dataclass("C", [("episode_length", int, 18)])()
+
+    def reset(self, key):
+      traced.append(1)
+      z = jnp.int32(0)
+      return S(jax.random.uniform(key), key, z, jnp.bool_(False), z, z, z, z, z, z)
+
+    def step(self, s, act):
+      x = s.x + 0.1 * act(jax.random.uniform(jax.random.fold_in(s.key, s.steps)))
+      done = s.delivered | (x > 1.0)
+      return s._replace(x=x, steps=s.steps + 1, delivered=done,
+                        handovers=s.handovers + ~s.delivered,
+                        t_delivered=jnp.where(done & ~s.delivered, s.steps + 1, s.t_delivered))
+
+  key = jax.random.PRNGKey(3)
+  whole = evaluate_relay(Fake(), lambda u: u, key, 7, chunk=7)
+  n = len(traced)
+  parts = evaluate_relay(Fake(), lambda u: u, key, 7, chunk=3)  # 3 + 3 + 1 (padded to 3)
+  assert len(traced) == n + 1  # one compile for the three calls
+  assert set(whole) == set(parts) and whole["delivered"].shape == (7,)
+  for k in whole:
+    np.testing.assert_array_equal(whole[k], parts[k], err_msg=k)
+  assert 0 < whole["delivered"].sum() < 7 and len(set(whole["t_delivered"].tolist())) > 2
+
+  class Scene:  # nv: a bigger scene, smaller chunks (each call's Cholesky kept inline)
+    def __init__(self, nv):
+      self.scene = type("Sc", (), {"mj_model": type("M", (), {"nv": nv})()})()
+  assert cpu_chunk(Scene(9)) > cpu_chunk(Scene(15)) >= 1 and cpu_chunk(Scene(9)) < 1000
+  assert cpu_chunk(Scene(9)) * 9 ** 3 <= 200_000
+
+
 def test_trained_skills_sample_and_the_mean_is_the_policy_itself():
   from relay_mjx.agents.policy import observation_size
   from relay_mjx.relay.run import trained_skills

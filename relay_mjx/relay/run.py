@@ -39,18 +39,37 @@ def _outcome(s) -> dict[str, jax.Array]:
               forced_handovers=s.forced_handovers)
 
 
+# jaxlib's batched LAPACK kernels (the Cholesky of MJX's Newton solver) run a call inline below
+# about 2e5 FLOP; above it they split the batch over XLA's CPU thread pool and wait for it, from
+# a thread of that same pool. Two such calls at once in one program fill a 2-core machine's pool
+# of two and wait for ever: a 1000-episode relay hung so, at 256 episodes it ran. On a CPU the
+# relay steps its episodes in chunks whose Cholesky calls stay under that size.
+CPU_CHOLESKY_FLOP = 150_000
+
+
+def cpu_chunk(env: RelayEnv) -> int:
+  """Episodes per compiled call on a CPU: the batched nv x nv Cholesky stays inline."""
+  nv = int(env.scene.mj_model.nv)
+  return max(1, CPU_CHOLESKY_FLOP // nv ** 3)
+
+
 def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
                    steps: int | None = None, compiler_options: dict | None = None,
-                   stop_early: bool = True) -> dict[str, np.ndarray]:
+                   stop_early: bool = True, chunk: int | None = None) -> dict[str, np.ndarray]:
   """``episodes`` relay episodes of ``steps`` steps (batched, jitted) -> their `_outcome`s.
   ``stop_early``: stop stepping once every episode has delivered. Nothing of an episode's
   outcome changes after its delivery (`RelayEnv.step`), so the outcomes are those of all
   ``steps`` steps; False runs them all (the same compiled program). `trace_relay` is another
   program (a scan): its float rounding may differ, so with sampled actions an episode of the
   same key can end otherwise (docs/relay.md, "Held-out maps"). ``compiler_options`` go to
-  the rollout's jit (speed only, e.g. XLA's optimisation level)."""
+  the rollout's jit (speed only, e.g. XLA's optimisation level). ``chunk``: episodes per call
+  of the compiled program, one call after another (None: `cpu_chunk` on a CPU, every episode
+  in one call elsewhere); an episode's key, hence its outcome, does not depend on it."""
   steps = int(steps or env.config.episode_length)
   step = jax.vmap(lambda s: env.step(s, act))
+  if chunk is None:
+    chunk = cpu_chunk(env) if jax.default_backend() == "cpu" else episodes
+  chunk = max(1, min(int(chunk), episodes))
 
   @functools.partial(jax.jit, compiler_options=compiler_options)
   def run(keys, early):
@@ -60,8 +79,13 @@ def evaluate_relay(env: RelayEnv, act: Callable, key, episodes: int,
     s = jax.lax.while_loop(more, lambda c: (c[0] + 1, step(c[1])),
                            (jnp.int32(0), jax.vmap(env.reset)(keys)))[1]
     return _outcome(s)
-  out = run(jax.random.split(key, episodes), jnp.bool_(stop_early))
-  return {k: np.asarray(v) for k, v in jax.device_get(out).items()}
+  keys = jax.random.split(key, episodes)
+  n = -(-episodes // chunk)
+  # the last chunk padded with its own last key: every call has one shape, one compile
+  keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], n * chunk - episodes, axis=0)])
+  outs = [jax.device_get(run(keys[i * chunk:(i + 1) * chunk], jnp.bool_(stop_early)))
+          for i in range(n)]
+  return {k: np.concatenate([np.asarray(o[k]) for o in outs])[:episodes] for k in outs[0]}
 
 
 def trace_relay(env: RelayEnv, act: Callable, key, episodes: int,
