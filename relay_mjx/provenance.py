@@ -53,9 +53,21 @@ def this_command() -> str:
   return " ".join([python, "-m", name, *sys.argv[1:]])
 
 
+def _physics_versions() -> dict[str, str]:
+  """mujoco's and mujoco-mjx's versions: a new release can change contacts, and so results."""
+  from importlib import metadata
+  out = {}
+  for dist in ("mujoco", "mujoco-mjx"):
+    try:
+      out[dist.replace("-", "_")] = metadata.version(dist)
+    except metadata.PackageNotFoundError:
+      pass
+  return out
+
+
 def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
   out = dict(
-      commit=git_commit(), device=device_name(), jax=jax.__version__,
+      commit=git_commit(), device=device_name(), jax=jax.__version__, **_physics_versions(),
       num_devices=jax.device_count(),
       command=command if command is not None else this_command(),
       date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))

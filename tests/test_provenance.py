@@ -22,3 +22,11 @@ def test_the_command_of_a_module_run_is_its_dash_m_line(monkeypatch):
   monkeypatch.setattr(sys, "argv", ["benchmarks/transfer.py", "--kind", "room"])
   assert provenance.this_command().split(" ", 1)[1] == "benchmarks/transfer.py --kind room"
   assert provenance.provenance("given")["command"] == "given"
+
+
+def test_provenance_names_the_physics_versions_that_ran():
+  # a mujoco release can change contacts: each result says which one produced it
+  from importlib import metadata
+  p = provenance.provenance("given")
+  assert p["mujoco"] == metadata.version("mujoco")
+  assert p["mujoco_mjx"] == metadata.version("mujoco-mjx")
