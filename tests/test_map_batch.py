@@ -164,6 +164,24 @@ def test_map_blocks_step_past_the_held_out_seeds_and_never_repeat():
     seen |= seeds
 
 
+def test_a_mixed_spec_weights_its_parts_and_moves_only_its_generated_maps():
+  from relay_mjx.maps.sets import generated_seeds, map_block
+  spec = "gen:0-2+corridor*3+room"
+  lays = load_maps(spec)
+  assert len(lays) == 3 + 3 + 1
+  from relay_mjx.maps.layout import load_map
+  for lay, want in zip(lays[3:], ["corridor"] * 3 + ["room"]):
+    assert (lay.chars == load_map(want).chars).all()
+  assert list(generated_seeds(spec)) == [0, 1, 2]
+  # the shipped maps stay in every block; the generated ones are fresh
+  assert map_block(spec, 2) == "gen:6-8+corridor*3+room"
+  assert map_block("maze*4+corridor", 5) == "maze*4+corridor"
+  for bad, why in [("gen:0-2+gen:5-6", "at most one gen"), ("corridor*0", "N >= 1"),
+                   ("corridor++room", "empty part"), ("gen:8999-9001+room", "held out")]:
+    with pytest.raises(ValueError, match=why):
+      load_maps(bad)
+
+
 def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   """A run on a stream of generated maps (train.map_refresh_every) trains on the next block of
   seeds once the env steps pass the refresh point, and says which blocks in eval.json. The

@@ -281,7 +281,11 @@ def test_packed_losses_equal_the_plain_losses(layer_norm, normalize):
   for name in parts:
     np.testing.assert_allclose(parts[name], parts_ref[name], rtol=1e-5, atol=1e-6, err_msg=name)
   for (path, x), (_, y) in zip(leaves(g), leaves(g_ref)):
-    np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-6, err_msg=path)
+    # float32 sums in another order: a small entry of a leaf can differ by ~1e-4 of the leaf's
+    # largest one (seen on an AMD EPYC: 2.6e-6 on entries of 0.0016), so the absolute
+    # tolerance is the leaf's scale times 1e-4; a wrong term still differs by far more
+    np.testing.assert_allclose(x, y, rtol=1e-4, atol=max(1e-6, 1e-4 * float(np.max(np.abs(y)))),
+                               err_msg=path)
   # each gradient is really there (not a term silently cut off by a stop_gradient)
   for grad in g:
     assert max(float(np.max(np.abs(x))) for _, x in leaves(grad)) > 1e-4
