@@ -199,7 +199,8 @@ def _transfer_table(res: str) -> str:
                  f"{r['heldout_seeds'][1]})" if split == "heldout" else
                  f"shipped: {', '.join(r['shipped'])}")
         changed = " ".join(f"`{o}`" for o in r.get("overrides", []))
-        rows.append(f"| {r['kind']} | {name}{' ' + changed if changed else ''} | "
+        rows.append(f"| {r['kind']} | {name}{_stale_mark(res, name, r)}"
+                    f"{' ' + changed if changed else ''} | "
                     f"{r.get('actions', 'mean')} | {where} | "
                     f"{pl['success']:.3f} ({lo:.3f}-{hi:.3f})"
                     f" | {pl['episodes']} | {r['device']} | {_commit(r)} | "
@@ -281,7 +282,8 @@ def _backend_table(res: str) -> str:
       for impl in ("jax", "warp"):
         lo, hi = p[impl]["success_ci95"]
         cells.append(f"{p[impl]['success']:.3f} ({lo:.3f}-{hi:.3f})")
-      rows.append(f"| {name} | {cells[0]} | {cells[1]} | {'yes' if p['cis_overlap'] else 'no'} "
+      rows.append(f"| {name}{_stale_mark(res, name, r)} | {cells[0]} | {cells[1]} | "
+                  f"{'yes' if p['cis_overlap'] else 'no'} "
                   f"| {p['paired_agreement']:.3f} | {p['jax']['episodes']} | {r['device']} | "
                   f"{_commit(r)} | `results/{os.path.basename(path)}` |")
   if not rows:
@@ -344,14 +346,35 @@ STALE_AFTER = (
 )
 
 
-def _stale(r: dict, row: str, v: dict) -> str | None:
+def _stale(r: dict, row: str, v: dict, res: str | None = None) -> str | None:
   """The first change in `STALE_AFTER` made after relay row ``v`` of report ``r`` ran, as
-  "commit (what)", or None."""
+  "commit (what)", or a skill of the row republished since (its ``results/NAME.json`` is of a
+  later date: the row ran another policy of that name), or None."""
   when = str(v.get("date") or r.get("date") or "")
   for commit, date, what, applies in STALE_AFTER:
     if when < date and applies(row, v):
       return f"{commit} ({what})"
+  for name in (v.get("skills") or {}).values():
+    again = _republished(res, name, when)
+    if again:
+      return again
   return None
+
+
+def _republished(res: str | None, name: str, when: str) -> str | None:
+  """"NAME was republished (DATE)" when policy ``name``'s ``results/NAME.json`` is of a later date
+  than ``when`` (a row run then ran another policy of that name), else None."""
+  path = os.path.join(res, f"{name}.json") if res and name else None
+  if not path or not os.path.exists(path):
+    return None
+  published = str(_load(path).get("date") or "")
+  return f"{name} was republished ({published[:10]})" if str(when) < published else None
+
+
+def _stale_mark(res: str, name: str, r: dict) -> str:
+  """`_republished` of policy ``name`` against report ``r``, as a mark after the name."""
+  again = _republished(res, name, str(r.get("date") or ""))
+  return f" **stale: run before {again}**" if again else ""
 
 
 def _patience(r: dict) -> str:
@@ -383,7 +406,7 @@ def _relay_table(res: str) -> str:
       skills = " / ".join(sk.get(k, "-") for k in ("room", "corridor", "standby"))
       lo, hi = v["success_ci95"]
       t = v.get("time_to_delivery_steps")
-      old = _stale(r, row, v)
+      old = _stale(r, row, v, res)
       stale_rows += old is not None
       method = row if old is None else f"{row} **stale: run before {old}**"
       lines.append(

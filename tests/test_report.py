@@ -261,3 +261,35 @@ def test_the_reward_terms_table_shows_each_term_beside_success(tmp_path, monkeyp
   assert ("| room | gen:0-15 | - | heuristic | mean | 0.672 | -5.97 | -29.18 | +23.21 | 64 | cpu | "
           "aaaaaaaaaa | `results/reward_terms_room_cpu.json` |") in text
   assert "- `results/reward_terms_room_cpu.json`: `python benchmarks/reward_terms.py`" in text
+
+
+def test_relay_rows_of_a_skill_republished_since_are_marked_stale(tmp_path, monkeypatch):
+  row = dict(success=1.0, success_ci95=[0.9, 1.0], episodes=64, time_to_delivery_steps=300.0,
+             handovers=2.0, collisions=0.0, interference=0.0, actions="sampled",
+             skills=dict(room="room_x", corridor="heuristic", standby="standby_x"))
+  relay = lambda date: dict(name="relay", map="maze", date=date, device="cpu", commit="d" * 40,
+                            handover_patience=150, relay=row)
+  skill = lambda name, date: dict(name=name, success=0.9, success_ci95=[0.8, 0.95], episodes=16,
+                                  env_steps=1, wall_time_s=1.0, device="cpu", commit="a" * 40,
+                                  date=date)
+  readme = _repo(tmp_path, {"relay_old.json": relay("2026-12-20T00:00:00+00:00"),
+                            "relay_new.json": relay("2026-12-23T00:00:00+00:00"),
+                            "room_x.json": skill("room_x", "2026-12-01T00:00:00+00:00"),
+                            "standby_x.json": skill("standby_x", "2026-12-22T07:00:00+00:00")})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  lines = [l for l in readme.read_text().splitlines() if l.startswith("| maze |")]
+  stale = [l for l in lines if "**stale" in l]
+  assert len(lines) == 2 and len(stale) == 1 and "relay_old.json" in stale[0], lines
+  assert "run before standby_x was republished (2026-12-22)" in stale[0]
+  # the same in the transfer table
+  (tmp_path / "t").mkdir()
+  readme = _repo(tmp_path / "t", {"transfer_standby_cpu.json": dict(
+      kind="standby", heldout_seeds=[9200, 9299], shipped=["corridor"], device="cpu",
+      commit="c" * 40, date="2026-12-20T00:00:00+00:00", command="python t.py",
+      policies=dict(standby_x=dict(heldout=dict(pooled=dict(
+          success=0.8, success_ci95=[0.7, 0.9], episodes=16, maps=2))))),
+      "standby_x.json": skill("standby_x", "2026-12-22T07:00:00+00:00")})
+  monkeypatch.setattr(report, "REPO", str(tmp_path / "t"))
+  assert report.main() == 0
+  assert "| standby | standby_x **stale: run before standby_x was republished" in readme.read_text()
