@@ -99,22 +99,23 @@ def main(argv=None) -> dict:
       p.error(f"--maps: {m} is neither a map file nor a folder with map_*.txt")
     group = os.path.basename(os.path.normpath(os.path.dirname(m) if os.path.isfile(m) else m))
     maps.setdefault(group, []).extend(f for f in files if f not in maps.get(group, []))
+  from relay_mjx.training.checkpoint import CheckpointError
+  try:
+    skills = {v: skills_for(v) for v in variants}
+  except (CheckpointError, ValueError) as e:
+    p.error(f"--variants: {e}")
+  digests = {v: dict(sk.digests) for v, sk in skills.items()}
   done: dict = {}
   if a.resume and os.path.exists(a.out):
     with open(a.out, encoding="utf-8") as f:
       old = json.load(f)
     if (old.get("episodes") == a.episodes and old.get("seed") == a.seed
         and old.get("handover_patience", 0) == patience):
-      done = old.get("maps", {})
+      done = _same_policies(old, digests)
   payload = dict(name="relay_sweep", episodes=a.episodes, seed=a.seed,
                  handover_patience=patience, variants={
-      v: VARIANTS.get(v, "learned") for v in variants}, folders={g: [os.path.basename(f) for f in fs]
-                                                   for g, fs in maps.items()}, maps=done)
-  from relay_mjx.training.checkpoint import CheckpointError
-  try:
-    skills = {v: skills_for(v) for v in variants}
-  except (CheckpointError, ValueError) as e:
-    p.error(f"--variants: {e}")
+      v: VARIANTS.get(v, "learned") for v in variants}, policy_digests=digests,
+      folders={g: [os.path.basename(f) for f in fs] for g, fs in maps.items()}, maps=done)
   key = jax.random.PRNGKey(a.seed)
   for group, files in maps.items():
     for path in files:
@@ -134,7 +135,9 @@ def main(argv=None) -> dict:
         env = RelayEnv(layout, route, skills[v].configs, rcfg)
         sk = _bind_heuristics(env, skills[v])
         res = summarise(evaluate_relay(env, sk.act, key, a.episodes))
-        row[v] = dict(res, wall_time_s=time.time() - t)
+        # each row names where it ran: a resumed file can hold rows of several machines
+        row[v] = dict(res, wall_time_s=time.time() - t, device=prov["device"],
+                      commit=prov["commit"])
         print(f"[sweep] {name} {v}: success {res['success']:.3f}, wait "
               f"{res['wait_steps']:.0f} steps, handovers {res['handovers']:.2f} (forced "
               f"{res['forced_handovers']:.2f}) "
@@ -144,6 +147,20 @@ def main(argv=None) -> dict:
             for vv in variants} for g in maps}
         provenance.write_json(a.out, dict(payload, **prov))
   return payload
+
+
+def _same_policies(old: dict, digests: dict) -> dict:
+  """The map rows of an earlier sweep ``old`` whose variants ran the policies of ``digests``
+  (variant -> skill -> `policy_digest`): a variant whose policy was republished since runs
+  again. A file written before sweeps recorded digests keeps its rows."""
+  was = old.get("policy_digests")
+  keep = lambda v: was is None or was.get(v) == digests.get(v)
+  # rows from before rows named their machine ran on the file's
+  stamp = lambda r: dict(r, device=r.get("device", old.get("device")),
+                         commit=r.get("commit", old.get("commit")))
+  return {m: {k: (r if k == "error" else stamp(r)) for k, r in row.items()
+              if k == "error" or keep(k)}
+          for m, row in old.get("maps", {}).items()}
 
 
 if __name__ == "__main__":

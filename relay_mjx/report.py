@@ -447,8 +447,12 @@ def _relay_sweep_table(res: str) -> str:
         if not pl or not pl.get("episodes"):  # a folder with no row yet
           continue
         lo, hi = pl["success_ci95"]
+        # rows name their device since a resumed sweep can hold rows of several machines
+        devices = sorted({row[variant]["device"] for m, row in r.get("maps", {}).items()
+                          if m.startswith(group + "/") and "device" in row.get(variant, {})})
+        device = " + ".join(devices) if devices else r["device"]
         lines.append(f"| {group} | {variant} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
-                     f"{pl['episodes']} | {pl['maps']} | {_patience(r)} | {r['device']} | "
+                     f"{pl['episodes']} | {pl['maps']} | {_patience(r)} | {device} | "
                      f"{_commit(r)} | "
                      f"`results/{name}` |")
   if not again:

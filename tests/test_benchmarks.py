@@ -289,6 +289,23 @@ def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path,
   # another handover patience is another sweep: --resume keeps none of its rows
   r = sweep.main(args + ["--resume", "--patience", "0"])
   assert len(calls) == 4 and r["handover_patience"] == 0
+  # rows carry their machine; a variant whose policies changed since runs again, the others
+  # keep their rows and their machine (as do rows of a file from before rows named it)
+  sweep.main(args)
+  old = json.loads(out.read_text())
+  assert old["maps"]["set/map_a.txt"]["after"]["device"] == old["device"]
+  old["policy_digests"]["after"] = dict(room="another policy")
+  for row in old["maps"].values():
+    for v in ("before", "after"):
+      if v in row:
+        row[v].pop("device")
+  old["device"] = "the other machine"
+  out.write_text(json.dumps(old))
+  calls.clear()
+  r = sweep.main(args + ["--resume"])
+  assert len(calls) == 2  # "after" on the two valid maps
+  assert r["maps"]["set/map_a.txt"]["before"]["device"] == "the other machine"
+  assert r["maps"]["set/map_a.txt"]["after"]["device"] != "the other machine"
 
 
 def test_relay_sweep_runs_named_skills_and_refuses_a_malformed_variant(tmp_path, capsys):

@@ -293,3 +293,24 @@ def test_relay_rows_of_a_skill_republished_since_are_marked_stale(tmp_path, monk
   monkeypatch.setattr(report, "REPO", str(tmp_path / "t"))
   assert report.main() == 0
   assert "| standby | standby_x **stale: run before standby_x was republished" in readme.read_text()
+
+
+def test_a_sweep_of_rows_from_two_machines_names_both(tmp_path, monkeypatch):
+  row = lambda device: dict(success=1.0, episodes=8, device=device)
+  v = "skills:a/b/c"
+  relay_row = dict(success=1.0, success_ci95=[0.9, 1.0], episodes=64, handovers=2.0,
+                   collisions=0.0, interference=0.0, skills=dict(room="heuristic"))
+  readme = _repo(tmp_path, {"relay_a.json": dict(name="relay", map="maze", device="cpu",
+                                                 commit="d" * 40, relay=relay_row),
+                            "relay_sweep_x.json": dict(
+      name="relay_sweep", device="cpu", commit="c" * 40, command="python s.py",
+      handover_patience=150,
+      maps={"f/map_1.txt": {v: row("gpu")}, "f/map_2.txt": {v: row("cpu")},
+            "g/map_3.txt": {v: dict(success=1.0, episodes=8)}},
+      pooled=dict(f={v: dict(success=1.0, success_ci95=[0.8, 1.0], episodes=16, maps=2)},
+                  g={v: dict(success=1.0, success_ci95=[0.7, 1.0], episodes=8, maps=1)}))})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  text = readme.read_text()
+  assert f"| f | {v} | 1.000 (0.800-1.000) | 16 | 2 | 150 steps | cpu + gpu |" in text
+  assert f"| g | {v} | 1.000 (0.700-1.000) | 8 | 1 | 150 steps | cpu |" in text  # the file's
