@@ -448,12 +448,13 @@ def _relay_sweep_table(res: str) -> str:
           continue
         lo, hi = pl["success_ci95"]
         # rows name their device since a resumed sweep can hold rows of several machines
-        devices = sorted({row[variant]["device"] for m, row in r.get("maps", {}).items()
-                          if m.startswith(group + "/") and "device" in row.get(variant, {})})
-        device = " + ".join(devices) if devices else r["device"]
+        rows = [row[variant] for m, row in r.get("maps", {}).items()
+                if m.startswith(group + "/") and "device" in row.get(variant, {})]
+        device = " + ".join(sorted({x["device"] for x in rows})) if rows else r["device"]
+        commit = (" + ".join(sorted({_commit(x) for x in rows})) if rows else _commit(r))
         lines.append(f"| {group} | {variant} | {pl['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                      f"{pl['episodes']} | {pl['maps']} | {_patience(r)} | {device} | "
-                     f"{_commit(r)} | "
+                     f"{commit} | "
                      f"`results/{name}` |")
   if not again:
     return ""

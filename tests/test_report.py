@@ -296,7 +296,7 @@ def test_relay_rows_of_a_skill_republished_since_are_marked_stale(tmp_path, monk
 
 
 def test_a_sweep_of_rows_from_two_machines_names_both(tmp_path, monkeypatch):
-  row = lambda device: dict(success=1.0, episodes=8, device=device)
+  row = lambda device: dict(success=1.0, episodes=8, device=device, commit=device * 5)
   v = "skills:a/b/c"
   relay_row = dict(success=1.0, success_ci95=[0.9, 1.0], episodes=64, handovers=2.0,
                    collisions=0.0, interference=0.0, skills=dict(room="heuristic"))
@@ -312,5 +312,6 @@ def test_a_sweep_of_rows_from_two_machines_names_both(tmp_path, monkeypatch):
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   text = readme.read_text()
-  assert f"| f | {v} | 1.000 (0.800-1.000) | 16 | 2 | 150 steps | cpu + gpu |" in text
+  assert (f"| f | {v} | 1.000 (0.800-1.000) | 16 | 2 | 150 steps | cpu + gpu | cpucpucpuc + "
+          "gpugpugpug |") in text
   assert f"| g | {v} | 1.000 (0.700-1.000) | 8 | 1 | 150 steps | cpu |" in text  # the file's

@@ -8,7 +8,7 @@ BASELINES = ("relay_policy_mean", "relay_heuristic", "single_robot_room")
 # trained across generated maps); corridor: `corridor_l2_gen` (the Affordance Net's corridor
 # skill trained across generated maps and the shipped ones). With them the relay delivered in
 # every episode of the shipped maps (results/relay_{corridor,maze}_wide_gen_gpu.json, 1000 each)
-# and of the held-out maps it ran on (results/relay_sweep_wide_gen.json), where the
+# and of the 12 held-out relay maps (results/relay_sweep_wide_gen.json), where the
 # single-map room_l3 / corridor_l2 failed on maps/heldout_relay/map_9101.txt. Standby: the
 # learned `standby_gen`, which delivered in every episode of maps/heldout_relay_b/ where the
 # fixed heuristic standby failed on one map of six (results/relay_heuristic_standby_vs_gen_cpu.json).
