@@ -773,8 +773,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
   command = " ".join([os.path.basename(sys.executable), "benchmarks/env_throughput.py", *argv])
   payload = dict(name=os.path.splitext(os.path.basename(args.out))[0],
                  **provenance(command=command),
-                 platform=args.platform, mujoco=mujoco.__version__,
-                 mjx=_version("mujoco-mjx"), warp=_version("warp-lang"),
+                 platform=args.platform, warp=_version("warp-lang"),  # mujoco's: provenance
                  impl=args.scene.get("impl", "jax"), c_threads=args.c_threads,
                  seeds=[args.seed], cpu_count=os.cpu_count(), load_avg_start=_loadavg(),
                  settings=dict(envs=[n for n, _, _ in args.env_list], batches=list(args.batches),

@@ -8,6 +8,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import re
 import sys
 
 from relay_mjx.training.config import REPO
@@ -59,14 +60,15 @@ def reproduce(command: str | None) -> str:
   return " ".join(out)
 
 
-def _reproduce_list(items: list[tuple[str, str | None]]) -> str:
-  """Under a table: one line per row (rows of one file share its line), naming the command."""
+def _reproduce_list(items: list[tuple]) -> str:
+  """Under a table: one line per row (rows of one file share its line), naming the command
+  (``(label, command)``, or ``(label, command, note)`` with a note after it)."""
   seen, lines = set(), []
-  for label, command in items:
+  for label, command, *note in items:
     if label in seen:
       continue
     seen.add(label)
-    lines.append(f"- {label}: `{reproduce(command)}`")
+    lines.append(f"- {label}: `{reproduce(command)}`" + "".join(f" {n}" for n in note if n))
   return "Reproduce each row (on the row's device):\n\n" + "\n".join(lines)
 
 
@@ -101,7 +103,7 @@ def table() -> str:
                    + f" | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | - | {r['episodes']} | - | - | "
                    f"{r['device']} | {_commit(r)} | `results/{name}` |")
     elif "success" in r:
-      again.append((r["name"], r.get("command")))
+      again.append((r["name"], r.get("command"), _warm_start_note(res, r)))
       lo, hi = r["success_ci95"]
       lines.append(f"| {r['name']}{_sampled(r)} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                    f"{PAPER_BY_RESULT.get(r['name'], '-')} | {r['episodes']} | "
@@ -369,6 +371,20 @@ def _republished(res: str | None, name: str, when: str) -> str | None:
     return None
   published = str(_load(path).get("date") or "")
   return f"{name} was republished ({published[:10]})" if str(when) < published else None
+
+
+def _warm_start_note(res: str, r: dict) -> str | None:
+  """For a training run warm-started from ``init_from=results/policies/NAME`` where NAME was
+  republished after it: where the policy it started from is (the run's own commit holds it)."""
+  m = re.search(r"init_from=(?:\S*/)?results/policies/([\w.-]+)", str(r.get("command") or ""))
+  commit = str(r.get("commit") or "")
+  if not m or not _republished(res, m.group(1), str(r.get("date") or "")):
+    return None
+  name, c = m.group(1), commit[:7]
+  at = (f"the one it started from is at commit {c} (`git worktree add ../at_{c} {c}`, then "
+        f"`--set init_from=../at_{c}/results/policies/{name}`)" if c and "+dirty" not in commit
+        else "the one it started from was not committed")
+  return f"(its warm start `results/policies/{name}` was republished after this run; {at})"
 
 
 def _stale_mark(res: str, name: str, r: dict) -> str:

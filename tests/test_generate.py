@@ -244,9 +244,10 @@ def test_corridor_zones_without_parcel_and_strictness():
 ##################
 """
   lay = parse_map(text)
-  with pytest.raises(ValueError, match=r"zones \[2\]"):
+  with pytest.raises(ValueError, match=r"corridor at row 5 col 9 holds zones \[2\]"):
     G.corridor_zones(lay)
   assert G.corridor_zones(lay, strict=False) == [(0, 1)]
+  assert G.corridor_pieces(lay) == [(0, 1), (2,)]  # the dead end keeps its one zone
 
 
 def test_cli_writes_n_maps(tmp_path):

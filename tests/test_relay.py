@@ -64,6 +64,22 @@ def _corridor_text():
     return f.read()
 
 
+def test_a_corridor_with_three_mouths_is_a_corridor_leg_between_the_zones_passed():
+  """A junction is one corridor with three zones: the parcel enters at zone 0 and leaves at
+  zone 1, so that stretch is a corridor leg with handovers at both mouths (it used to be left
+  out of the route, and the room skill was sent through the corridor from P to T)."""
+  import os
+  from relay_mjx.maps.generate import corridor_pieces
+  lay = load_map(os.path.join(os.path.dirname(__file__), "..", "maps", "examples", "junction.txt"))
+  assert corridor_pieces(lay) == [(0, 1, 2)]
+  r = derive_route(lay)
+  assert [(l.skill, l.start, l.goal) for l in r.legs] == [
+      (ROOM, START, 0), (CORRIDOR, 0, 1), (ROOM, 1, TARGET)]
+  # robot 3, below the branch, could reach zone 0 only through the corridor ahead of the parcel
+  assert 3 not in {l.robot for l in r.legs}
+  assert r.zones == (0, 1)
+
+
 @pytest.mark.parametrize("chars, match", [("T", "target 'T'"), ("012", "no robot start")])
 def test_a_map_with_no_relay_raises_one_clear_line(chars, match):
   text = _strip(_corridor_text(), chars)

@@ -295,6 +295,26 @@ def test_relay_rows_of_a_skill_republished_since_are_marked_stale(tmp_path, monk
   assert "| standby | standby_x **stale: run before standby_x was republished" in readme.read_text()
 
 
+def test_a_run_warm_started_from_a_policy_republished_since_says_where_its_start_is(
+    tmp_path, monkeypatch):
+  skill = lambda name, date, command: dict(
+      name=name, success=0.9, success_ci95=[0.8, 0.95], episodes=16, env_steps=1,
+      wall_time_s=1.0, device="cpu", commit="a" * 40, date=date, command=command)
+  warm = "python train.py --config b_gen --set init_from=results/policies/{}"
+  readme = _repo(tmp_path, {
+      "b_gen.json": skill("b_gen", "2026-12-17T00:00:00+00:00", warm.format("b")),
+      "c_gen.json": skill("c_gen", "2026-12-23T00:00:00+00:00", warm.format("b")),
+      "b.json": skill("b", "2026-12-22T00:00:00+00:00", "python train.py --config b")})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  lines = {l.split(":")[0]: l for l in readme.read_text().splitlines()
+           if l.startswith("- b") or l.startswith("- c_gen")}
+  # b_gen started from the b of its own commit, which b.json (a later date) has replaced
+  assert ("its warm start `results/policies/b` was republished after this run; the one it "
+          "started from is at commit aaaaaaa") in lines["- b_gen"]
+  assert "republished" not in lines["- c_gen"] and "republished" not in lines["- b"]
+
+
 def test_a_sweep_of_rows_from_two_machines_names_both(tmp_path, monkeypatch):
   row = lambda device: dict(success=1.0, episodes=8, device=device, commit=device * 5)
   v = "skills:a/b/c"

@@ -143,12 +143,12 @@ class StandbyEnv(PushEnv):
     'P' across its room, or from a zone: through a corridor (start and wait are its mouths:
     the robot waits in the room beyond, where the next leg goes) or across a room between two
     corridors (the robot waits in that room, beside the next corridor's mouth)."""
-    from relay_mjx.maps.generate import corridor_zones
+    from relay_mjx.relay.route import zone_corridors
     start, wait, _ = task
     if start < 0:
       return self.room_component(layout, layout.parcel_start)
-    through = {frozenset(z) for z in corridor_zones(layout, strict=False)}
-    path = leg2 if frozenset((start, wait)) in through else leg1[::-1]
+    piece_of = zone_corridors(layout)
+    path = leg2 if piece_of.get(start, -1) == piece_of.get(wait, -2) else leg1[::-1]
     for xy in path:  # the first room cell along it, from the zone on
       r, c = layout.xy_to_cell(xy)
       if layout.region[r, c] == ROOM and not layout.walls[r, c]:

@@ -465,37 +465,55 @@ def _as_layout(layout_or_text) -> Layout:
   return layout_or_text if isinstance(layout_or_text, Layout) else load_map(layout_or_text)
 
 
+def corridor_pieces(layout_or_text) -> list[tuple[int, ...]]:
+  """The zones of every corridor of a map, one sorted tuple per corridor, any number of them.
+
+  A corridor is a 4-connected piece of corridor floor plus the handover-zone cells on it; its
+  zones are its mouths (two for a corridor between two rooms, three or more at a junction, one
+  for a dead end). Pieces of zone cells standing in a room alone are not corridors.
+  """
+  return [zs for _, zs in _corridor_pieces(_as_layout(layout_or_text))]
+
+
+def _corridor_pieces(lay: Layout) -> list[tuple[tuple[int, int], tuple[int, ...]]]:
+  """[((row, col) of a corridor's first cell, its sorted zones)], in reading order."""
+  zone = lay.handover_zone
+  lab, n = ndimage.label(~lay.walls & ((lay.region == CORRIDOR) | (zone >= 0)))
+  out = []
+  for k in range(1, n + 1):
+    piece = lab == k
+    if (piece & (lay.region == CORRIDOR)).any():
+      r, c = np.argwhere(piece)[0]
+      out.append(((int(r), int(c)), tuple(sorted(int(z) for z in np.unique(zone[piece])
+                                                 if z >= 0))))
+  return sorted(out)
+
+
 def corridor_zones(layout_or_text, strict: bool = True) -> list[tuple[int, int]]:
   """The corridors of a map as ``(zone_a, zone_b)`` pairs of the handover zones at their mouths.
 
-  Derived from the layout alone (any map, generated or not): a corridor is a 4-connected piece
-  of corridor floor plus the handover-zone cells on it, and its zones are the zones it holds.
-  Where the map has a ``P``, ``zone_a`` is the mouth nearer to it along the parcel's
-  shortest path (the one a parcel from ``P`` reaches first) and the list is in that order;
-  otherwise pairs are ascending. A corridor holding other than two zones raises ``ValueError``
-  (``strict``) or is left out.
+  Derived from the layout alone (any map, generated or not), from `corridor_pieces`. Where the
+  map has a ``P``, ``zone_a`` is the mouth nearer to it along the parcel's shortest path (the
+  one a parcel from ``P`` reaches first) and the list is in that order; otherwise pairs are
+  ascending. A corridor holding other than two zones (a junction, a dead end) raises
+  ``ValueError`` (``strict``) or is left out; the relay's route handles such corridors itself
+  (`relay_mjx.relay.route`).
   """
   lay = _as_layout(layout_or_text)
   zone = lay.handover_zone
-  mask = ~lay.walls & ((lay.region == CORRIDOR) | (zone >= 0))
-  lab, n = ndimage.label(mask)
   dist = None
   if lay.parcel_start is not None and lay.num_zones:
     from relay_mjx.maps import fields  # local import: fields imports layout
 
     dist = fields.grid_distance(lay, lay.xy_to_cell(lay.parcel_start)[None], PARCEL_CLEARANCE)
   out = []
-  for k in range(1, n + 1):
-    piece = lab == k
-    if not (piece & (lay.region == CORRIDOR)).any():
-      continue  # a zone standing in a room, not a corridor
-    zs = sorted(int(z) for z in np.unique(zone[piece]) if z >= 0)
+  for (r, c), zs in _corridor_pieces(lay):
     if len(zs) != 2:
       if strict:
-        r, c = np.argwhere(piece)[0]
-        raise ValueError(f"{lay.source}: the corridor at row {r} col {c} holds zones {zs}, not "
-                         "two (use strict=False to leave it out)")
+        raise ValueError(f"{lay.source}: the corridor at row {r} col {c} holds zones "
+                         f"{list(zs)}, not two (use strict=False to leave it out)")
       continue
+    zs = list(zs)
     key = (0.0,)
     if dist is not None:
       da, db = (float(np.min(dist[zone == z])) for z in zs)

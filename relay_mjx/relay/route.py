@@ -2,8 +2,10 @@
 
 The parcel's way from ``P`` to ``T`` is the descent of T's distance field (at the parcel's
 clearance) from ``P``. The handover zones it passes through, in order, cut it into legs. A
-corridor of the map (`relay_mjx.maps.generate.corridor_zones`: a piece of corridor floor with a
-zone at each mouth) entered at zone a and left at zone b is a Corridor Helper Pushing leg a -> b;
+corridor of the map (`relay_mjx.maps.generate.corridor_pieces`: a piece of corridor floor with a
+zone at each mouth, two of them or, at a junction, more) entered at zone a and left at zone b is a
+Corridor Helper Pushing leg a -> b (a zone inside a corridor that the parcel passes cuts it into
+two corridor legs, with a handover there);
 everything between corridors is a Room Pushing leg (``P`` -> the first zone, a corridor's exit ->
 the next corridor's entry, the last exit -> ``T``). Legs are served in order, each by the
 unassigned robot nearest (along free space, at the robot's clearance) to where the leg starts,
@@ -26,7 +28,7 @@ import numpy as np
 from scipy import ndimage
 
 from relay_mjx.maps import fields as F
-from relay_mjx.maps.generate import corridor_zones
+from relay_mjx.maps.generate import corridor_pieces
 from relay_mjx.maps.layout import CORRIDOR as CORRIDOR_REGION
 from relay_mjx.maps.layout import PARCEL_CLEARANCE, Layout
 
@@ -81,6 +83,12 @@ def zones_on(layout: Layout, path: np.ndarray) -> list[int]:
   return out
 
 
+def zone_corridors(layout: Layout) -> dict[int, int]:
+  """{zone: index of its corridor in `corridor_pieces`} for the zones at a corridor mouth with
+  at least one other mouth (a dead end's zone leads nowhere, so the parcel passes it in a room)."""
+  return {z: k for k, zs in enumerate(corridor_pieces(layout)) if len(zs) >= 2 for z in zs}
+
+
 def corridor_floor(layout: Layout, za: int, zb: int) -> np.ndarray:
   """(H, W) bool: the corridor floor between zones ``za`` and ``zb`` (zone cells left out)."""
   zone = layout.handover_zone
@@ -108,13 +116,13 @@ def derive_route(layout: Layout) -> Route:
                   f"{', '.join(map(str, missing))})")
   path = parcel_way(layout)
   zones = zones_on(layout, path)
-  corridors = {frozenset(p): p for p in corridor_zones(layout, strict=False)}
+  piece_of = zone_corridors(layout)
   pieces = []  # (skill, start, goal)
   here, i = START, 0
   while i < len(zones):
     z = zones[i]
     nxt = zones[i + 1] if i + 1 < len(zones) else None
-    if nxt is not None and frozenset((z, nxt)) in corridors:
+    if nxt is not None and piece_of.get(z, -1) == piece_of.get(nxt, -2):
       if here != z:
         pieces.append((ROOM, here, z))
       pieces.append((CORRIDOR, z, nxt))
