@@ -475,10 +475,16 @@ def corridor_pieces(layout_or_text) -> list[tuple[int, ...]]:
   return [zs for _, zs in _corridor_pieces(_as_layout(layout_or_text))]
 
 
+def corridor_labels(lay: Layout) -> tuple[np.ndarray, int]:
+  """`ndimage.label` of the corridor floor and the zone cells (4-connected): (labels, count). A
+  piece holding corridor floor is a corridor; one of zone cells alone stands in a room."""
+  return ndimage.label(~lay.walls & ((lay.region == CORRIDOR) | (lay.handover_zone >= 0)))
+
+
 def _corridor_pieces(lay: Layout) -> list[tuple[tuple[int, int], tuple[int, ...]]]:
   """[((row, col) of a corridor's first cell, its sorted zones)], in reading order."""
   zone = lay.handover_zone
-  lab, n = ndimage.label(~lay.walls & ((lay.region == CORRIDOR) | (zone >= 0)))
+  lab, n = corridor_labels(lay)
   out = []
   for k in range(1, n + 1):
     piece = lab == k

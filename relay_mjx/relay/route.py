@@ -25,11 +25,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy import ndimage
 
 from relay_mjx.maps import fields as F
-from relay_mjx.maps.generate import corridor_pieces
-from relay_mjx.maps.layout import CORRIDOR as CORRIDOR_REGION
+from relay_mjx.maps.generate import corridor_labels, corridor_pieces
 from relay_mjx.maps.layout import PARCEL_CLEARANCE, Layout
 
 ROOM, CORRIDOR = "room", "corridor"
@@ -92,8 +90,7 @@ def zone_corridors(layout: Layout) -> dict[int, int]:
 def corridor_floor(layout: Layout, za: int, zb: int) -> np.ndarray:
   """(H, W) bool: the corridor floor between zones ``za`` and ``zb`` (zone cells left out)."""
   zone = layout.handover_zone
-  mask = ~layout.walls & ((layout.region == CORRIDOR_REGION) | (zone >= 0))
-  lab, _ = ndimage.label(mask)
+  lab, _ = corridor_labels(layout)
   ids = set(np.unique(lab[zone == za])) & set(np.unique(lab[zone == zb])) - {0}
   return np.isin(lab, list(ids)) & (zone < 0)
 
