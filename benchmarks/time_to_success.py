@@ -3,9 +3,11 @@
     python benchmarks/time_to_success.py --config room_l1 --sweep sac.num_envs=512,2048,8192,16384
         [--sweep sac.batch_size=512,2048 ...] [--set KEY=VALUE ...] [--seeds 0,1]
         [--budget-s 240] [--out results/time_to_success_<config>_<device>.json] [--resume]
+        [--zip]
 
 Every point of the grid (the product of the ``--sweep`` lists, each with the ``--set`` options
-and each seed; a list holding commas, such as tuples, is split on ``;``) is one fresh
+and each seed; a list holding commas, such as tuples, is split on ``;``; ``--zip`` pairs the
+lists value by value instead, to grow settings together) is one fresh
 ``python train.py --config C`` process in its own work dir, with
 an empty persistent compilation cache, so the time includes every compile a first run pays
 (``train.max_wall_time_s`` = ``--budget-s``, stopping at the config's target once an eval of
@@ -61,9 +63,16 @@ def parse_sweep(items: list[str]) -> list[tuple[str, list[str]]]:
   return out
 
 
-def grid(sweep: list[tuple[str, list[str]]]) -> list[dict[str, str]]:
-  """Every combination of the sweep's values, in the order given (the first key slowest)."""
+def grid(sweep: list[tuple[str, list[str]]], zipped: bool = False) -> list[dict[str, str]]:
+  """Every combination of the sweep's values, in the order given (the first key slowest); with
+  ``zipped``, the i-th values of every key together (the lists must be equally long)."""
   keys = [k for k, _ in sweep]
+  if zipped:
+    lengths = {len(v) for _, v in sweep}
+    if len(lengths) > 1:
+      raise SystemExit("--zip: every --sweep needs as many values (" + ", ".join(
+          f"{k}: {len(v)}" for k, v in sweep) + ")")
+    return [dict(zip(keys, combo)) for combo in zip(*(v for _, v in sweep))]
   return [dict(zip(keys, combo)) for combo in itertools.product(*(v for _, v in sweep))]
 
 
@@ -210,6 +219,9 @@ def main(argv=None) -> dict[str, Any]:
   p.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...")
   p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                  help="an override every point shares")
+  p.add_argument("--zip", action="store_true",
+                 help="pair the --sweep lists value by value instead of taking their product "
+                      "(e.g. sac.num_envs and sac.batch_size grown together)")
   p.add_argument("--seeds", default="0")
   p.add_argument("--budget-s", type=float, default=240.0,
                  help="train.max_wall_time_s of each point")
@@ -223,7 +235,7 @@ def main(argv=None) -> dict[str, Any]:
     raise SystemExit(f"--seeds {a.seeds!r}: expected comma-separated integers")
   if not seeds or a.budget_s <= 0:
     raise SystemExit("--seeds needs at least one seed and --budget-s must be > 0")
-  settings = grid(parse_sweep(a.sweep))
+  settings = grid(parse_sweep(a.sweep), zipped=a.zip)
   # this process only starts the training processes and records the device: it must not take
   # the GPU's memory from them (JAX preallocates most of it when it first starts a backend)
   os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"

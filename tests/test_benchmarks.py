@@ -217,6 +217,12 @@ def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
                       {"sac.num_envs": "2048", "sac.batch_size": "256"}]
   with pytest.raises(SystemExit, match="KEY=V1"):
     tts.parse_sweep(["sac.num_envs"])
+  pair = tts.parse_sweep(["sac.num_envs=512,2048", "sac.batch_size=256,1024"])
+  assert tts.grid(pair, zipped=True) == [{"sac.num_envs": "512", "sac.batch_size": "256"},
+                                         {"sac.num_envs": "2048", "sac.batch_size": "1024"}]
+  assert len(tts.grid(pair)) == 4
+  with pytest.raises(SystemExit, match="--zip: every --sweep needs as many values"):
+    tts.grid(sweep, zipped=True)
   assert tts.parse_sweep(["sac.hidden_sizes=(256, 256);(512, 512)"]) == [
       ("sac.hidden_sizes", ["(256, 256)", "(512, 512)"])]
   # 512 reaches the target in 100 s on seed 0 and never on seed 1; 2048 in 40 and 60 s
