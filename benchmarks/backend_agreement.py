@@ -38,13 +38,14 @@ from relay_mjx import provenance  # noqa: E402
 
 def evaluate_both(run: str, episodes: int, seed: int, extra=()) -> dict:
   from relay_mjx.envs import make_env
-  from relay_mjx.evaluate import _prepare, _size_warp
+  from relay_mjx.evaluate import _prepare
+  from relay_mjx.sim.scene import size_warp_batch
   from relay_mjx.training.rollout import evaluate_policy, wilson_ci
   out, success = {}, {}
   for impl in ("jax", "warp"):
     t = time.perf_counter()
     policy, cfg, lesson = _prepare(run, None, [f"env.scene.impl={impl}", *extra])
-    _size_warp(cfg.env, episodes)
+    cfg.env = size_warp_batch(cfg.env, episodes)
     env = make_env(cfg.env_kind, config=cfg.env).for_evaluation()
     r = evaluate_policy(env, policy.apply, jax.random.PRNGKey(seed), episodes,
                         params=policy.params)
