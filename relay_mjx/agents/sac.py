@@ -490,7 +490,7 @@ class SAC:
     return x if self.direct else jax.lax.psum(x, AXIS)
 
   def _axis_index(self):
-    return 0 if self.direct else self._axis_index()
+    return 0 if self.direct else jax.lax.axis_index(AXIS)
 
   def _sgd_step(self, ts: TrainingState, batch):
     """One SGD step on this device's share of the batch; gradients averaged over devices."""
