@@ -126,20 +126,6 @@ def run_cases() -> dict:
   out["eval_mesh_shapes"] = {k: list(v.shape) for k, v in meshed.items()}
   out["eval_mesh_max_diff"] = {k: float(np.max(np.abs(plain[k] - meshed[k]))) for k in plain}
 
-  # 2b. the direct path (one device, no shard_map: what an MJX-Warp learner runs) trains
-  # exactly as the one-device mesh does
-  direct = _pm_agent(sac.make_mesh(1))
-  direct.direct = True
-  runs = []
-  for agent in (one, direct):
-    ts, es, bs = agent.init(jax.random.PRNGKey(3))
-    ts, es, bs, _ = agent.collect(ts, es, bs, 16, False)
-    for _ in range(2):
-      ts, es, bs, m = agent.train_steps(ts, es, bs, 20)
-    runs.append((ts.policy_params, ts.q_params, es.obs, m))
-  out["direct_diff"] = _max_diff(runs[0], runs[1])
-  out["direct_moved"] = _max_diff(runs[1][0], direct.init(jax.random.PRNGKey(3))[0].policy_params)
-
   # 3. the scaling benchmark (weak scaling over 1 and 2 devices; 4 is not there)
   import importlib.util
   import tempfile
@@ -187,9 +173,6 @@ def test_sharded_sgd_step_equals_single_device_step(two_device_run):
   assert r["sgd_diff"] < 1e-5, r["sgd_diff"]
   assert r["loss_diff"] < 1e-5, r["loss_diff"]
   assert r["sgd_replicated"] and r["sgd_copies_identical"]
-  # one device without shard_map (the MJX-Warp learner's path) == the one-device mesh
-  # (to float rounding: the two programs are compiled apart)
-  assert r["direct_moved"] > 1e-2 and r["direct_diff"] < 1e-4, r["direct_diff"]
 
 
 @pytest.mark.timeout(600)

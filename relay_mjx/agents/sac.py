@@ -223,12 +223,6 @@ class SAC:
     self.config = c = config
     self.mesh = make_mesh() if mesh is None else mesh
     self.num_devices = n = int(self.mesh.devices.size)
-    # MJX-Warp (one device only) runs its steps without shard_map: on a GPU, Warp's physics
-    # traced inside a shard_map program trained to 0.000 success while the same program outside
-    # it did not (results/logs/gpu_s27/README.md). On one device shard_map adds nothing but the
-    # named axis of the collectives, which then become identities (`_pmean`, `_psum`, ...).
-    self.direct = n == 1 and getattr(getattr(env.unwrapped, "spec", None), "impl",
-                                     "jax") == "warp"
     for k in ("num_envs", "batch_size", "max_replay_size"):
       if int(c[k]) % n:
         raise ValueError(f"sac.{k}={c[k]} does not split evenly over {n} devices "
@@ -286,8 +280,6 @@ class SAC:
     return network_inputs(self.aux, aux_params, obs)
 
   def _sharded(self, f, in_specs, out_specs):
-    if self.direct:  # one device: the local function is the global one
-      return f
     # check_vma off: parameters are kept replicated by averaging gradients explicitly (pmean),
     # as a pmapped learner does; with it on, jax would also psum the gradients of replicated
     # inputs on its own.
@@ -380,7 +372,7 @@ class SAC:
 
   # ---- acting (runs per device, inside shard_map) ----
   def _act(self, ts: TrainingState, env_state, buffer_state, key, explore: bool = True):
-    key = jax.random.fold_in(key, self._axis_index())  # each device its own actions
+    key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))  # each device its own actions
     if explore:
       policy = self._acting_policy(self.policy_params(ts), deterministic=False)
     else:  # uniform random actions (prefill before the policy is worth anything)
@@ -397,12 +389,11 @@ class SAC:
     normalizer = ts.normalizer_params
     if self.config.normalize_observations:  # statistics of every device's network inputs
       normalizer = running_statistics.update(
-          normalizer, self.inputs(ts.aux_params, tr.observation),
-          pmap_axis_name=None if self.direct else AXIS)
+          normalizer, self.inputs(ts.aux_params, tr.observation), pmap_axis_name=AXIS)
     buffer_state = self.replay.insert(buffer_state, tr)
     ts = ts.replace(normalizer_params=normalizer,
                     env_steps=ts.env_steps + int(self.config.num_envs))
-    return ts, env_state, buffer_state, _episode_metrics(env_state, self._psum, self._pmean)
+    return ts, env_state, buffer_state, _episode_metrics(env_state)
 
   # ---- learning ----
   def losses(self, params, target_q_params, normalizer_params, batch, aux_params=None):
@@ -482,23 +473,13 @@ class SAC:
     aux_loss, aux_parts = self.aux.loss(aux_params, window)
     return v + aux_loss, dict(parts, **aux_parts)
 
-  # the collectives over the mesh's devices (identities on the direct path: one device)
-  def _pmean(self, x):
-    return x if self.direct else jax.lax.pmean(x, AXIS)
-
-  def _psum(self, x):
-    return x if self.direct else jax.lax.psum(x, AXIS)
-
-  def _axis_index(self):
-    return 0 if self.direct else jax.lax.axis_index(AXIS)
-
   def _sgd_step(self, ts: TrainingState, batch):
     """One SGD step on this device's share of the batch; gradients averaged over devices."""
     if self.window and self.aux.trainable:
       params = (ts.q_params, ts.policy_params, ts.log_alpha, ts.aux_params)
       (_, parts), grads = jax.value_and_grad(self._joint_losses, has_aux=True)(
           params, ts.target_q_params, ts.normalizer_params, batch)
-      g_q, g_pi, g_alpha, g_aux = self._pmean(grads)
+      g_q, g_pi, g_alpha, g_aux = jax.lax.pmean(grads, AXIS)
       u, aux_opt = self.aux.optimizer.update(g_aux, ts.aux_optimizer_state)
       ts = ts.replace(aux_params=optax.apply_updates(ts.aux_params, u),
                       aux_optimizer_state=aux_opt)
@@ -507,7 +488,7 @@ class SAC:
       (_, parts), grads = jax.value_and_grad(self.losses, has_aux=True)(
           params, ts.target_q_params, ts.normalizer_params, batch[:2],
           aux_params=ts.aux_params)
-      g_q, g_pi, g_alpha = self._pmean(grads)
+      g_q, g_pi, g_alpha = jax.lax.pmean(grads, AXIS)
     u, q_opt = self.q_optimizer.update(g_q, ts.q_optimizer_state)
     q_params = optax.apply_updates(ts.q_params, u)
     u, policy_opt = self.policy_optimizer.update(g_pi, ts.policy_optimizer_state)
@@ -528,7 +509,7 @@ class SAC:
                     q_params=q_params, q_optimizer_state=q_opt, target_q_params=target,
                     log_alpha=log_alpha, alpha_optimizer_state=alpha_opt,
                     grad_steps=ts.grad_steps + 1)
-    return ts, dict(self._pmean(parts), alpha=jnp.exp(log_alpha))
+    return ts, dict(jax.lax.pmean(parts, AXIS), alpha=jnp.exp(log_alpha))
 
   @functools.partial(jax.jit, static_argnums=0)
   def sgd_update(self, ts: TrainingState, batch):
@@ -546,13 +527,13 @@ class SAC:
     buffer_state, tr = self.replay.sample(buffer_state)
     g = self.config.grad_updates_per_step
     tr = jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), tr)
-    noise = jax.random.normal(jax.random.fold_in(k_noise, self._axis_index()),
+    noise = jax.random.normal(jax.random.fold_in(k_noise, jax.lax.axis_index(AXIS)),
                               tr.action.shape[:2] + (2, self.action_size))
     batches = (tr, noise)
     if self.window and self.aux.trainable:
       n = g * int(self.aux.batch_size)
       win = self._windows(buffer_state, jax.random.fold_in(
-          jax.random.fold_in(k_noise, 0xA1), self._axis_index()), n, self.window)
+          jax.random.fold_in(k_noise, 0xA1), jax.lax.axis_index(AXIS)), n, self.window)
       batches = (tr, noise, jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), win))
     ts, m = jax.lax.scan(self._sgd_step, ts, batches)
     metrics = {k: jnp.mean(v) for k, v in m.items()}
@@ -656,7 +637,7 @@ def relayout_replay(buffer_state, devices: int) -> replay_buffers.ReplayBufferSt
       sample_position=counts, key=new_keys.astype(keys.dtype))
 
 
-def _episode_metrics(env_state, psum, pmean) -> dict[str, jax.Array]:
+def _episode_metrics(env_state) -> dict[str, jax.Array]:
   """Sums over the whole batch (every device) of what ended this step (the loop turns sums into
   means), and batch means of the reward terms."""
   done = env_state.done
@@ -665,9 +646,9 @@ def _episode_metrics(env_state, psum, pmean) -> dict[str, jax.Array]:
          "episode_length_sum": jnp.sum(done * env_state.info["episode_length"]),
          "episode_success_sum": jnp.sum(done * env_state.info["episode_success"]),
          "nonfinite": jnp.sum(env_state.metrics["nonfinite"])}
-  out = psum(out)
-  out.update(pmean({k: jnp.mean(v) for k, v in env_state.metrics.items()
-                    if k.startswith("reward/")}))
+  out = jax.lax.psum(out, AXIS)
+  out.update(jax.lax.pmean({k: jnp.mean(v) for k, v in env_state.metrics.items()
+                            if k.startswith("reward/")}, AXIS))
   return out
 
 

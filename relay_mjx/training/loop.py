@@ -290,8 +290,7 @@ def _evaluate(env, agent, ts, key, episodes, sample: bool = False) -> dict[str, 
   # devices share the episodes, and the physics step traced for training is reused.
   # ``sample`` (train.eval_sample): the policy's sampled actions instead of its mean
   r = evaluate_policy(env, agent.policy_sample if sample else agent.policy_apply, key,
-                      episodes, params=agent.policy_params(ts),
-                      mesh=None if agent.direct else agent.mesh,
+                      episodes, params=agent.policy_params(ts), mesh=agent.mesh,
                       sample=bool(sample))
   s = float(r["success"].mean())
   lo, hi = wilson_ci(float(r["success"].sum()), len(r["success"]))
