@@ -32,8 +32,9 @@ maze map, which has the most walls; ``kind:lesson`` picks another lesson) and ea
 
 The batch stops growing at the first out-of-memory error (recorded in the row) or when the next
 batch is predicted to overrun the time budget (``--max-seconds``, shared out over the envs; the
-prediction is the last batch's compile time plus its run time scaled linearly with batch size,
-an upper bound on accelerators). The JSON is rewritten after every batch, so a run cut off keeps
+prediction is the last batch's compile time and warm-up excess plus its calls' time scaled
+linearly with batch size, an upper bound on accelerators; the first batch's warm-up excess, which
+holds MJX-Warp's kernel compile, is not carried over). The JSON is rewritten after every batch, so a run cut off keeps
 what it measured. Defaults depend on the platform of ``jax.devices()[0]``.
 
 ``--profile`` (key ``profile``): the share of one MJX physics step spent in each stage, per env
@@ -389,12 +390,17 @@ def bench_env(name, kind, lesson, args, deadline, report, save):
   run_fn = make_rollout(env, args.steps)
   threads = sorted({args.c_threads, 1}, reverse=True)
   prev = None  # (batch, mjx row, {threads: c row})
+  first = args.batches[0]
   for batch in args.batches:
     if prev is not None:
       pb, prow, pc = prev
       r = batch / pb
-      run_s = sum(prow["warmup_s"]) + prow["wall_s"] * prow["reps"]
-      est = prow["reset_s"] + prow["compile_s"] + run_s * r
+      # the calls scale with the batch; what the warm-up calls took beyond a steady call is a
+      # one-off of the executable that does not, and the first batch's also holds the process's
+      # own (MJX-Warp compiles its kernels in its first call): it is left out
+      run_s = prow["wall_s"] * (len(prow["warmup_s"]) + prow["reps"])
+      one_off = sum(max(w - prow["wall_s"], 0.0) for w in prow["warmup_s"])
+      est = prow["reset_s"] + prow["compile_s"] + run_s * r + (0.0 if pb == first else one_off)
       est += sum(2 * c["wall_s"] * c["reps"] * r for th, c in pc.items()
                  if batch <= args.c_max_batch and (th > 1 or batch <= C_ONE_THREAD_MAX_BATCH))
       left = deadline - time.perf_counter()

@@ -1,0 +1,15 @@
+# sourced by the call scripts: step NAME LIMIT_S CMD... runs one measurement, logs it under
+# results/logs/gpu_s27/, and packs every results/ file written since the call began into $OUT
+export RELAY_MJX_COMMIT=${RELAY_MJX_COMMIT:?} PYTHONUNBUFFERED=1
+mkdir -p results/logs/gpu_s27
+stamp=/tmp/stamp_$$; touch "$stamp"; sleep 1
+step() {
+  local name=$1 lim=$2; shift 2
+  echo "=== $name ($(date +%T)) $*"
+  local s=$(date +%s)
+  timeout -s INT "$lim" "$@" > "results/logs/gpu_s27/$name.log" 2>&1
+  echo "=== $name rc=$? after $(( $(date +%s) - s )) s"
+  grep -v -e '^Module ' -e 'Failed to import' "results/logs/gpu_s27/$name.log" | tail -n 6
+  find results -newer "$stamp" -type f | tar czf "$OUT/results.tar.gz" -T -
+}
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
