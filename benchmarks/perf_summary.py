@@ -118,7 +118,7 @@ def _throughput(out: dict) -> None:
 def _sweeps(out: dict) -> None:
   """The learner-tuning sweeps (benchmarks/time_to_success.py) on a GPU: per config, its best
   setting and the time to success of every setting."""
-  for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu.json"))):
+  for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
     out.setdefault("time_to_success_sweeps", []).append(dict(
         config=r["config"], overrides=r["overrides"], budget_s=r["budget_s"], seeds=r["seeds"],

@@ -320,7 +320,9 @@ def _sweep_tables(figs) -> str:
   """The learner-tuning sweeps (benchmarks/time_to_success.py): time to success per setting."""
   out = []
   for w in figs.get("time_to_success_sweeps", []):
-    lines = [f"Time to a confirmed {w['config']} success per setting (median over seeds "
+    fixed = " ".join(w.get("overrides") or [])
+    lines = [f"Time to a confirmed {w['config']} success per setting"
+             + (f" (with `{fixed}`)" if fixed else "") + " (median over seeds "
              f"{w['seeds']}, budget {w['budget_s']:.0f} s each, compiles included; "
              f"`{w['file']}`, {w.get('device', '-')}):", "",
              "| setting | seeds reached | median time to success |", "|---|---|---|"]
