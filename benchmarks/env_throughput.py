@@ -304,6 +304,23 @@ def timed_calls(fn, min_time: float, max_reps: int = 5) -> list[float]:
   return times
 
 
+def predict_batch_s(prow: dict, c_rows: dict, batch: int, prev_batch: int, first_batch: int,
+                    c_max_batch: int) -> float:
+  """Seconds that measuring ``batch`` should take, from the row of the batch before it
+  (``prev_batch``: its MJX row ``prow`` and C rows by thread count ``c_rows``). The calls scale
+  with the batch. What the warm-up calls took beyond a steady call is a one-off of the
+  executable that does not; the first batch's also holds the process's own one-offs (MJX-Warp
+  compiles its kernels in its first call, ~85 s on a GPU), so that batch's is left out."""
+  r = batch / prev_batch
+  run_s = prow["wall_s"] * (len(prow["warmup_s"]) + prow["reps"])
+  one_off = sum(max(w - prow["wall_s"], 0.0) for w in prow["warmup_s"])
+  est = prow["reset_s"] + prow["compile_s"] + run_s * r
+  est += 0.0 if prev_batch == first_batch else one_off
+  est += sum(2 * c["wall_s"] * c["reps"] * r for th, c in c_rows.items()
+             if batch <= c_max_batch and (th > 1 or batch <= C_ONE_THREAD_MAX_BATCH))
+  return est
+
+
 def measure_mjx(env, run_fn, state, action, batch: int, steps: int, min_time: float):
   args = (state, action) if env.params is None else (env.params, state, action)
   t = time.perf_counter()
@@ -394,15 +411,7 @@ def bench_env(name, kind, lesson, args, deadline, report, save):
   for batch in args.batches:
     if prev is not None:
       pb, prow, pc = prev
-      r = batch / pb
-      # the calls scale with the batch; what the warm-up calls took beyond a steady call is a
-      # one-off of the executable that does not, and the first batch's also holds the process's
-      # own (MJX-Warp compiles its kernels in its first call): it is left out
-      run_s = prow["wall_s"] * (len(prow["warmup_s"]) + prow["reps"])
-      one_off = sum(max(w - prow["wall_s"], 0.0) for w in prow["warmup_s"])
-      est = prow["reset_s"] + prow["compile_s"] + run_s * r + (0.0 if pb == first else one_off)
-      est += sum(2 * c["wall_s"] * c["reps"] * r for th, c in pc.items()
-                 if batch <= args.c_max_batch and (th > 1 or batch <= C_ONE_THREAD_MAX_BATCH))
+      est = predict_batch_s(prow, pc, batch, pb, first, args.c_max_batch)
       left = deadline - time.perf_counter()
       if est > left:
         res["stopped"] = (f"time budget: batch {batch} predicted {est:.0f} s, {left:.0f} s left "

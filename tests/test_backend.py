@@ -1,6 +1,6 @@
 """The physics backend switch (scene.impl): MJX-JAX by default, MJX-Warp on request, bad values
 refused in one line. The Warp path's own agreement checks need warp-lang and run in
-benchmarks/warp_agreement.py (CPU or GPU)."""
+benchmarks/backend_agreement.py (CPU or GPU)."""
 
 from __future__ import annotations
 

@@ -71,6 +71,22 @@ def test_env_throughput_defaults_follow_platform():
   assert b.env_list == [("room:1", "room", 1)] and b.batches == (2, 4) and b.steps == 3
 
 
+def test_env_throughput_batch_budget_leaves_out_the_first_batchs_one_offs():
+  """The budget's prediction of the next batch: steady calls scale with the batch; the first
+  batch's warm-up excess (where MJX-Warp compiles its kernels, once per process) is not carried
+  over, a later batch's is, unscaled. (Scaling it cut a GPU Warp sweep at its first batch.)"""
+  bench = _load("env_throughput")
+  row = dict(reset_s=1.0, compile_s=2.0, wall_s=0.2, reps=5, warmup_s=[85.0, 0.2])
+  first = bench.predict_batch_s(row, {}, 4096, 512, 512, c_max_batch=0)
+  assert first == pytest.approx(1.0 + 2.0 + 0.2 * 7 * 8)  # no 85 s, let alone 8 x 85 s
+  later = bench.predict_batch_s(row, {}, 8192, 4096, 512, c_max_batch=0)
+  assert later == pytest.approx(1.0 + 2.0 + 0.2 * 7 * 2 + 84.8)
+  c = {16: dict(wall_s=0.5, reps=3), 1: dict(wall_s=1.0, reps=2)}
+  with_c = bench.predict_batch_s(row, c, 1024, 512, 512, c_max_batch=4096)
+  # C MuJoCo's two runs (16 threads and one) as well, each twice its timed calls, scaled x2
+  assert with_c == pytest.approx(3.0 + 0.2 * 7 * 2 + 2 * 0.5 * 3 * 2 + 2 * 1.0 * 2 * 2)
+
+
 def test_env_throughput_phases_and_defaults():
   bench = _load("env_throughput")
   a = bench.parse_args(["--profile"])
