@@ -8,6 +8,7 @@ import json
 import math
 import os
 
+import numpy as np
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -370,3 +371,22 @@ def test_reward_terms_runs_each_policy_in_its_own_frame_on_the_shared_task():
   # the task is the benchmark's: the same starts, maps and reward for every policy
   assert own.start.to_dict() == task.start.to_dict() and own.maps == "gen:0-3"
   assert own.reward.scales.collision == -7.0 and own.relay_legs
+
+
+def test_episode_ends_summary_describes_the_failed_episodes():
+  """episode_ends: success over episodes; distances and the end's contact share of the failures
+  only (the frozen state of an episode that ended is its last)."""
+  ends = _load("episode_ends")
+  T = 60
+  dist = np.stack([np.linspace(3.0, 0.1, T), np.full(T, 2.0), np.linspace(3.0, 1.0, T)])
+  success = np.zeros((3, T))
+  success[0, -1] = 1.0
+  contact = np.zeros((3, T))
+  contact[1, -ends.TAIL:] = 1.0  # pushes to the end; episode 2 stops pushing
+  r = ends.summarise(dict(dist=dist, success=success, contact=contact,
+                          start=np.array([3.0, 2.0, 3.0])))
+  assert r["success"] == pytest.approx(1 / 3) and r["failed"] == 2
+  assert r["final_dist_median"] == pytest.approx(1.5)  # episodes 1 (2.0) and 2 (1.0)
+  assert r["closest_dist_median"] == pytest.approx(1.5)
+  assert r["contact_share_last_steps_median"] == pytest.approx(0.5)
+  assert r["start_dist_median"] == pytest.approx(3.0)
