@@ -32,10 +32,10 @@ maze map, which has the most walls; ``kind:lesson`` picks another lesson) and ea
 
 The batch stops growing at the first out-of-memory error (recorded in the row) or when the next
 batch is predicted to overrun the time budget (``--max-seconds``, shared out over the envs; the
-prediction is the last batch's compile time and warm-up excess plus its calls' time scaled
-linearly with batch size, an upper bound on accelerators; the first batch's warm-up excess, which
-holds MJX-Warp's kernel compile, is not carried over). The JSON is rewritten after every batch, so a run cut off keeps
-what it measured. Defaults depend on the platform of ``jax.devices()[0]``.
+prediction, `predict_batch_s`, is the last batch's compile time and warm-up excess plus its
+calls' time scaled linearly with batch size, an upper bound on accelerators; the first batch's
+warm-up excess, which holds MJX-Warp's kernel compile, is not carried over). The JSON is
+rewritten after every batch, so a run cut off keeps what it measured. Defaults depend on the platform of ``jax.devices()[0]``.
 
 ``--profile`` (key ``profile``): the share of one MJX physics step spent in each stage, per env
 of ``--envs`` and per batch of ``--profile-batches``. The inputs are real states: the data after

@@ -8,7 +8,8 @@ stays at 0 while its return climbs.
 The policy (a training workdir or results/policies/NAME) runs in the env it was trained in,
 facing the task (``for_evaluation``). It runs ``--episodes`` episodes of its own lesson twice,
 from the same starts: once with its mean action and once with its sampled action (one key per
-episode and step, as `relay_mjx.training.rollout.evaluate_policy` draws them). Each episode
+episode and step, as `relay_mjx.training.rollout.evaluate_policy` draws them), through
+`relay_mjx.training.rollout.trace_policy`. Each episode
 runs to its first ``done`` or ``episode_length`` steps. For each kind of action the file holds:
 - the success rate;
 - the median start distance of the parcel to the goal, along the distance field;
@@ -26,44 +27,34 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from relay_mjx import provenance  # noqa: E402
-from relay_mjx.training.rollout import action_key  # noqa: E402
+from relay_mjx.training.rollout import trace_policy  # noqa: E402
 
 TAIL = 50  # the last steps of an episode whose contact share is reported
 
 
 def episode_traces(env, policy, episodes: int, seed: int, sample: bool) -> dict[str, np.ndarray]:
-  """(episodes, T) per step: ``dist`` (parcel to goal), ``contact`` (1 in effective contact),
-  ``success``; the state is frozen from the step an episode ends on."""
-  T = int(env.config.episode_length)
-
-  @jax.jit
-  def run(keys):
-    def one(k):
-      def body(c, t):
-        s, done = c
-        a = (policy.apply_sample(policy.params, s.obs, action_key(k, t)) if sample
-             else policy.apply(policy.params, s.obs))
-        s2 = env.step(s, a)
-        s = jax.tree.map(lambda x, y: jnp.where(done, x, y), s, s2)
-        done = done | (s.done > 0)
-        return (s, done), dict(dist=s.metrics["dist_to_goal"],
-                               contact=s.metrics["reward/contact"],
-                               success=s.metrics["success"])
-      s0 = env.reset(k)
-      _, tr = jax.lax.scan(body, (s0, jnp.bool_(False)), jnp.arange(T))
-      return tr | dict(start=s0.metrics["dist_to_goal"])
-    return jax.vmap(one)(keys)
-  return jax.tree.map(np.asarray, run(jax.random.split(jax.random.PRNGKey(seed), episodes)))
+  """`trace_policy`'s episodes with ``dist`` (parcel to goal, (E, T)), ``contact`` (1 in
+  effective contact, (E, T)), ``success`` (E,) and ``start`` (the distance at the reset, (E,))."""
+  if sample:
+    act = lambda obs, k: policy.apply_sample(policy.params, obs, k)
+  else:
+    act = lambda obs: policy.apply(policy.params, obs)
+  key = jax.random.PRNGKey(seed)
+  tr = trace_policy(env, act, key, episodes, sample=sample,
+                    metrics=("dist_to_goal", "reward/contact"))
+  # the same keys as trace_policy's resets: the same starts
+  s0 = jax.jit(jax.vmap(env.reset))(jax.random.split(key, episodes))
+  return dict(dist=tr["dist_to_goal"], contact=tr["reward/contact"], success=tr["success"],
+              start=np.asarray(s0.metrics["dist_to_goal"]))
 
 
 def summarise(tr: dict[str, np.ndarray]) -> dict:
-  ok = tr["success"].max(axis=1) > 0
+  ok = np.asarray(tr["success"], bool)
   fail = ~ok
   out = dict(success=float(ok.mean()), episodes=int(len(ok)),
              start_dist_median=float(np.median(tr["start"])), failed=int(fail.sum()))

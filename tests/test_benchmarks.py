@@ -379,8 +379,7 @@ def test_episode_ends_summary_describes_the_failed_episodes():
   ends = _load("episode_ends")
   T = 60
   dist = np.stack([np.linspace(3.0, 0.1, T), np.full(T, 2.0), np.linspace(3.0, 1.0, T)])
-  success = np.zeros((3, T))
-  success[0, -1] = 1.0
+  success = np.array([True, False, False])
   contact = np.zeros((3, T))
   contact[1, -ends.TAIL:] = 1.0  # pushes to the end; episode 2 stops pushing
   r = ends.summarise(dict(dist=dist, success=success, contact=contact,

@@ -82,8 +82,10 @@ def test_trace_policy_returns_every_step_and_freezes_after_done(sample):
   # sampled: the noisy pusher's draws, with the keys evaluate_policy gives them
   pusher = make_pusher("heuristic_walls_noisy" if sample else "heuristic", env)
   pol = pusher.sample if sample else pusher
-  tr = trace_policy(env, pol, jax.random.PRNGKey(1), 3, 120, sample=sample)
+  tr = trace_policy(env, pol, jax.random.PRNGKey(1), 3, 120, sample=sample,
+                    metrics=("dist_to_goal",))
   assert tr["qpos"].shape[:2] == (3, 120) and tr["parcel_xy"].shape == (3, 120, 2)
+  assert tr["dist_to_goal"].shape == (3, 120)
   d = tr["done"]
   assert np.all(d[:, 1:] >= d[:, :-1])  # once done, done
   for e in range(3):
@@ -91,6 +93,7 @@ def test_trace_policy_returns_every_step_and_freezes_after_done(sample):
       t = int(np.argmax(d[e]))
       np.testing.assert_allclose(tr["qpos"][e, t:], np.broadcast_to(tr["qpos"][e, t],
                                                                    tr["qpos"][e, t:].shape))
+      np.testing.assert_allclose(tr["dist_to_goal"][e, t:], tr["dist_to_goal"][e, t])
   assert np.linalg.norm(tr["parcel_xy"][:, -1] - tr["parcel_xy"][:, 0], axis=-1).max() > 0.1
   # the same episodes as evaluate_policy (same keys, same policy)
   ev = evaluate_policy(env, pol, jax.random.PRNGKey(1), 3, episode_length=120, sample=sample)

@@ -83,12 +83,14 @@ def action_key(episode_key: jax.Array, t) -> jax.Array:
 
 
 def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
-                 episode_length: int | None = None, sample: bool = False) -> dict:
+                 episode_length: int | None = None, sample: bool = False,
+                 metrics: tuple[str, ...] = ()) -> dict:
   """Like `evaluate_policy` (``sample`` too: ``policy(obs, key)``, the same keys), and every
   step's poses, for pictures and videos: one jitted, vmapped scan. Returns numpy arrays ``qpos``
   (E, T, nq), ``parcel_xy`` (E, T, 2), ``robot_xy`` (E, T, 2) (the env's driven robot) and
   ``done`` (E, T) (True from the step that ended the episode on; the env stops moving its robot
-  there), ``success`` (E,)."""
+  there), ``success`` (E,). ``metrics``: names of the env's ``State.metrics`` (e.g.
+  ``"dist_to_goal"``) also returned per step, (E, T) each, frozen like the poses."""
   episode_length = int(episode_length or env.config.episode_length)
   sc = env.unwrapped.scene if hasattr(env, "unwrapped") else env.scene
   rob = sc.robot_qpos[getattr(env, "active", 0)]
@@ -106,7 +108,7 @@ def trace_policy(env, policy: Callable, key: jax.Array, episodes: int,
         done = done | (s.done > 0)
         q = s.data.qpos
         return (s, done, ok), dict(qpos=q, parcel_xy=q[sc.parcel_qpos[:2]], robot_xy=q[rob],
-                                   done=done)
+                                   done=done, **{m: s.metrics[m] for m in metrics})
       s0 = env.reset(k)
       (_, _, ok), tr = jax.lax.scan(body, (s0, jnp.bool_(False), jnp.bool_(False)),
                                     jnp.arange(episode_length))
