@@ -3,7 +3,7 @@
     python benchmarks/time_to_success.py --config room_l1 --sweep sac.num_envs=512,2048,8192,16384
         [--sweep sac.batch_size=512,2048 ...] [--set KEY=VALUE ...] [--seeds 0,1]
         [--budget-s 240] [--out results/time_to_success_<config>_<device>.json] [--resume]
-        [--zip]
+        [--zip] [--cache-dir DIR]
 
 Every point of the grid (the product of the ``--sweep`` lists, each with the ``--set`` options
 and each seed; a list holding commas, such as tuples, is split on ``;``; ``--zip`` pairs the
@@ -81,11 +81,13 @@ def point_id(setting: dict[str, str], seed: int) -> str:
 
 
 def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
-              budget_s: float) -> dict[str, Any]:
-  """One fresh training process (empty compile cache, its own work dir): its measurements."""
+              budget_s: float, cache_dir: str | None = None) -> dict[str, Any]:
+  """One fresh training process (its own work dir; an empty compile cache, or ``cache_dir``'s
+  as the points before it left it): its measurements."""
   tmp = tempfile.mkdtemp(prefix="relay_mjx_tts_")
   env = {k: v for k, v in CHILD_ENV.items() if not k.startswith("JAX_COMPILATION")}
-  env[compile_cache.ENV] = os.path.join(tmp, "xla")
+  env[compile_cache.ENV] = cache_dir or os.path.join(tmp, "xla")
+  entries_before = compile_cache.entries(env[compile_cache.ENV])
   wd = os.path.join(tmp, "run")
   sets = [f"train.max_wall_time_s={budget_s}", "train.progress_bar=False",
           "train.publish=False", "checkpoint.every_s=0", *fixed,
@@ -113,6 +115,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       first_train_call_s=None if ev.get("compile_s") is None else round(ev["compile_s"], 1),
       startup=ev.get("startup"), success=ev["success"], success_ci95=ev.get("success_ci95"),
       env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
+      cache_entries_before=entries_before,
       target_success=ev["config"]["train"]["target_success"])
 
 
@@ -136,7 +139,8 @@ def summarise(points: list[dict[str, Any]], settings: list[dict[str, str]],
 
 def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: list[int],
           budget_s: float, out: str, prov: dict[str, Any], kept: list[dict[str, Any]],
-          runner: Callable[..., dict[str, Any]] = run_point, say=print) -> dict[str, Any]:
+          runner: Callable[..., dict[str, Any]] = run_point, say=print,
+          cache_dir: str | None = None) -> dict[str, Any]:
   """Runs every (setting, seed) not in ``kept``, rewriting ``out`` after each."""
   points = list(kept)
   done = {point_id(p["setting"], p["seed"]) for p in points}
@@ -146,6 +150,7 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
     return provenance.write_json(out, dict(
         name="time_to_success", config=config, overrides=fixed, budget_s=budget_s,
         seeds=seeds, sweep_keys=list(settings[0]) if settings else [], points=points,
+        compile_cache="shared: " + cache_dir if cache_dir else "empty at every point",
         settings=rows, best=best, method=__doc__.split("\n\n")[1], **prov))
 
   for setting in settings:
@@ -154,7 +159,7 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
       if pid in done:
         continue
       say(f"[tts] {config} {pid} ...")
-      r = runner(config, setting, fixed, seed, budget_s)
+      r = runner(config, setting, fixed, seed, budget_s, cache_dir)
       points.append(dict(setting=setting, seed=seed, **r))
       say(f"[tts] {pid}: " + (r.get("error") or f"time to success {r['time_to_success_s']} s, "
                                f"final {r['success']:.3f}, process {r['process_wall_s']} s"))
@@ -225,6 +230,10 @@ def main(argv=None) -> dict[str, Any]:
   p.add_argument("--seeds", default="0")
   p.add_argument("--budget-s", type=float, default=240.0,
                  help="train.max_wall_time_s of each point")
+  p.add_argument("--cache-dir", default=None,
+                 help="one persistent compile cache for every point, kept between them (default: "
+                      "an empty one per point); each point records how full it found it, so a "
+                      "second seed of a setting measures a warm start")
   p.add_argument("--out", default=None)
   p.add_argument("--resume", action="store_true")
   p.add_argument("--plot", action="store_true")
@@ -246,7 +255,8 @@ def main(argv=None) -> dict[str, Any]:
                     *(argv if argv is not None else sys.argv[1:])])
   prov = provenance.provenance(cmd)
   kept = (earlier_points(out, a.config, a.set, a.budget_s, prov["commit"]) if a.resume else [])
-  r = sweep(a.config, settings, a.set, seeds, a.budget_s, out, prov, kept)
+  r = sweep(a.config, settings, a.set, seeds, a.budget_s, out, prov, kept,
+            cache_dir=os.path.abspath(a.cache_dir) if a.cache_dir else None)
   print(json.dumps(dict(settings=r["settings"], best=r["best"]), indent=1))
   if a.plot:
     print("plot:", plot(r, os.path.splitext(out)[0] + ".png"))

@@ -46,3 +46,59 @@ def entries(where: str | None) -> int:
   if not where or not os.path.isdir(where):
     return 0
   return sum(len(files) for _, _, files in os.walk(where))
+
+
+# ---- where start-up time goes --------------------------------------------------------------
+# jax reports, per compiled program, how long it spent tracing the Python function to a jaxpr,
+# lowering that to an MLIR module and compiling the module with the backend (XLA), and the time
+# a persistent-cache hit saved. `CompileTimes` sums these events while it is active, so a run
+# can say what each of its start-up phases spent compiling (and how much of a phase was not).
+_EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
+           "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+           "/jax/core/compile/backend_compile_duration": "backend_compile_s",
+           "/jax/compilation_cache/cache_retrieval_time_sec": "cache_load_s"}
+_active: list["CompileTimes"] = []
+_registered = False
+
+
+def _listen(event: str, secs: float, **_):
+  name = _EVENTS.get(event)
+  if name is not None:
+    for c in list(_active):
+      c.add(name, secs)
+
+
+class CompileTimes:
+  """``with CompileTimes() as c: ...``: ``c.totals()`` sums jax's compile events inside it
+  (every thread's). ``backend_compile_s`` is XLA's compile or, on a persistent-cache hit, the
+  load from the cache (``cache_load_s`` of it); ``programs`` counts both, ``cache_loads`` the
+  hits."""
+
+  def __init__(self):
+    global _registered
+    if not _registered:
+      import jax
+      jax.monitoring.register_event_duration_secs_listener(_listen)
+      _registered = True
+    self._t = {v: 0.0 for v in _EVENTS.values()}
+    self.programs = 0
+    self.cache_loads = 0
+
+  def add(self, name: str, secs: float):
+    self._t[name] += float(secs)
+    if name == "backend_compile_s":
+      self.programs += 1
+    elif name == "cache_load_s":
+      self.cache_loads += 1
+
+  def __enter__(self):
+    _active.append(self)
+    return self
+
+  def __exit__(self, *exc):
+    if self in _active:
+      _active.remove(self)
+
+  def totals(self) -> dict[str, float | int]:
+    return {**{k: round(v, 2) for k, v in self._t.items()},
+            "programs": self.programs, "cache_loads": self.cache_loads}

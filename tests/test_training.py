@@ -31,6 +31,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 import numpy as np
 import orbax.checkpoint as ocp
 import pytest
@@ -191,6 +192,32 @@ def test_env_step_traced_at_most_twice(pm_run):
   assert compiled[f"train_steps #{PM_CALLS} (restored)"] == compiled["train_steps #1"], compiled
   # and every evaluation of the run reuses one compiled rollout (new params, same program)
   assert pm_run["eval_traces"] == 1, pm_run["eval_traces"]
+
+
+def test_precompiled_programs_are_the_ones_the_first_calls_run():
+  """`loop.precompile` compiles a lesson's replay fill, train step and both evaluation sizes
+  ahead of them; the first calls then compile nothing (a lowering that differs from the call's
+  in a shape, a sharding or a weak type would compile a second program at the call)."""
+  from relay_mjx.compile_cache import CompileTimes
+  _, agent = pm_agent()
+  eval_env = PointMass()
+  cfg = ml_collections.ConfigDict(dict(train=dict(steps_per_call=PM_CALL, eval_episodes=8,
+                                                  final_eval_episodes=16)))
+  ts, es, bs = agent.init(jax.random.PRNGKey(5))
+  done = loop.precompile(loop._startup_jobs(cfg, eval_env, agent, ts, es, bs, PM_PREFILL,
+                                            False, False))
+  assert done["programs_asked"] == ["fill", "train", "eval_8", "eval_16"]
+  assert done["programs"] >= 4 and done["backend_compile_s"] > 0, done
+  with CompileTimes() as ct:
+    ts, es, bs, _ = agent.collect(ts, es, bs, PM_PREFILL, False)
+    ts, es, bs, _ = agent.train_steps(ts, es, bs, PM_CALL)
+    for n in (8, 16):
+      ev = loop._evaluate(eval_env, agent, ts, jax.random.PRNGKey(n), n)
+      assert ev["episodes"] == n
+  assert ct.totals()["programs"] == 0, ct.totals()
+  with CompileTimes() as ct:  # and the counter does count: another size compiles
+    loop._evaluate(eval_env, agent, ts, jax.random.PRNGKey(0), 4)
+  assert ct.totals()["programs"] >= 1, ct.totals()
 
 
 def test_evaluation_stops_once_every_episode_is_done():

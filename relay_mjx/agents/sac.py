@@ -289,7 +289,18 @@ class SAC:
   # ---- state ----
   def init(self, key: jax.Array):
     """-> (TrainingState, env_state, buffer_state), all fresh and placed on the mesh."""
-    k_pol, k_q, k_env, k_buf, k_run = jax.random.split(key, 5)
+    k_env, k_buf = jax.random.split(key, 5)[2:4]
+    ts = self._init_training_state(key)
+    buffer_state = jax.vmap(self.replay.init)(jax.random.split(k_buf, self.num_devices))
+    # strong types: init_state leaves python scalars (std_eps); as weak-typed leaves they made
+    # the first call of every jitted function on this state (an eval too) trace a second time
+    return self.shard(*strong_types((ts, self.reset_envs(k_env), buffer_state)))
+
+  # one program: eagerly, the parameter and optimiser inits ran as ~80 small programs, each
+  # compiled on first use (seconds of a GPU run's start-up)
+  @functools.partial(jax.jit, static_argnums=0)
+  def _init_training_state(self, key: jax.Array) -> "TrainingState":
+    k_pol, k_q, _, _, k_run = jax.random.split(key, 5)
     policy_params = self.networks.policy_network.init(k_pol)
     if self.config.get("zero_init_mean", False):
       policy_params = zero_mean_head(policy_params, self.action_size)
@@ -309,10 +320,7 @@ class SAC:
             specs.Array((self.input_size,), jnp.dtype("float32"))),
         env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32), key=k_run,
         aux_params=aux_params, aux_optimizer_state=aux_opt)
-    buffer_state = jax.vmap(self.replay.init)(jax.random.split(k_buf, self.num_devices))
-    # strong types: init_state leaves python scalars (std_eps); as weak-typed leaves they made
-    # the first call of every jitted function on this state (an eval too) trace a second time
-    return self.shard(*strong_types((ts, self.reset_envs(k_env), buffer_state)))
+    return ts
 
   def shard(self, ts, env_state, buffer_state):
     """Places the three states on the mesh (after a restore or a warm start, say)."""
@@ -584,6 +592,17 @@ class SAC:
   @functools.partial(jax.jit, static_argnums=(0, 5), donate_argnums=(3, 4))
   def _train_steps(self, env_params, ts, env_state, buffer_state, n: int):
     return self._scan_on_mesh(self.train_step, env_params, ts, env_state, buffer_state, n)
+
+  # Traced and lowered, not compiled: the programs `train_steps` and `collect` run on these
+  # states (`jax.stages.Lowered`). Compiling one (``.compile()``, in any thread) fills the
+  # in-memory caches the calls look in, so the calls then compile nothing.
+  def lower_train_steps(self, ts, env_state, buffer_state, n: int):
+    return type(self)._train_steps.lower(self, self.env.params, ts, env_state, buffer_state,
+                                         int(n))
+
+  def lower_collect(self, ts, env_state, buffer_state, n: int, explore: bool):
+    return type(self)._collect.lower(self, self.env.params, ts, env_state, buffer_state, int(n),
+                                     bool(explore))
 
   def collect(self, ts, env_state, buffer_state, n: int, explore: bool):
     """``n`` acting steps without learning (prefill / refill of the replay buffer)."""

@@ -35,6 +35,9 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           num_timesteps=20_000_000,  # env transitions (all envs together)
           max_wall_time_s=540.0,  # stop (and checkpoint) after this much wall time
           steps_per_call=50,  # train steps per jitted call (one progress update each)
+          # compile a lesson's train step, replay fill and evaluations side by side before the
+          # first call (loop.precompile), instead of one by one at each first call
+          precompile=True,
           eval_every=500_000,  # env steps between evaluations (each also checkpoints)
           eval_episodes=256,
           final_eval_episodes=1024,
@@ -185,6 +188,8 @@ SMOKE = (
     "train.steps_per_call=5",
     "train.eval_episodes=8",
     "train.final_eval_episodes=8",
+    # the first calls compile their own programs (tests that fake evaluations compile none)
+    "train.precompile=False",
 )
 
 

@@ -23,6 +23,7 @@ is none and starts fresh. SIGINT / SIGTERM checkpoint the current step and raise
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import json
@@ -32,14 +33,14 @@ import signal
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import ml_collections
 import numpy as np
 
-from relay_mjx import provenance
+from relay_mjx import compile_cache, provenance
 from relay_mjx.agents.sac import SAC, make_mesh, relayout_replay
 from relay_mjx.envs import lesson_config, make_env
 from relay_mjx.maps.sets import generated_seeds, map_block
@@ -48,7 +49,7 @@ from relay_mjx.envs.wrappers import TrainingEnv
 from relay_mjx.training import checkpoint as ckpt
 from relay_mjx.training import config as C
 from relay_mjx.training.config import REPO
-from relay_mjx.training.rollout import evaluate_policy, wilson_ci
+from relay_mjx.training.rollout import evaluate_policy, lower_evaluate, wilson_ci
 
 # what a run writes in its workdir (``overwrite`` deletes these, and nothing else)
 RUN_FILES = ("config.json", "metrics.csv", "metrics.csv.tmp", "eval.json", "eval.json.tmp",
@@ -289,14 +290,50 @@ def _evaluate(env, agent, ts, key, episodes, sample: bool = False) -> dict[str, 
   # over its params recompiled the env rollout at each eval); on the learner's mesh: its
   # devices share the episodes, and the physics step traced for training is reused.
   # ``sample`` (train.eval_sample): the policy's sampled actions instead of its mean
-  r = evaluate_policy(env, agent.policy_sample if sample else agent.policy_apply, key,
-                      episodes, params=agent.policy_params(ts), mesh=agent.mesh,
-                      sample=bool(sample))
+  r = evaluate_policy(env, key=key, episodes=episodes, **_eval_args(agent, ts, sample))
   s = float(r["success"].mean())
   lo, hi = wilson_ci(float(r["success"].sum()), len(r["success"]))
   return dict(success=s, success_ci95=[lo, hi], episodes=int(len(r["success"])),
               **{"return": float(r["return"].mean())}, length=float(r["length"].mean()),
               nonfinite=int(r["nonfinite"].sum()), actions="sampled" if sample else "mean")
+
+
+def _eval_args(agent, ts, sample) -> dict[str, Any]:
+  return dict(policy=agent.policy_sample if sample else agent.policy_apply,
+              params=agent.policy_params(ts), mesh=agent.mesh, sample=bool(sample))
+
+
+def precompile(jobs: list[tuple[str, Callable[[], Any]]]) -> dict[str, Any]:
+  """Compiles programs before their first call: ``jobs`` are ``(name, lower)``, ``lower()``
+  returning a `jax.stages.Lowered`. Each is traced and lowered on this thread (Python: one at a
+  time) and handed to a thread pool to compile while the next one lowers; XLA compiles outside
+  Python's lock, so the programs compile side by side on the host's cores. Returns the wall time
+  and the compile events (`compile_cache.CompileTimes`); the first calls then compile nothing."""
+  from concurrent.futures import ThreadPoolExecutor
+  t0 = time.time()
+  with compile_cache.CompileTimes() as ct, ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+    pending = [pool.submit(lower().compile) for _, lower in jobs]
+    for f in pending:
+      f.result()
+  return dict(wall_s=round(time.time() - t0, 2), programs_asked=[n for n, _ in jobs],
+              **ct.totals())
+
+
+def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explore: bool,
+                  sampled: bool) -> list[tuple[str, Callable[[], Any]]]:
+  """What a lesson's first calls compile: the train step, the replay fill (``fill`` acting
+  steps; 0: none) and the evaluations of ``eval_episodes`` and ``final_eval_episodes``."""
+  n_call = int(cfg.train.steps_per_call)
+  states = (ts, env_state, buffer_state)
+
+  def evals(episodes):
+    return lambda: lower_evaluate(env, key=jax.random.PRNGKey(0), episodes=episodes,
+                                  **_eval_args(agent, ts, sampled))
+  jobs = [("fill", lambda: agent.lower_collect(*states, fill, explore))] if fill else []
+  jobs.append(("train", lambda: agent.lower_train_steps(*states, n_call)))
+  for n in sorted({int(cfg.train.eval_episodes), int(cfg.train.final_eval_episodes)}):
+    jobs.append((f"eval_{n}", evals(n)))
+  return jobs
 
 
 def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
@@ -318,6 +355,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
 
 def _train(cfg, workdir, resume, command, stop):
   t_start = time.time()
+  build_ct = compile_cache.CompileTimes().__enter__()  # what building the envs and state compiles
   ckpt_dir = os.path.join(workdir, "checkpoints")
   cfg_path = os.path.join(workdir, "config.json")
   with open(cfg_path, "w", encoding="utf-8") as f:
@@ -383,7 +421,10 @@ def _train(cfg, workdir, resume, command, stop):
   compile_s = None
   # start-up, per phase (seconds; each first call includes its compile): building the envs and
   # the learner until the loop starts, the replay fill, the first train call, the first eval
-  startup: dict[str, float] = dict(build_s=time.time() - t_start)
+  startup: dict[str, Any] = dict(build_s=time.time() - t_start)
+  build_ct.__exit__()
+  # per phase: jax's compile events inside it (tracing, lowering, XLA or a cache load)
+  startup["compile"] = dict(build=build_ct.totals())
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
   sampled = bool(cfg.train.eval_sample)  # evaluations act on sampled actions
   final_key = jax.random.PRNGKey(20_000 + cfg.seed)  # the final eval's (and confirmations')
@@ -392,6 +433,7 @@ def _train(cfg, workdir, resume, command, stop):
   last_save = t_lesson = time.time()
 
   prefetch, every = MapPrefetch(), map_stream_every(cfg)
+  precompiled: dict[int, dict[str, Any]] = {}  # lesson -> what its precompile did
 
   def ahead():  # the next block's envs are built in the background while this block trains
     if every and (block + 1) * every < cfg.train.num_timesteps:
@@ -411,14 +453,22 @@ def _train(cfg, workdir, resume, command, stop):
     t_lesson, lesson_wall0 = time.time() - lesson_wall0, 0.0
     n_call = int(cfg.train.steps_per_call)
     per_call = n_call * cfg.sac.num_envs
+    fill = max(1, -(-int(cfg.sac.min_replay_size) // cfg.sac.num_envs)) if need_fill else 0
+    explore = restored_from is not None or bool(cfg.init_from)
+    if cfg.train.get("precompile", True) and lesson not in precompiled:
+      # every program of the lesson's first calls compiles now, side by side (`precompile`)
+      precompiled[lesson] = precompile(_startup_jobs(cfg, env, agent, ts, env_state,
+                                                     buffer_state, fill, explore, sampled))
+      startup.setdefault("precompile_s", precompiled[lesson]["wall_s"])
+      startup["compile"].setdefault("precompile", precompiled[lesson])
     if need_fill:
       t_fill = time.time()
-      fill = max(1, -(-int(cfg.sac.min_replay_size) // cfg.sac.num_envs))
-      ts, env_state, buffer_state, _ = agent.collect(ts, env_state, buffer_state, fill,
-                                                     restored_from is not None
-                                                     or bool(cfg.init_from))
-      jax.block_until_ready(ts)
+      with compile_cache.CompileTimes() as ct:
+        ts, env_state, buffer_state, _ = agent.collect(ts, env_state, buffer_state, fill,
+                                                       explore)
+        jax.block_until_ready(ts)
       startup.setdefault("replay_fill_s", time.time() - t_fill)
+      startup["compile"].setdefault("replay_fill", ct.totals())
     need_fill = False
     next_eval = (int(ts.env_steps) // cfg.train.eval_every + 1) * cfg.train.eval_every
     bar = _Progress(cfg, int(ts.env_steps), budgets[lesson_idx], t_lesson)
@@ -432,8 +482,9 @@ def _train(cfg, workdir, resume, command, stop):
         log.close()
         raise Interrupted(stop.signum, int(ts.env_steps), lesson, path)
       t0 = time.time()
-      ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call)
-      m = jax.device_get(m)
+      with (compile_cache.CompileTimes() if compile_s is None else contextlib.nullcontext()) as ct:
+        ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call)
+        m = jax.device_get(m)
       dt = time.time() - t0
       now = map_block_at(cfg, int(ts.env_steps))
       if now != block and int(ts.env_steps) < cfg.train.num_timesteps:  # fresh maps, starts
@@ -451,6 +502,7 @@ def _train(cfg, workdir, resume, command, stop):
         ahead()
       if compile_s is None:
         compile_s = startup["first_train_call_s"] = dt
+        startup["compile"]["first_train_call"] = ct.totals()
       train_time += dt
       steps = int(ts.env_steps)
       eps = max(float(m["episodes"]), 1.0)
@@ -464,8 +516,10 @@ def _train(cfg, workdir, resume, command, stop):
       if steps >= next_eval or out_of_time or steps >= cfg.train.num_timesteps:
         next_eval += cfg.train.eval_every
         t_ev = time.time()
-        ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes, sampled)
+        with compile_cache.CompileTimes() as ct:
+          ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes, sampled)
         startup.setdefault("first_eval_s", time.time() - t_ev)
+        startup["compile"].setdefault("first_eval", ct.totals())
         row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
         history.append(row)
         log.eval_row(row)
@@ -477,7 +531,11 @@ def _train(cfg, workdir, resume, command, stop):
         goal = cfg.curriculum.advance_at if len(lessons) > 1 else cfg.train.target_success
         stop_here = ev["success"] >= goal and (cfg.train.stop_at_target or len(lessons) > 1)
         if stop_here and cfg.train.confirm_at_target:
-          fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled)
+          t_ev = time.time()
+          with compile_cache.CompileTimes() as ct:
+            fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled)
+          startup.setdefault("first_confirm_s", time.time() - t_ev)
+          startup["compile"].setdefault("first_confirm", ct.totals())
           row = _eval_row(lesson, ts, fin, t_start, train_time, confirm=1)
           history.append(row)
           log.eval_row(row)

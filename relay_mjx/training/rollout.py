@@ -45,6 +45,32 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
   `shard_map` programs, so the physics step a training process has traced already (its jitted
   `relay_mjx.sim.scene` step) is reused rather than traced again for its evaluations.
   """
+  run, calls = _rollout_calls(env, policy, key, episodes, episode_length, batch, params,
+                              compiler_options, maps, mesh, sample)
+  out = [jax.device_get(run(*args, **kw)) for args, kw in calls]
+  res = {name: np.concatenate([o[name] for o in out])[:episodes] for name in out[0]}
+  return res
+
+
+def lower_evaluate(env, policy: Callable, key: jax.Array, episodes: int,
+                   episode_length: int | None = None, batch: int | None = None,
+                   params: Any = None, compiler_options: dict | None = None,
+                   maps: np.ndarray | None = None, mesh: Mesh | None = None,
+                   sample: bool = False) -> jax.stages.Lowered:
+  """The rollout program `evaluate_policy` with these arguments (``params`` given) runs,
+  traced and lowered but not compiled. Compiling it (in any thread) fills the cache that
+  `evaluate_policy` looks in, so its call then compiles nothing."""
+  if params is None:
+    raise ValueError("lower_evaluate needs params: only a rollout taking them is cached")
+  run, calls = _rollout_calls(env, policy, key, episodes, episode_length, batch, params,
+                              compiler_options, maps, mesh, sample)
+  args, kw = calls[0]  # every batch has one shape: one program
+  return run.lower(*args, **kw)
+
+
+def _rollout_calls(env, policy, key, episodes, episode_length, batch, params, compiler_options,
+                   maps, mesh, sample):
+  """-> (the jitted rollout, [(args, kwargs) of each batch's call])."""
   opts = tuple(sorted((compiler_options or {}).items()))  # hashable: part of the cache key
   episode_length = int(episode_length or env.config.episode_length)
   batch = int(batch or episodes)
@@ -52,26 +78,23 @@ def evaluate_policy(env, policy: Callable, key: jax.Array, episodes: int,
     batch = -(-batch // mesh.devices.size) * mesh.devices.size
   if params is None:
     closed = policy
-    run = functools.partial(_batched_rollout(env, lambda _, *x: closed(*x), episode_length,
-                                             opts, mesh, sample), params=None)
+    run = _batched_rollout(env, lambda _, *x: closed(*x), episode_length, opts, mesh, sample)
   else:
-    run = functools.partial(_cached_rollout(env, policy, episode_length, opts, mesh, sample),
-                            params=params)
-  out = []
+    run = _cached_rollout(env, policy, episode_length, opts, mesh, sample)
   # the env's data (a batch of maps' arrays) is an argument, so that an env that moved on to
   # other maps of the same sizes (`PushEnv.load`) reuses the compiled rollout
   env_params = getattr(env, "params", None)
   keys = jax.random.split(key, episodes)
   ms = None if maps is None else jnp.asarray(np.asarray(maps).reshape(episodes), jnp.int32)
+  calls = []
   for i in range(0, episodes, batch):
     k = keys[i:i + batch]
     m = None if ms is None else ms[i:i + batch]
     if k.shape[0] < batch:  # pad the last batch so the jitted rollout keeps one shape
       k = jnp.concatenate([k, keys[:batch - k.shape[0]]])
       m = None if m is None else jnp.concatenate([m, ms[:batch - m.shape[0]]])
-    out.append(jax.device_get(run(k, maps=m, env_params=env_params)))
-  res = {name: np.concatenate([o[name] for o in out])[:episodes] for name in out[0]}
-  return res
+    calls.append(((k,), dict(params=params, maps=m, env_params=env_params)))
+  return run, calls
 
 
 def action_key(episode_key: jax.Array, t) -> jax.Array:
