@@ -115,14 +115,51 @@ def _throughput(out: dict) -> None:
     out["corridor_vs_mujoco_cpu_ratio"] = dict(value=None, why="no GPU run stepped C MuJoCo")
 
 
+def _median(xs):
+  xs = sorted(x for x in xs if x is not None)
+  return xs[len(xs) // 2] if xs else None
+
+
+def startup_s(point: dict) -> float | None:
+  """A sweep point's start-up: building, compiling (ahead or at each first call), the replay
+  fill and the first eval and confirmation, as its eval.json's ``startup`` timed them."""
+  st = point.get("startup")
+  if not st:
+    return None
+  return round(sum(v for k, v in st.items() if k.endswith("_s")), 1)
+
+
 def _sweeps(out: dict) -> None:
   """The learner-tuning sweeps (benchmarks/time_to_success.py) on a GPU: per config, its best
-  setting and the time to success of every setting."""
+  setting and the time to success of every setting; and per timed config the fastest point of
+  any sweep (``<config>_time_to_success_s_fastest_sweep_point``: its settings are the sweep's
+  overrides, not necessarily the config's defaults)."""
+  fastest = {}
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
+    for row in r["settings"]:  # each setting's median start-up over its points
+      mine = [p for p in r["points"] if p["setting"] == row["setting"]]
+      row["median_startup_s"] = _median([startup_s(p) for p in mine])
+      if any(p.get("cache_entries_before") for p in mine):  # a shared cache: cold and warm apart
+        row["median_startup_warm_s"] = _median([startup_s(p) for p in mine
+                                                if p.get("cache_entries_before")])
+        row["median_startup_s"] = _median([startup_s(p) for p in mine
+                                           if not p.get("cache_entries_before")])
     out.setdefault("time_to_success_sweeps", []).append(dict(
         config=r["config"], overrides=r["overrides"], budget_s=r["budget_s"], seeds=r["seeds"],
+        compile_cache=r.get("compile_cache", "empty at every point"),
         best=r["best"], settings=r["settings"], **_src(r, path)))
+    for p in r["points"]:
+      t = p.get("time_to_success_s")
+      if t is not None and (r["config"] not in fastest or t < fastest[r["config"]]["value"]):
+        fastest[r["config"]] = dict(
+            value=t, overrides=[*r["overrides"], *(f"{k}={v}" for k, v in p["setting"].items())],
+            seed=p["seed"], success=p.get("success"), env_steps=p.get("env_steps_to_success"),
+            startup_s=startup_s(p), cache_entries_before=p.get("cache_entries_before", 0),
+            **_src(r, path))
+  for name, f in fastest.items():
+    if f"{name}_time_to_success_s" in TARGETS:
+      out[f"{name}_time_to_success_s_fastest_sweep_point"] = f
 
 
 def main() -> int:
@@ -175,7 +212,8 @@ def main() -> int:
   if scal:
     out["sac_sps_by_num_envs"] = scal
   _sweeps(out)
-  for key, (op, bound) in TARGETS.items():
+  for key, (op, bound) in [*TARGETS.items(),
+                           *((k + "_fastest_sweep_point", v) for k, v in TARGETS.items())]:
     fig = out.get(key)
     if fig is not None:
       v = fig.get("value")

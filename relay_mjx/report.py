@@ -325,13 +325,21 @@ def _sweep_tables(figs) -> str:
              + (f" (with `{fixed}`)" if fixed else "") + " (median over seeds "
              f"{w['seeds']}, budget {w['budget_s']:.0f} s each, compiles included; "
              f"`{w['file']}`, {w.get('device', '-')}):", "",
-             "| setting | seeds reached | median time to success |", "|---|---|---|"]
+             "| setting | seeds reached | median time to success | median start-up |",
+             "|---|---|---|---|"]
+    if "shared" in w.get("compile_cache", ""):
+      lines.insert(1, f"\nOne compile cache for every point ({w['compile_cache']}): the first "
+                      "point starts cold, the later ones warm.")
     for r in w["settings"]:
-      t = r["median_time_to_success_s"]
+      t, up = r["median_time_to_success_s"], r.get("median_startup_s")
       best = " (best)" if w["best"] and r["setting"] == w["best"]["setting"] else ""
-      lines.append(f"| {' '.join(f'{k}={v}' for k, v in r['setting'].items()) or 'defaults'}"
-                   f"{best} | {r['seeds_reached']}/{r['seeds_run']} | "
-                   f"{'-' if t is None else f'{t:.0f} s'} |")
+      name = " ".join(f"{k}={v}" for k, v in r["setting"].items()) or (
+          "the overrides above" if fixed else "defaults")
+      up = "-" if up is None else f"{up:.0f} s"
+      if r.get("median_startup_warm_s") is not None:  # a shared cache: the warm points apart
+        up += f" cold, {r['median_startup_warm_s']:.0f} s warm"
+      lines.append(f"| {name}{best} | {r['seeds_reached']}/{r['seeds_run']} | "
+                   f"{'-' if t is None else f'{t:.0f} s'} | {up} |")
     out.append("\n".join(lines))
   return "\n\n".join(out)
 

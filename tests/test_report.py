@@ -204,6 +204,50 @@ def test_perf_figures_take_the_faster_backend_and_show_both(tmp_path, monkeypatc
   assert "| corridor_physics_steps_per_s | 9,000,000 (MJX-Warp) |" in text
 
 
+def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_path, monkeypatch):
+  """perf_summary: of every GPU time-to-success sweep of a timed config, the fastest confirmed
+  point becomes ``<config>_time_to_success_s_fastest_sweep_point`` with the overrides that made
+  it; each setting's start-up is the median of its points' timed phases."""
+  import importlib.util
+  import os
+  spec = importlib.util.spec_from_file_location("perf_summary", os.path.join(
+      os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks",
+      "perf_summary.py"))
+  ps = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(ps)
+  st = lambda b: dict(build_s=b, precompile_s=30.0, replay_fill_s=0.5,
+                      compile=dict(build=dict(programs=3)))
+
+  def sweep(fixed, times, startups):
+    pts = [dict(setting={"sac.num_envs": n}, seed=0, time_to_success_s=t, success=0.95,
+                env_steps_to_success=10, startup=st(b)) for (n, t), b in zip(times, startups)]
+    rows = [dict(setting={"sac.num_envs": n}, seeds_run=1, seeds_reached=int(t is not None),
+                 median_time_to_success_s=t) for n, t in times]
+    return dict(config="room_l1", overrides=fixed, budget_s=100.0, seeds=[0], points=pts,
+                settings=rows, best=None, device="H100", commit="c" * 40, command="tts")
+  res = tmp_path / "results"
+  res.mkdir()
+  (res / "time_to_success_room_l1_gpu_a.json").write_text(json.dumps(
+      sweep(["sac.learning_rate=0.001"], [("512", 90.0), ("256", None)], [10.0, 20.0])))
+  warm = sweep([], [("1024", 50.0), ("1024", 40.0)], [5.0, 1.0])
+  warm["points"][1]["cache_entries_before"] = 9  # the second point found the cache filled
+  warm["settings"] = warm["settings"][:1]
+  (res / "time_to_success_room_l1_gpu_b.json").write_text(json.dumps(warm))
+  monkeypatch.setattr(ps, "RES", str(res))
+  out = {}
+  ps._sweeps(out)
+  fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
+  assert fig["value"] == 40.0 and fig["overrides"] == ["sac.num_envs=1024"]
+  assert fig["file"].endswith("time_to_success_room_l1_gpu_b.json") and fig["startup_s"] == 31.5
+  assert fig["cache_entries_before"] == 9  # a warm start, and the figure says so
+  rows = out["time_to_success_sweeps"][0]["settings"]
+  assert [r["median_startup_s"] for r in rows] == [40.5, 50.5]
+  assert "median_startup_warm_s" not in rows[0]
+  (row,) = out["time_to_success_sweeps"][1]["settings"]
+  assert (row["median_startup_s"], row["median_startup_warm_s"]) == (35.5, 31.5)
+  assert "room_l3_time_to_success_s_fastest_sweep_point" not in out  # no room_l3 sweep
+
+
 def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path, monkeypatch):
   row = lambda standby: dict(success=1.0, success_ci95=[0.9, 1.0], episodes=64,
                              time_to_delivery_steps=300.0, handovers=2.0, collisions=0.0,

@@ -898,10 +898,15 @@ def test_train_py_end_to_end_outputs(runs):
   assert ev["config"]["sac"]["num_envs"] == NUM_ENVS and ev["config"]["seed"] == 3
   assert ev["resumed_from_step"] is None
   # start-up per phase, each first call with its compile, all inside the run's wall time
-  st = ev["startup"]
+  st = dict(ev["startup"])
+  compiled = st.pop("compile")
   assert set(st) == {"build_s", "replay_fill_s", "first_train_call_s", "first_eval_s"}
   assert all(v > 0 for v in st.values()) and sum(st.values()) < ev["wall_time_s"]
   assert st["first_train_call_s"] == ev["compile_s"]
+  # and what each phase compiled (train.precompile is off in the smoke sizes: every first call
+  # compiles, or loads from the shared cache, its own program)
+  assert set(compiled) == {"build", "replay_fill", "first_train_call", "first_eval"}, compiled
+  assert all(c["programs"] >= 1 and c["trace_s"] > 0 for c in compiled.values()), compiled
   rows = read_csv(wd / "metrics.csv")
   assert [int(r["env_steps"]) for r in rows] == [K_STEPS, END_STEPS]
   assert set(loop.CSV_FIELDS) <= set(rows[0])

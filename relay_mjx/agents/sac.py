@@ -296,8 +296,8 @@ class SAC:
     # the first call of every jitted function on this state (an eval too) trace a second time
     return self.shard(*strong_types((ts, self.reset_envs(k_env), buffer_state)))
 
-  # one program: eagerly, the parameter and optimiser inits ran as ~80 small programs, each
-  # compiled on first use (seconds of a GPU run's start-up)
+  # one program: eagerly, the parameter and optimiser inits ran as dozens of small programs,
+  # each compiled on first use (seconds of a GPU run's start-up)
   @functools.partial(jax.jit, static_argnums=0)
   def _init_training_state(self, key: jax.Array) -> "TrainingState":
     k_pol, k_q, _, _, k_run = jax.random.split(key, 5)

@@ -461,6 +461,11 @@ def _train(cfg, workdir, resume, command, stop):
                                                      buffer_state, fill, explore, sampled))
       startup.setdefault("precompile_s", precompiled[lesson]["wall_s"])
       startup["compile"].setdefault("precompile", precompiled[lesson])
+      pc = precompiled[lesson]
+      print(f"[compile] lesson {lesson}: {', '.join(pc['programs_asked'])} in {pc['wall_s']:.0f} s"
+            f" ({pc['backend_compile_s']:.0f} s of XLA compiles side by side"
+            + (f", {pc['cache_loads']} loaded from the cache" if pc["cache_loads"] else "")
+            + ")", flush=True)
     if need_fill:
       t_fill = time.time()
       with compile_cache.CompileTimes() as ct:
