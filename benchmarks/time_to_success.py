@@ -114,6 +114,8 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       process_wall_s=round(wall, 1), wall_time_s=round(ev["wall_time_s"], 1),
       first_train_call_s=None if ev.get("compile_s") is None else round(ev["compile_s"], 1),
       startup=ev.get("startup"), success=ev["success"], success_ci95=ev.get("success_ci95"),
+      train_time_s=ev.get("train_time_s"), eval_s=ev.get("eval_s"),
+      checkpoint_s=ev.get("checkpoint_s"),
       env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
       cache_entries_before=entries_before,
       target_success=ev["config"]["train"]["target_success"])

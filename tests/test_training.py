@@ -907,6 +907,9 @@ def test_train_py_end_to_end_outputs(runs):
   # compiles, or loads from the shared cache, its own program)
   assert set(compiled) == {"build", "replay_fill", "first_train_call", "first_eval"}, compiled
   assert all(c["programs"] >= 1 and c["trace_s"] > 0 for c in compiled.values()), compiled
+  # the wall time outside the train calls, split: evaluations and saves (2 evals, the final one)
+  assert ev["eval_s"] >= st["first_eval_s"] > 0 and ev["checkpoint_s"] > 0
+  assert ev["train_time_s"] + ev["eval_s"] + ev["checkpoint_s"] < ev["wall_time_s"]
   rows = read_csv(wd / "metrics.csv")
   assert [int(r["env_steps"]) for r in rows] == [K_STEPS, END_STEPS]
   assert set(loop.CSV_FIELDS) <= set(rows[0])

@@ -434,6 +434,8 @@ def _train(cfg, workdir, resume, command, stop):
 
   prefetch, every = MapPrefetch(), map_stream_every(cfg)
   precompiled: dict[int, dict[str, Any]] = {}  # lesson -> what its precompile did
+  # this process's wall time outside the train calls: evaluations (and confirmations), saves
+  spent = dict(eval_s=0.0, checkpoint_s=0.0)
 
   def ahead():  # the next block's envs are built in the background while this block trains
     if every and (block + 1) * every < cfg.train.num_timesteps:
@@ -441,11 +443,13 @@ def _train(cfg, workdir, resume, command, stop):
 
   def save(policy=False):  # the current step's checkpoint (and policy)
     nonlocal last_save
+    t_save = time.time()
     path = _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
                  (time.time() - t_start, train_time, time.time() - t_lesson))
     if policy:
       _save_policy(workdir, ts, cfg, lessons[lesson_idx], prov, env)
     last_save = time.time()
+    spent["checkpoint_s"] += last_save - t_save
     return path
 
   while lesson_idx < len(lessons):
@@ -457,12 +461,14 @@ def _train(cfg, workdir, resume, command, stop):
     explore = restored_from is not None or bool(cfg.init_from)
     if cfg.train.get("precompile", True) and lesson not in precompiled:
       # every program of the lesson's first calls compiles now, side by side (`precompile`)
-      precompiled[lesson] = precompile(_startup_jobs(cfg, env, agent, ts, env_state,
-                                                     buffer_state, fill, explore, sampled))
+      jobs = _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill, explore, sampled)
+      print(f"[compile] lesson {lesson}: compiling {', '.join(n for n, _ in jobs)} side by side "
+            "(train.precompile) ...", flush=True)
+      precompiled[lesson] = precompile(jobs)
       startup.setdefault("precompile_s", precompiled[lesson]["wall_s"])
       startup["compile"].setdefault("precompile", precompiled[lesson])
       pc = precompiled[lesson]
-      print(f"[compile] lesson {lesson}: {', '.join(pc['programs_asked'])} in {pc['wall_s']:.0f} s"
+      print(f"[compile] lesson {lesson}: done in {pc['wall_s']:.0f} s"
             f" ({pc['backend_compile_s']:.0f} s of XLA compiles side by side"
             + (f", {pc['cache_loads']} loaded from the cache" if pc["cache_loads"] else "")
             + ")", flush=True)
@@ -524,6 +530,7 @@ def _train(cfg, workdir, resume, command, stop):
         with compile_cache.CompileTimes() as ct:
           ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes, sampled)
         startup.setdefault("first_eval_s", time.time() - t_ev)
+        spent["eval_s"] += time.time() - t_ev
         startup["compile"].setdefault("first_eval", ct.totals())
         row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
         history.append(row)
@@ -540,6 +547,7 @@ def _train(cfg, workdir, resume, command, stop):
           with compile_cache.CompileTimes() as ct:
             fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled)
           startup.setdefault("first_confirm_s", time.time() - t_ev)
+          spent["eval_s"] += time.time() - t_ev
           startup["compile"].setdefault("first_confirm", ct.totals())
           row = _eval_row(lesson, ts, fin, t_start, train_time, confirm=1)
           history.append(row)
@@ -566,12 +574,15 @@ def _train(cfg, workdir, resume, command, stop):
       env_state = agent.reset_envs(jax.random.fold_in(ts.key, lesson_idx))
       t_lesson = time.time()
       save()
+  t_ev = time.time()
   ev = final_ev if final_ev is not None else _evaluate(env, agent, ts, final_key,
                                                        cfg.train.final_eval_episodes, sampled)
+  spent["eval_s"] += time.time() - t_ev
   wall = time.time() - t_start
   final = dict(
       name=cfg.name, **ev, env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps),
       wall_time_s=wall, train_time_s=train_time, compile_s=compile_s, startup=startup,
+      **{k: round(v, 2) for k, v in spent.items()},
       first_success_at_target=_first_success(history, cfg, lessons[-1]),
       lesson=lessons[-1], seeds=[int(cfg.seed)], resumed_from_step=restored_from,
       stopped_by=stopped_by, config=json.loads(cfg.to_json_best_effort()), **prov)
