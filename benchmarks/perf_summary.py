@@ -134,9 +134,10 @@ def _sweeps(out: dict) -> None:
   setting and the time to success of every setting; and per timed config the fastest point of
   any sweep (``<config>_time_to_success_s_fastest_sweep_point``: its settings are the sweep's
   overrides, not necessarily the config's defaults)."""
-  fastest = {}
+  fastest = {}  # (config, learner) -> its fastest point
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
+    learner = r.get("learner", "ours")
     for row in r["settings"]:  # each setting's median start-up over its points
       mine = [p for p in r["points"] if p["setting"] == row["setting"]]
       row["median_startup_s"] = _median([startup_s(p) for p in mine])
@@ -146,20 +147,38 @@ def _sweeps(out: dict) -> None:
         row["median_startup_s"] = _median([startup_s(p) for p in mine
                                            if not p.get("cache_entries_before")])
     out.setdefault("time_to_success_sweeps", []).append(dict(
-        config=r["config"], overrides=r["overrides"], budget_s=r["budget_s"], seeds=r["seeds"],
+        config=r["config"], learner=learner, overrides=r["overrides"], budget_s=r["budget_s"],
+        seeds=r["seeds"],
         compile_cache=r.get("compile_cache", "empty at every point"),
         best=r["best"], settings=r["settings"], **_src(r, path)))
     for p in r["points"]:
       t = p.get("time_to_success_s")
-      if t is not None and (r["config"] not in fastest or t < fastest[r["config"]]["value"]):
-        fastest[r["config"]] = dict(
+      key = (r["config"], learner)
+      if t is not None and (key not in fastest or t < fastest[key]["value"]):
+        fastest[key] = dict(
             value=t, overrides=[*r["overrides"], *(f"{k}={v}" for k, v in p["setting"].items())],
             seed=p["seed"], success=p.get("success"), env_steps=p.get("env_steps_to_success"),
             startup_s=startup_s(p), cache_entries_before=p.get("cache_entries_before", 0),
             **_src(r, path))
-  for name, f in fastest.items():
-    if f"{name}_time_to_success_s" in TARGETS:
+  for (name, learner), f in fastest.items():
+    if f"{name}_time_to_success_s" in TARGETS and learner == "ours":
       out[f"{name}_time_to_success_s_fastest_sweep_point"] = f
+  # the issue's other ratio: Brax's stock SAC at its best settings against ours at ours, each
+  # the fastest confirmed point of its sweeps (``time_to_success.py --learner brax``)
+  for name in sorted({n for n, _ in fastest}):
+    ours, brax = fastest.get((name, "ours")), fastest.get((name, "brax"))
+    key = f"{name}_time_to_success_ratio_brax_over_ours"
+    if ours and brax:
+      out[key] = dict(value=round(brax["value"] / ours["value"], 2), ours_s=ours["value"],
+                      brax_s=brax["value"], ours_file=ours["file"], brax_file=brax["file"],
+                      brax_overrides=brax["overrides"], device=brax["device"],
+                      ours_device=ours["device"])
+    elif ours:
+      out[key] = dict(value=None, why="no Brax sweep point reached the target "
+                      "(time_to_success.py --learner brax)" if any(
+                          w["config"] == name and w["learner"] == "brax"
+                          for w in out["time_to_success_sweeps"])
+                      else "no Brax sweep yet (time_to_success.py --learner brax)")
 
 
 def main() -> int:

@@ -3,7 +3,7 @@
     python benchmarks/time_to_success.py --config room_l1 --sweep sac.num_envs=512,2048,8192,16384
         [--sweep sac.batch_size=512,2048 ...] [--set KEY=VALUE ...] [--seeds 0,1]
         [--budget-s 240] [--out results/time_to_success_<config>_<device>.json] [--resume]
-        [--zip] [--cache-dir DIR]
+        [--zip] [--cache-dir DIR] [--learner ours|brax]
 
 Every point of the grid (the product of the ``--sweep`` lists, each with the ``--set`` options
 and each seed; a list holding commas, such as tuples, is split on ``;``; ``--zip`` pairs the
@@ -17,7 +17,10 @@ each other. Per point the file holds the loop's time to the first confirmed targ
 if the budget ran out first), the whole process's wall time, env steps to the target, the first
 train call (compile plus one call) and the final success. Per setting: the median over seeds
 that reached the target, and how many did. ``best`` is the setting with the smallest median
-among those where every seed reached it.
+among those where every seed reached it. ``--learner brax`` runs Brax's stock SAC on
+the same env and settings instead (`benchmarks/brax_sac_run.py`: its time runs from the call of
+Brax's train, its compiles included, to its first eval of ``final_eval_episodes`` at the target);
+its default file ends in ``_brax``.
 
 The file is rewritten after every point. ``--resume`` keeps the points an earlier run of the same
 config, overrides, budget and commit wrote to ``--out`` and runs the rest (a call cut short goes
@@ -81,7 +84,8 @@ def point_id(setting: dict[str, str], seed: int) -> str:
 
 
 def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
-              budget_s: float, cache_dir: str | None = None) -> dict[str, Any]:
+              budget_s: float, cache_dir: str | None = None,
+              learner: str = "ours") -> dict[str, Any]:
   """One fresh training process (its own work dir; an empty compile cache, or ``cache_dir``'s
   as the points before it left it): its measurements."""
   tmp = tempfile.mkdtemp(prefix="relay_mjx_tts_")
@@ -92,7 +96,8 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
   sets = [f"train.max_wall_time_s={budget_s}", "train.progress_bar=False",
           "train.publish=False", "checkpoint.every_s=0", *fixed,
           *(f"{k}={v}" for k, v in setting.items())]
-  cmd = [sys.executable, "train.py", "--config", config, "--workdir", wd, "--seed", str(seed)]
+  script = "train.py" if learner == "ours" else os.path.join("benchmarks", "brax_sac_run.py")
+  cmd = [sys.executable, script, "--config", config, "--workdir", wd, "--seed", str(seed)]
   for s in sets:
     cmd += ["--set", s]
   t = time.time()
@@ -105,6 +110,8 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
                   process_wall_s=round(wall, 1))
     with open(os.path.join(wd, "eval.json"), encoding="utf-8") as f:
       ev = json.load(f)
+    if ev.get("error"):  # a Brax run that failed writes its error instead of a result
+      return dict(error=ev["error"], process_wall_s=round(wall, 1))
   finally:
     shutil.rmtree(tmp, ignore_errors=True)
   first = ev.get("first_success_at_target")
@@ -142,7 +149,7 @@ def summarise(points: list[dict[str, Any]], settings: list[dict[str, str]],
 def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: list[int],
           budget_s: float, out: str, prov: dict[str, Any], kept: list[dict[str, Any]],
           runner: Callable[..., dict[str, Any]] = run_point, say=print,
-          cache_dir: str | None = None) -> dict[str, Any]:
+          cache_dir: str | None = None, learner: str = "ours") -> dict[str, Any]:
   """Runs every (setting, seed) not in ``kept``, rewriting ``out`` after each."""
   points = list(kept)
   done = {point_id(p["setting"], p["seed"]) for p in points}
@@ -150,7 +157,8 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
   def write():
     rows, best = summarise(points, settings, seeds)
     return provenance.write_json(out, dict(
-        name="time_to_success", config=config, overrides=fixed, budget_s=budget_s,
+        name="time_to_success", config=config, learner=learner, overrides=fixed,
+        budget_s=budget_s,
         seeds=seeds, sweep_keys=list(settings[0]) if settings else [], points=points,
         compile_cache="shared: " + cache_dir if cache_dir else "empty at every point",
         settings=rows, best=best, method=__doc__.split("\n\n")[1], **prov))
@@ -161,10 +169,11 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
       if pid in done:
         continue
       say(f"[tts] {config} {pid} ...")
-      r = runner(config, setting, fixed, seed, budget_s, cache_dir)
+      r = runner(config, setting, fixed, seed, budget_s, cache_dir, learner)
       points.append(dict(setting=setting, seed=seed, **r))
+      fin = "-" if r.get("success") is None else f"{r['success']:.3f}"
       say(f"[tts] {pid}: " + (r.get("error") or f"time to success {r['time_to_success_s']} s, "
-                               f"final {r['success']:.3f}, process {r['process_wall_s']} s"))
+                               f"final {fin}, process {r['process_wall_s']} s"))
       write()
   write()
   with open(out, encoding="utf-8") as f:
@@ -172,7 +181,7 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
 
 
 def earlier_points(out: str, config: str, fixed: list[str], budget_s: float,
-                   commit: str) -> list[dict[str, Any]]:
+                   commit: str, learner: str = "ours") -> list[dict[str, Any]]:
   """The points of an earlier run of the same config, overrides, budget and commit in ``out``
   (errors dropped: they run again); a file of another run is refused, not overwritten."""
   if not os.path.exists(out):
@@ -182,8 +191,9 @@ def earlier_points(out: str, config: str, fixed: list[str], budget_s: float,
       r = json.load(f)
   except (OSError, json.JSONDecodeError) as e:
     raise SystemExit(f"--resume: cannot read {out}: {e}")
-  mine = dict(config=config, overrides=fixed, budget_s=budget_s, commit=commit)
-  other = {k: (r.get(k), v) for k, v in mine.items() if r.get(k) != v}
+  mine = dict(config=config, overrides=fixed, budget_s=budget_s, commit=commit, learner=learner)
+  other = {k: (r.get(k, "ours" if k == "learner" else None), v) for k, v in mine.items()
+           if r.get(k, "ours" if k == "learner" else None) != v}
   if other:
     raise SystemExit(f"--resume: {out} holds another sweep (" + ", ".join(
         f"{k}: {a!r} there, {b!r} here" for k, (a, b) in other.items()) + "); choose another "
@@ -232,6 +242,9 @@ def main(argv=None) -> dict[str, Any]:
   p.add_argument("--seeds", default="0")
   p.add_argument("--budget-s", type=float, default=240.0,
                  help="train.max_wall_time_s of each point")
+  p.add_argument("--learner", choices=("ours", "brax"), default="ours",
+                 help="ours: train.py; brax: Brax's stock SAC on the same env and settings "
+                      "(benchmarks/brax_sac_run.py)")
   p.add_argument("--cache-dir", default=None,
                  help="one persistent compile cache for every point, kept between them (default: "
                       "an empty one per point); each point records how full it found it, so a "
@@ -252,13 +265,16 @@ def main(argv=None) -> dict[str, Any]:
   os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
   from env_throughput import platform_name
   out = a.out or os.path.join(ROOT, "results",
-                              f"time_to_success_{a.config}_{platform_name()}.json")
+                              f"time_to_success_{a.config}_{platform_name()}"
+                              + ("_brax" if a.learner == "brax" else "") + ".json")
   cmd = shlex.join(["python", "benchmarks/time_to_success.py",
                     *(argv if argv is not None else sys.argv[1:])])
   prov = provenance.provenance(cmd)
-  kept = (earlier_points(out, a.config, a.set, a.budget_s, prov["commit"]) if a.resume else [])
+  kept = (earlier_points(out, a.config, a.set, a.budget_s, prov["commit"], a.learner)
+          if a.resume else [])
   r = sweep(a.config, settings, a.set, seeds, a.budget_s, out, prov, kept,
-            cache_dir=os.path.abspath(a.cache_dir) if a.cache_dir else None)
+            cache_dir=os.path.abspath(a.cache_dir) if a.cache_dir else None,
+            learner=a.learner)
   print(json.dumps(dict(settings=r["settings"], best=r["best"]), indent=1))
   if a.plot:
     print("plot:", plot(r, os.path.splitext(out)[0] + ".png"))

@@ -136,7 +136,8 @@ def table() -> str:
     perf = ["| figure (`results/perf.json`) | measured | target | met | device | commit | file |",
             "|---|---|---|---|---|---|---|"]
     shown_figs = {k: f for k, f in figs.items()
-                  if isinstance(f, dict) and ("target" in f or "by_backend" in f)}
+                  if isinstance(f, dict) and ("target" in f or "by_backend" in f
+                                              or k.endswith("_ratio_brax_over_ours"))}
     for key, f in shown_figs.items():
       v = f.get("value")
       shown = "-" if v is None else (f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2f}")
@@ -321,7 +322,8 @@ def _sweep_tables(figs) -> str:
   out = []
   for w in figs.get("time_to_success_sweeps", []):
     fixed = " ".join(w.get("overrides") or [])
-    lines = [f"Time to a confirmed {w['config']} success per setting"
+    who = " with Brax's stock SAC" if w.get("learner") == "brax" else ""
+    lines = [f"Time to a confirmed {w['config']} success{who} per setting"
              + (f" (with `{fixed}`)" if fixed else "") + " (median over seeds "
              f"{w['seeds']}, budget {w['budget_s']:.0f} s each, compiles included; "
              f"`{w['file']}`, {w.get('device', '-')}):", "",

@@ -246,7 +246,7 @@ def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
   times = {("512", 0): 100.0, ("512", 1): None, ("2048", 0): 40.0, ("2048", 1): 60.0}
   calls = []
 
-  def runner(config, setting, fixed, seed, budget, cache_dir=None):
+  def runner(config, setting, fixed, seed, budget, cache_dir=None, learner="ours"):
     calls.append((setting["sac.num_envs"], seed))
     t = times[(setting["sac.num_envs"], seed)]
     return dict(time_to_success_s=t, success=0.95 if t else 0.5, process_wall_s=budget)

@@ -246,6 +246,15 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   (row,) = out["time_to_success_sweeps"][1]["settings"]
   assert (row["median_startup_s"], row["median_startup_warm_s"]) == (35.5, 31.5)
   assert "room_l3_time_to_success_s_fastest_sweep_point" not in out  # no room_l3 sweep
+  assert out["room_l1_time_to_success_ratio_brax_over_ours"]["value"] is None  # no Brax sweep
+  # Brax's stock SAC's sweep: its fastest point over ours, and never ours' figure
+  brax = dict(sweep([], [("256", 100.0), ("512", 60.0)], [1.0, 1.0]), learner="brax")
+  (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(brax))
+  out = {}
+  ps._sweeps(out)
+  assert out["room_l1_time_to_success_s_fastest_sweep_point"]["value"] == 40.0
+  ratio = out["room_l1_time_to_success_ratio_brax_over_ours"]
+  assert (ratio["value"], ratio["brax_overrides"]) == (1.5, ["sac.num_envs=512"])
 
 
 def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path, monkeypatch):

@@ -116,3 +116,33 @@ def test_sac_throughput_defaults():
   with pytest.raises(SystemExit):
     bench.parse_args(["--brax-epochs", "2"])  # with the default --warmup 1: nothing left to time
   assert bench.parse_args(["--brax-epochs", "2", "--warmup", "0"]).brax_epochs == 2
+
+
+def test_brax_sac_run_stops_at_the_first_eval_at_target_or_at_its_budget():
+  """benchmarks/brax_sac_run.py (the Brax side of time_to_success --learner brax), on PointMass:
+  with target 0 the run ends at Brax's first eval after training (not its eval of the untrained
+  policy at step 0), which is then the time and env steps to success; with no budget it ends at
+  that first, untrained eval, unreached. What Brax learns does not enter either assertion."""
+  import ml_collections
+  sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+  import brax_sac_run as B
+  from relay_mjx.agents import sac
+  from relay_mjx.envs.toy import PointMass
+  from relay_mjx.envs.wrappers import TrainingEnv
+  s = sac.default_config()
+  s.update(dict(num_envs=16, batch_size=64, grad_updates_per_step=1, min_replay_size=64,
+                max_replay_size=4096, hidden_sizes=(16, 16)))
+  cfg = ml_collections.ConfigDict(dict(sac=s, train=dict(
+      target_success=0.0, eval_every=160, num_timesteps=2000, final_eval_episodes=8,
+      max_wall_time_s=600.0, eval_sample=False)))
+  envs = lambda: (TrainingEnv(PointMass(), 20), TrainingEnv(PointMass(), 20))
+  r = B.train_to_target(*envs(), cfg, 0, 20, say=lambda *_: None)
+  assert r["stopped_by"] == "target" and r["learner"] == "brax", r
+  assert r["steps_per_epoch"] == 10 and r["episodes"] == 8
+  first = r["first_success_at_target"]
+  # the prefill (64 env steps) and one epoch of 10 steps x 16 envs
+  assert [e["env_steps"] for e in r["evals"]] == [0, 64 + 160] and first == r["evals"][-1]
+  assert r["env_steps"] == 224 and 0 < first["wall_time_s"] <= r["wall_time_s"]
+  r = B.train_to_target(*envs(), cfg, 0, 20, budget_s=0.0, say=lambda *_: None)
+  assert r["stopped_by"] == "wall_time" and r["first_success_at_target"] is None
+  assert [e["env_steps"] for e in r["evals"]] == [0]
