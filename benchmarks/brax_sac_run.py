@@ -14,9 +14,12 @@ and its evaluator runs ``train.final_eval_episodes`` episodes of the evaluation 
 `TrainingEnv` around ``env.for_evaluation()``, the env our evaluations use), each to its first
 done. Its ``eval/episode_success`` is then the success rate of as many episodes as our loop's
 confirmation, so an eval at or above ``train.target_success`` counts as confirmed and ends the
-run. The time to success is from the call of Brax's train (its compiles included) to that eval;
-``train.max_wall_time_s`` stops it at the first epoch past it. ``DIR/eval.json`` holds the fields
-`benchmarks/time_to_success.py` reads, ``learner: "brax"``, and every eval (``evals``).
+run. The time to success runs from just before the envs are built (where our loop's clock
+starts) to that eval, Brax's compiles included; ``train.max_wall_time_s`` stops it at the first
+epoch past it. It uses the persistent compile cache as train.py does (`relay_mjx.compile_cache`).
+Configs with a curriculum or a stream of fresh maps are refused: Brax's train would run one
+lesson's env. ``DIR/eval.json`` holds the fields `benchmarks/time_to_success.py` reads,
+``learner: "brax"``, and every eval (``evals``).
 
 Brax 0.14.2's two incompatibilities are handled as in sac_throughput.py: the
 ``jax.device_put_replicated`` shim, and ``wrap_env=False``'s UnboundLocalError (retried with
@@ -50,11 +53,13 @@ class _Stop(Exception):
 
 
 def train_to_target(tenv, eval_env, cfg, seed: int, episode_length: int,
-                    budget_s: float | None = None, say: Callable[[str], None] = print
-                    ) -> dict[str, Any]:
+                    budget_s: float | None = None, say: Callable[[str], None] = print,
+                    t_start: float | None = None) -> dict[str, Any]:
   """Brax's SAC on ``tenv`` until an eval on ``eval_env`` (both batched envs with
   ``info['steps']``, as `TrainingEnv` is) reaches ``cfg.train.target_success``, the budget
-  (default ``cfg.train.max_wall_time_s``) runs out or ``cfg.train.num_timesteps`` are done."""
+  (default ``cfg.train.max_wall_time_s``) runs out or ``cfg.train.num_timesteps`` are done.
+  Times count from ``t_start`` (a `time.perf_counter` value; default: now), which `main` takes
+  before it builds the envs, as our loop's times include its build."""
   from brax.training.agents.sac import train as brax_sac
   from sac_throughput import _identity_wrap, brax_kwargs, replicated_shim, short
   from relay_mjx.training.rollout import wilson_ci
@@ -67,7 +72,7 @@ def train_to_target(tenv, eval_env, cfg, seed: int, episode_length: int,
   episodes = int(cfg.train.final_eval_episodes)
   evals: list[dict[str, Any]] = []
   reached: list[dict[str, Any]] = []
-  t0 = [time.perf_counter()]
+  t0 = [time.perf_counter() if t_start is None else float(t_start)]
 
   def progress_fn(step, metrics):
     t = time.perf_counter() - t0[0]
@@ -97,7 +102,6 @@ def train_to_target(tenv, eval_env, cfg, seed: int, episode_length: int,
         if evals or "rng" not in str(e):
           raise
         out["wrap_env"] = "wrap_env=True, wrap_env_fn=identity"
-        t0[0] = time.perf_counter()
         brax_sac.train(**dict(kw, wrap_env=True, wrap_env_fn=_identity_wrap))
   except _Stop as s:
     stopped_by = s.why
@@ -124,6 +128,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
   p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
   a = p.parse_args(argv)
   import jax
+  from relay_mjx import compile_cache
   from relay_mjx.envs.wrappers import TrainingEnv
   from relay_mjx.training import config as C
   from relay_mjx.training import loop
@@ -136,13 +141,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     C.validate(cfg, num_devices=jax.device_count())
   except C.ConfigError as e:
     raise SystemExit(f"error: {e}")
+  if len(tuple(cfg.curriculum.lessons)) > 1 or loop.map_stream_every(cfg):
+    raise SystemExit(f"error: {a.config} runs a curriculum or a stream of fresh maps; this "
+                     "runs Brax's train on one lesson's env, so it would time another task")
+  # the persistent compile cache as train.py uses it (time_to_success points it at an empty
+  # directory per point, or at one shared by --cache-dir)
+  cache = compile_cache.enable()
+  entries_before = compile_cache.entries(cache)
   os.makedirs(a.workdir, exist_ok=True)
+  t_start = time.perf_counter()  # where our loop's clock starts: before the envs are built
   env, tenv = loop.build_envs(cfg, cfg.env.lesson)
   eval_env = TrainingEnv(env, cfg.env.episode_length)
-  r = train_to_target(tenv, eval_env, cfg, int(cfg.seed), int(cfg.env.episode_length))
+  r = train_to_target(tenv, eval_env, cfg, int(cfg.seed), int(cfg.env.episode_length),
+                      t_start=t_start)
   cmd = " ".join(["python", "benchmarks/brax_sac_run.py", *(argv if argv is not None
                                                             else sys.argv[1:])])
-  res = dict(name=cfg.name, seeds=[int(cfg.seed)], **r,
+  res = dict(name=cfg.name, seeds=[int(cfg.seed)], **r, cache_entries_before=entries_before,
              config=json.loads(cfg.to_json_best_effort()), **provenance.provenance(cmd))
   provenance.write_json(os.path.join(a.workdir, "eval.json"), res)
   print(f"[brax] {cfg.name}: stopped by {r['stopped_by']}, success {r['success']}, "

@@ -11,6 +11,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import statistics
 import sys
 
 from relay_mjx import provenance
@@ -116,8 +117,17 @@ def _throughput(out: dict) -> None:
 
 
 def _median(xs):
-  xs = sorted(x for x in xs if x is not None)
-  return xs[len(xs) // 2] if xs else None
+  xs = [x for x in xs if x is not None]
+  return statistics.median(xs) if xs else None
+
+
+def _default_target(config: str) -> float | None:
+  """The config's own ``train.target_success`` (None for a config no longer shipped)."""
+  from relay_mjx.training import config as C
+  try:
+    return float(C.load(config).train.target_success)
+  except C.ConfigError:
+    return None
 
 
 def startup_s(point: dict) -> float | None:
@@ -133,7 +143,9 @@ def _sweeps(out: dict) -> None:
   """The learner-tuning sweeps (benchmarks/time_to_success.py) on a GPU: per config, its best
   setting and the time to success of every setting; and per timed config the fastest point of
   any sweep (``<config>_time_to_success_s_fastest_sweep_point``: its settings are the sweep's
-  overrides, not necessarily the config's defaults)."""
+  overrides, not necessarily the config's defaults). Only points that started from an empty
+  compile cache and stopped at the config's own target count there and in the Brax ratio:
+  the targets count compiles, and a lower target is another task."""
   fastest = {}  # (config, learner) -> its fastest point
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
@@ -151,8 +163,11 @@ def _sweeps(out: dict) -> None:
         seeds=r["seeds"],
         compile_cache=r.get("compile_cache", "empty at every point"),
         best=r["best"], settings=r["settings"], **_src(r, path)))
+    target = _default_target(r["config"])
     for p in r["points"]:
       t = p.get("time_to_success_s")
+      if p.get("cache_entries_before") or p.get("target_success", target) != target:
+        continue  # a warm start, or another target
       key = (r["config"], learner)
       if t is not None and (key not in fastest or t < fastest[key]["value"]):
         fastest[key] = dict(

@@ -106,7 +106,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
     wall = time.time() - t
     if p.returncode != 0:
       tail = (p.stderr or p.stdout).strip().splitlines()[-3:]
-      return dict(error=f"train.py exited {p.returncode}: " + " | ".join(tail),
+      return dict(error=f"{os.path.basename(script)} exited {p.returncode}: " + " | ".join(tail),
                   process_wall_s=round(wall, 1))
     with open(os.path.join(wd, "eval.json"), encoding="utf-8") as f:
       ev = json.load(f)
@@ -160,7 +160,7 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
         name="time_to_success", config=config, learner=learner, overrides=fixed,
         budget_s=budget_s,
         seeds=seeds, sweep_keys=list(settings[0]) if settings else [], points=points,
-        compile_cache="shared: " + cache_dir if cache_dir else "empty at every point",
+        compile_cache=cache_mode(cache_dir),
         settings=rows, best=best, method=__doc__.split("\n\n")[1], **prov))
 
   for setting in settings:
@@ -180,8 +180,13 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
     return json.load(f)
 
 
+def cache_mode(cache_dir: str | None) -> str:
+  return "shared: " + cache_dir if cache_dir else "empty at every point"
+
+
 def earlier_points(out: str, config: str, fixed: list[str], budget_s: float,
-                   commit: str, learner: str = "ours") -> list[dict[str, Any]]:
+                   commit: str, learner: str = "ours",
+                   cache_dir: str | None = None) -> list[dict[str, Any]]:
   """The points of an earlier run of the same config, overrides, budget and commit in ``out``
   (errors dropped: they run again); a file of another run is refused, not overwritten."""
   if not os.path.exists(out):
@@ -191,9 +196,12 @@ def earlier_points(out: str, config: str, fixed: list[str], budget_s: float,
       r = json.load(f)
   except (OSError, json.JSONDecodeError) as e:
     raise SystemExit(f"--resume: cannot read {out}: {e}")
-  mine = dict(config=config, overrides=fixed, budget_s=budget_s, commit=commit, learner=learner)
-  other = {k: (r.get(k, "ours" if k == "learner" else None), v) for k, v in mine.items()
-           if r.get(k, "ours" if k == "learner" else None) != v}
+  mine = dict(config=config, overrides=fixed, budget_s=budget_s, commit=commit, learner=learner,
+              compile_cache=cache_mode(cache_dir))
+  # what files written before a field existed meant by its absence
+  before = dict(learner="ours", compile_cache=cache_mode(None))
+  other = {k: (r.get(k, before.get(k)), v) for k, v in mine.items()
+           if r.get(k, before.get(k)) != v}
   if other:
     raise SystemExit(f"--resume: {out} holds another sweep (" + ", ".join(
         f"{k}: {a!r} there, {b!r} here" for k, (a, b) in other.items()) + "); choose another "
@@ -270,11 +278,11 @@ def main(argv=None) -> dict[str, Any]:
   cmd = shlex.join(["python", "benchmarks/time_to_success.py",
                     *(argv if argv is not None else sys.argv[1:])])
   prov = provenance.provenance(cmd)
-  kept = (earlier_points(out, a.config, a.set, a.budget_s, prov["commit"], a.learner)
+  cache_dir = os.path.abspath(a.cache_dir) if a.cache_dir else None
+  kept = (earlier_points(out, a.config, a.set, a.budget_s, prov["commit"], a.learner, cache_dir)
           if a.resume else [])
   r = sweep(a.config, settings, a.set, seeds, a.budget_s, out, prov, kept,
-            cache_dir=os.path.abspath(a.cache_dir) if a.cache_dir else None,
-            learner=a.learner)
+            cache_dir=cache_dir, learner=a.learner)
   print(json.dumps(dict(settings=r["settings"], best=r["best"]), indent=1))
   if a.plot:
     print("plot:", plot(r, os.path.splitext(out)[0] + ".png"))

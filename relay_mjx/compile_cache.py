@@ -11,6 +11,7 @@ wins. Programs that compile in under a second are not stored.
 from __future__ import annotations
 
 import os
+import threading
 
 ENV = "RELAY_MJX_XLA_CACHE"
 MIN_COMPILE_S = 1.0
@@ -59,13 +60,15 @@ _EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
            "/jax/compilation_cache/cache_retrieval_time_sec": "cache_load_s"}
 _active: list["CompileTimes"] = []
 _registered = False
+_lock = threading.Lock()  # events arrive from every compiling thread at once
 
 
 def _listen(event: str, secs: float, **_):
   name = _EVENTS.get(event)
   if name is not None:
-    for c in list(_active):
-      c.add(name, secs)
+    with _lock:
+      for c in list(_active):
+        c.add(name, secs)
 
 
 class CompileTimes:
@@ -76,15 +79,16 @@ class CompileTimes:
 
   def __init__(self):
     global _registered
-    if not _registered:
-      import jax
-      jax.monitoring.register_event_duration_secs_listener(_listen)
-      _registered = True
+    with _lock:
+      if not _registered:
+        import jax
+        jax.monitoring.register_event_duration_secs_listener(_listen)
+        _registered = True
     self._t = {v: 0.0 for v in _EVENTS.values()}
     self.programs = 0
     self.cache_loads = 0
 
-  def add(self, name: str, secs: float):
+  def add(self, name: str, secs: float):  # under _lock (from _listen)
     self._t[name] += float(secs)
     if name == "backend_compile_s":
       self.programs += 1
@@ -92,12 +96,14 @@ class CompileTimes:
       self.cache_loads += 1
 
   def __enter__(self):
-    _active.append(self)
+    with _lock:
+      _active.append(self)
     return self
 
-  def __exit__(self, *exc):
-    if self in _active:
-      _active.remove(self)
+  def __exit__(self, *exc):  # ending it twice is harmless (loop ends the build's early)
+    with _lock:
+      if self in _active:
+        _active.remove(self)
 
   def totals(self) -> dict[str, float | int]:
     return {**{k: round(v, 2) for k, v in self._t.items()},

@@ -231,15 +231,17 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
       sweep(["sac.learning_rate=0.001"], [("512", 90.0), ("256", None)], [10.0, 20.0])))
   warm = sweep([], [("1024", 50.0), ("1024", 40.0)], [5.0, 1.0])
   warm["points"][1]["cache_entries_before"] = 9  # the second point found the cache filled
+  warm["points"].append(dict(warm["points"][0], time_to_success_s=20.0, target_success=0.5))
   warm["settings"] = warm["settings"][:1]
   (res / "time_to_success_room_l1_gpu_b.json").write_text(json.dumps(warm))
   monkeypatch.setattr(ps, "RES", str(res))
   out = {}
   ps._sweeps(out)
   fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
-  assert fig["value"] == 40.0 and fig["overrides"] == ["sac.num_envs=1024"]
-  assert fig["file"].endswith("time_to_success_room_l1_gpu_b.json") and fig["startup_s"] == 31.5
-  assert fig["cache_entries_before"] == 9  # a warm start, and the figure says so
+  # the fastest cold point: the warm 40 s one does not count, nor one stopped at a lower target
+  assert fig["value"] == 50.0 and fig["overrides"] == ["sac.num_envs=1024"]
+  assert fig["file"].endswith("time_to_success_room_l1_gpu_b.json") and fig["startup_s"] == 35.5
+  assert fig["cache_entries_before"] == 0
   rows = out["time_to_success_sweeps"][0]["settings"]
   assert [r["median_startup_s"] for r in rows] == [40.5, 50.5]
   assert "median_startup_warm_s" not in rows[0]
@@ -252,9 +254,9 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(brax))
   out = {}
   ps._sweeps(out)
-  assert out["room_l1_time_to_success_s_fastest_sweep_point"]["value"] == 40.0
+  assert out["room_l1_time_to_success_s_fastest_sweep_point"]["value"] == 50.0
   ratio = out["room_l1_time_to_success_ratio_brax_over_ours"]
-  assert (ratio["value"], ratio["brax_overrides"]) == (1.5, ["sac.num_envs=512"])
+  assert (ratio["value"], ratio["brax_overrides"]) == (1.2, ["sac.num_envs=512"])
 
 
 def test_relay_rows_run_before_a_change_to_their_code_are_marked_stale(tmp_path, monkeypatch):

@@ -146,3 +146,6 @@ def test_brax_sac_run_stops_at_the_first_eval_at_target_or_at_its_budget():
   r = B.train_to_target(*envs(), cfg, 0, 20, budget_s=0.0, say=lambda *_: None)
   assert r["stopped_by"] == "wall_time" and r["first_success_at_target"] is None
   assert [e["env_steps"] for e in r["evals"]] == [0]
+  # a curriculum would be another task for Brax's one-env train: refused before anything runs
+  with pytest.raises(SystemExit, match="curriculum"):
+    B.main(["--config", "room_curriculum", "--workdir", os.devnull + "_unused"])

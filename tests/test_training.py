@@ -598,7 +598,9 @@ TINY = [
     "train.progress_bar=False", "train.max_wall_time_s=100000.0",
     "checkpoint.every_s=0.0",  # no wall-clock checkpoints: a slow machine saves the same steps
 ]
-ONE_RUN = ["train.stop_at_target=False"]
+# the one-process run also compiles ahead (train.precompile; off in the smoke sizes), so the
+# loop's precompile path runs in a real run here: its first calls must then compile nothing
+ONE_RUN = ["train.stop_at_target=False", "train.precompile=True"]
 # the same config, split over two processes: an eval that reaches target 0 stops the first one
 # at K_STEPS (after its checkpoint); --resume with the same config goes on to END_STEPS
 SPLIT = ["train.stop_at_target=True", "train.target_success=0.0",
@@ -900,13 +902,18 @@ def test_train_py_end_to_end_outputs(runs):
   # start-up per phase, each first call with its compile, all inside the run's wall time
   st = dict(ev["startup"])
   compiled = st.pop("compile")
-  assert set(st) == {"build_s", "replay_fill_s", "first_train_call_s", "first_eval_s"}
+  assert set(st) == {"build_s", "precompile_s", "replay_fill_s", "first_train_call_s",
+                     "first_eval_s"}
   assert all(v > 0 for v in st.values()) and sum(st.values()) < ev["wall_time_s"]
   assert st["first_train_call_s"] == ev["compile_s"]
-  # and what each phase compiled (train.precompile is off in the smoke sizes: every first call
-  # compiles, or loads from the shared cache, its own program)
-  assert set(compiled) == {"build", "replay_fill", "first_train_call", "first_eval"}, compiled
-  assert all(c["programs"] >= 1 and c["trace_s"] > 0 for c in compiled.values()), compiled
+  # and what each phase compiled: the precompile (ONE_RUN) compiled, or loaded from the shared
+  # cache, the fill, the train step and the one eval size; the first calls compiled nothing
+  assert set(compiled) == {"build", "precompile", "replay_fill", "first_train_call",
+                           "first_eval"}, compiled
+  assert compiled["precompile"]["programs_asked"] == ["fill", "train", "eval_8"], compiled
+  assert compiled["precompile"]["programs"] >= 3 and compiled["build"]["programs"] >= 1
+  assert all(compiled[k]["programs"] == 0 for k in ("replay_fill", "first_train_call",
+                                                     "first_eval")), compiled
   # the wall time outside the train calls, split: evaluations and saves (2 evals, the final one)
   assert ev["eval_s"] >= st["first_eval_s"] > 0 and ev["checkpoint_s"] > 0
   assert ev["train_time_s"] + ev["eval_s"] + ev["checkpoint_s"] < ev["wall_time_s"]

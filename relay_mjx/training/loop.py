@@ -10,7 +10,7 @@ A workdir holds::
     events.out.tfevents.*  TensorBoard scalars (training and eval)
     checkpoints/           complete TrainingState checkpoints (see training.checkpoint)
     policy/                the newest policy (normalizer, policy, Q params) for evaluation
-    eval.json              the final evaluation, in the results format of docs/results.md
+    eval.json              the final evaluation, in the results format of docs/design.md
     train.log              what orbax and asyncio log (kept out of the terminal)
     affordance/            the pre-trained affordance net (configs with affordance.enabled)
     affordance.json        its held-out metrics and the harvest's class counts
@@ -349,13 +349,15 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
   if found:
     _check_resume_config(os.path.join(workdir, "config.json"), cfg)
   # orbax's and asyncio's logs go to train.log, not the terminal
-  with ckpt.quiet_orbax(os.path.join(workdir, "train.log")), _StopRequest() as stop:
-    return _train(cfg, workdir, found, command, stop)
+  # build_ct: what building the envs and the state compiles (_train ends it after the build;
+  # the with ends it on any error before)
+  with ckpt.quiet_orbax(os.path.join(workdir, "train.log")), _StopRequest() as stop, \
+      compile_cache.CompileTimes() as build_ct:
+    return _train(cfg, workdir, found, command, stop, build_ct)
 
 
-def _train(cfg, workdir, resume, command, stop):
+def _train(cfg, workdir, resume, command, stop, build_ct):
   t_start = time.time()
-  build_ct = compile_cache.CompileTimes().__enter__()  # what building the envs and state compiles
   ckpt_dir = os.path.join(workdir, "checkpoints")
   cfg_path = os.path.join(workdir, "config.json")
   with open(cfg_path, "w", encoding="utf-8") as f:
