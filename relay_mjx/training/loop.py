@@ -443,6 +443,15 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
     if every and (block + 1) * every < cfg.train.num_timesteps:
       prefetch.start(cfg, lessons[lesson_idx], block + 1, tenv.unwrapped.sizes)
 
+  def timed_eval(phase, key, episodes):  # an evaluation of the current policy, timed
+    t_ev = time.time()
+    with compile_cache.CompileTimes() as ct:
+      r = _evaluate(env, agent, ts, key, episodes, sampled)
+    startup.setdefault(f"first_{phase}_s", time.time() - t_ev)  # the first of each kind
+    startup["compile"].setdefault(f"first_{phase}", ct.totals())
+    spent["eval_s"] += time.time() - t_ev
+    return r
+
   def save(policy=False):  # the current step's checkpoint (and policy)
     nonlocal last_save
     t_save = time.time()
@@ -528,12 +537,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       out_of_time = time.time() - t_lesson > budgets[lesson_idx]
       if steps >= next_eval or out_of_time or steps >= cfg.train.num_timesteps:
         next_eval += cfg.train.eval_every
-        t_ev = time.time()
-        with compile_cache.CompileTimes() as ct:
-          ev = _evaluate(env, agent, ts, eval_key, cfg.train.eval_episodes, sampled)
-        startup.setdefault("first_eval_s", time.time() - t_ev)
-        spent["eval_s"] += time.time() - t_ev
-        startup["compile"].setdefault("first_eval", ct.totals())
+        ev = timed_eval("eval", eval_key, cfg.train.eval_episodes)
         row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
         history.append(row)
         log.eval_row(row)
@@ -545,12 +549,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
         goal = cfg.curriculum.advance_at if len(lessons) > 1 else cfg.train.target_success
         stop_here = ev["success"] >= goal and (cfg.train.stop_at_target or len(lessons) > 1)
         if stop_here and cfg.train.confirm_at_target:
-          t_ev = time.time()
-          with compile_cache.CompileTimes() as ct:
-            fin = _evaluate(env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled)
-          startup.setdefault("first_confirm_s", time.time() - t_ev)
-          spent["eval_s"] += time.time() - t_ev
-          startup["compile"].setdefault("first_confirm", ct.totals())
+          fin = timed_eval("confirm", final_key, cfg.train.final_eval_episodes)
           row = _eval_row(lesson, ts, fin, t_start, train_time, confirm=1)
           history.append(row)
           log.eval_row(row)
