@@ -21,7 +21,7 @@ Configs with a curriculum or a stream of fresh maps are refused: Brax's train wo
 lesson's env. ``DIR/eval.json`` holds the fields `benchmarks/time_to_success.py` reads,
 ``learner: "brax"``, and every eval (``evals``).
 
-Brax 0.14.2's two incompatibilities are handled as in sac_throughput.py: the
+Brax 0.14.2's two incompatibilities are handled by `sac_throughput.run_brax_train`: the
 ``jax.device_put_replicated`` shim, and ``wrap_env=False``'s UnboundLocalError (retried with
 ``wrap_env=True`` and an identity wrapper).
 """
@@ -60,8 +60,7 @@ def train_to_target(tenv, eval_env, cfg, seed: int, episode_length: int,
   (default ``cfg.train.max_wall_time_s``) runs out or ``cfg.train.num_timesteps`` are done.
   Times count from ``t_start`` (a `time.perf_counter` value; default: now), which `main` takes
   before it builds the envs, as our loop's times include its build."""
-  from brax.training.agents.sac import train as brax_sac
-  from sac_throughput import _identity_wrap, brax_kwargs, replicated_shim, short
+  from sac_throughput import brax_kwargs, run_brax_train, short
   from relay_mjx.training.rollout import wilson_ci
   budget_s = float(cfg.train.max_wall_time_s if budget_s is None else budget_s)
   target = float(cfg.train.target_success)
@@ -92,17 +91,8 @@ def train_to_target(tenv, eval_env, cfg, seed: int, episode_length: int,
             deterministic_eval=not bool(cfg.train.get("eval_sample", False)))
   out: dict[str, Any] = dict(learner="brax", steps_per_epoch=spe, epochs_planned=epochs)
   stopped_by = "num_timesteps"
-  try:
-    with replicated_shim() as shimmed:
-      out["device_put_replicated_shim"] = shimmed
-      try:
-        brax_sac.train(**kw)
-        out["wrap_env"] = "wrap_env=False"
-      except UnboundLocalError as e:  # brax 0.14.2: see sac_throughput.py
-        if evals or "rng" not in str(e):
-          raise
-        out["wrap_env"] = "wrap_env=True, wrap_env_fn=identity"
-        brax_sac.train(**dict(kw, wrap_env=True, wrap_env_fn=_identity_wrap))
+  try:  # the clock keeps running through a failed wrap_env=False attempt: it is Brax's time
+    run_brax_train(kw, out, started=lambda: bool(evals))
   except _Stop as s:
     stopped_by = s.why
   except Exception as e:  # noqa: BLE001 - a failed Brax run is recorded, not a number

@@ -73,7 +73,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -423,8 +423,29 @@ def plan_brax(args, ours: dict[str, Any], left: float, num_envs: int) -> tuple[i
   return epochs, note
 
 
-def bench_brax(tenv, cfg, args, epochs: int, res: dict[str, Any], save) -> None:
+def run_brax_train(kw: dict[str, Any], res: dict[str, Any], started: Callable[[], bool],
+                   before_retry: Callable[[], None] = lambda: None) -> None:
+  """``brax.training.agents.sac.train.train(**kw)`` under jax >= 0.10 (`replicated_shim`).
+  Brax 0.14.2 defines its PRNG key ``rng`` only inside ``if wrap_env:``, so ``wrap_env=False``
+  dies before anything is compiled or run; then (unless ``started()``: the error came from
+  elsewhere) the same thing runs through ``wrap_env=True`` with an identity wrapper. ``res``
+  records which, and the shim."""
   from brax.training.agents.sac import train as brax_sac
+  with replicated_shim() as shimmed:
+    res["device_put_replicated_shim"] = shimmed
+    try:
+      brax_sac.train(**kw)
+      res["wrap_env"] = "wrap_env=False"
+    except UnboundLocalError as e:
+      if started() or "rng" not in str(e):
+        raise
+      res["wrap_env_false_error"] = short(e)
+      res["wrap_env"] = "wrap_env=True, wrap_env_fn=identity (wrap_env=False: see error)"
+      before_retry()
+      brax_sac.train(**dict(kw, wrap_env=True, wrap_env_fn=_identity_wrap))
+
+
+def bench_brax(tenv, cfg, args, epochs: int, res: dict[str, Any], save) -> None:
   num_envs = int(cfg.sac.num_envs)
   spe = args.brax_steps_per_epoch
   epoch_env_steps = spe * num_envs
@@ -442,22 +463,12 @@ def bench_brax(tenv, cfg, args, epochs: int, res: dict[str, Any], save) -> None:
              episode_length_arg=kw["episode_length"], eval_env="_NullEvalEnv",
              max_devices_per_host=kw["max_devices_per_host"])
   t = time.perf_counter()
+
+  def restart_clock():  # the failed wrap_env=False attempt is not Brax's time
+    nonlocal t
+    t = time.perf_counter()
   try:
-    with replicated_shim() as shimmed:
-      res["device_put_replicated_shim"] = shimmed
-      try:
-        brax_sac.train(**kw)
-        res["wrap_env"] = "wrap_env=False"
-      except UnboundLocalError as e:
-        # brax 0.14.2 defines its PRNG key ``rng`` only inside ``if wrap_env:``, so
-        # wrap_env=False dies before anything is compiled or run; the same thing through
-        # wrap_env=True with an identity wrapper:
-        if rows or "rng" not in str(e):
-          raise
-        res["wrap_env_false_error"] = short(e)
-        res["wrap_env"] = "wrap_env=True, wrap_env_fn=identity (wrap_env=False: see error)"
-        t = time.perf_counter()
-        brax_sac.train(**dict(kw, wrap_env=True, wrap_env_fn=_identity_wrap))
+    run_brax_train(kw, res, started=lambda: bool(rows), before_retry=restart_clock)
   except BudgetExceeded:
     res["stopped"] = f"--max-seconds {args.max_seconds:g} reached after {len(rows)} epochs"
   except Exception as e:  # noqa: BLE001 - recorded in the JSON instead of a number
