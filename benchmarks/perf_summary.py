@@ -150,14 +150,13 @@ def _sweeps(out: dict) -> None:
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
     learner = r.get("learner", "ours")
-    for row in r["settings"]:  # each setting's median start-up over its points
+    for row in r["settings"]:  # each setting's median start-up, cold and warm points apart
       mine = [p for p in r["points"] if p["setting"] == row["setting"]]
-      row["median_startup_s"] = _median([startup_s(p) for p in mine])
-      if any(p.get("cache_entries_before") for p in mine):  # a shared cache: cold and warm apart
-        row["median_startup_warm_s"] = _median([startup_s(p) for p in mine
-                                                if p.get("cache_entries_before")])
-        row["median_startup_s"] = _median([startup_s(p) for p in mine
-                                           if not p.get("cache_entries_before")])
+      row["median_startup_s"] = _median([startup_s(p) for p in mine
+                                         if not p.get("cache_entries_before")])
+      warm = [startup_s(p) for p in mine if p.get("cache_entries_before")]
+      if warm:  # points that found a shared cache filled
+        row["median_startup_warm_s"] = _median(warm)
     out.setdefault("time_to_success_sweeps", []).append(dict(
         config=r["config"], learner=learner, overrides=r["overrides"], budget_s=r["budget_s"],
         seeds=r["seeds"],

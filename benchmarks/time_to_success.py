@@ -18,9 +18,9 @@ if the budget ran out first), the whole process's wall time, env steps to the ta
 train call (compile plus one call) and the final success. Per setting: the median over seeds
 that reached the target, and how many did. ``best`` is the setting with the smallest median
 among those where every seed reached it. ``--learner brax`` runs Brax's stock SAC on
-the same env and settings instead (`benchmarks/brax_sac_run.py`: its time runs from the call of
-Brax's train, its compiles included, to its first eval of ``final_eval_episodes`` at the target);
-its default file ends in ``_brax``.
+the same env and settings instead (`benchmarks/brax_sac_run.py`: its time runs, as ours does,
+from just before its envs are built, compiles included, to its first eval of
+``final_eval_episodes`` at the target); its default file ends in ``_brax``.
 
 The file is rewritten after every point. ``--resume`` keeps the points an earlier run of the same
 config, overrides, budget and commit wrote to ``--out`` and runs the rest (a call cut short goes

@@ -475,10 +475,9 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       jobs = _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill, explore, sampled)
       print(f"[compile] lesson {lesson}: compiling {', '.join(n for n, _ in jobs)} side by side "
             "(train.precompile) ...", flush=True)
-      precompiled[lesson] = precompile(jobs)
-      startup.setdefault("precompile_s", precompiled[lesson]["wall_s"])
-      startup["compile"].setdefault("precompile", precompiled[lesson])
-      pc = precompiled[lesson]
+      pc = precompiled[lesson] = precompile(jobs)
+      startup.setdefault("precompile_s", pc["wall_s"])
+      startup["compile"].setdefault("precompile", pc)
       print(f"[compile] lesson {lesson}: done in {pc['wall_s']:.0f} s"
             f" ({pc['backend_compile_s']:.0f} s of XLA compiles side by side"
             + (f", {pc['cache_loads']} loaded from the cache" if pc["cache_loads"] else "")
