@@ -58,6 +58,9 @@ _EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
            "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
            "/jax/core/compile/backend_compile_duration": "backend_compile_s",
            "/jax/compilation_cache/cache_retrieval_time_sec": "cache_load_s"}
+# and, as plain events, whether a program was found in the persistent cache or not
+_COUNTED = {"/jax/compilation_cache/cache_hits": "cache_hits",
+            "/jax/compilation_cache/cache_misses": "cache_misses"}
 _active: list["CompileTimes"] = []
 _registered = False
 _lock = threading.Lock()  # events arrive from every compiling thread at once
@@ -71,11 +74,20 @@ def _listen(event: str, secs: float, **_):
         c.add(name, secs)
 
 
+def _listen_count(event: str, **_):
+  name = _COUNTED.get(event)
+  if name is not None:
+    with _lock:
+      for c in list(_active):
+        c.counts[name] += 1
+
+
 class CompileTimes:
   """``with CompileTimes() as c: ...``: ``c.totals()`` sums jax's compile events inside it
   (every thread's). ``backend_compile_s`` is XLA's compile or, on a persistent-cache hit, the
   load from the cache (``cache_load_s`` of it); ``programs`` counts both, ``cache_loads`` the
-  hits."""
+  hits. ``seconds`` and ``counts`` hold the unrounded sums and the persistent cache's hit and
+  miss events (tests/compile_profile.py reports those per test)."""
 
   def __init__(self):
     global _registered
@@ -83,13 +95,15 @@ class CompileTimes:
       if not _registered:
         import jax
         jax.monitoring.register_event_duration_secs_listener(_listen)
+        jax.monitoring.register_event_listener(_listen_count)
         _registered = True
-    self._t = {v: 0.0 for v in _EVENTS.values()}
+    self.seconds = {v: 0.0 for v in _EVENTS.values()}
+    self.counts = {v: 0 for v in _COUNTED.values()}
     self.programs = 0
     self.cache_loads = 0
 
   def add(self, name: str, secs: float):  # under _lock (from _listen)
-    self._t[name] += float(secs)
+    self.seconds[name] += float(secs)
     if name == "backend_compile_s":
       self.programs += 1
     elif name == "cache_load_s":
@@ -106,5 +120,5 @@ class CompileTimes:
         _active.remove(self)
 
   def totals(self) -> dict[str, float | int]:
-    return {**{k: round(v, 2) for k, v in self._t.items()},
+    return {**{k: round(v, 2) for k, v in self.seconds.items()},
             "programs": self.programs, "cache_loads": self.cache_loads}

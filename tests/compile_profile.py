@@ -23,34 +23,14 @@ import pytest
 from relay_mjx.provenance import provenance, write_json
 
 _ENV = "RELAY_MJX_COMPILE_PROFILE"
-_acc: collections.Counter = collections.Counter()
-_EVENTS = {"jaxpr_trace_duration": "trace_s", "jaxpr_to_mlir_module_duration": "lower_s",
-           "backend_compile_duration": "compile_s", "cache_retrieval_time_sec": "cache_read_s",
-           "cache_hits": "cache_hits", "cache_misses": "cache_misses"}
-
-
-def _duration(event, duration, **_):
-  name = _EVENTS.get(event.rsplit("/", 1)[-1])
-  if name:
-    _acc[name] += duration
-
-
-def _count(event, **_):
-  name = _EVENTS.get(event.rsplit("/", 1)[-1])
-  if name:
-    _acc[name] += 1
+# this file's names for what `relay_mjx.compile_cache.CompileTimes` collects
+_NAMES = {"trace_s": "trace_s", "lower_s": "lower_s", "backend_compile_s": "compile_s",
+          "cache_load_s": "cache_read_s", "cache_hits": "cache_hits",
+          "cache_misses": "cache_misses"}
 
 
 def _path() -> str | None:
   return os.environ.get(_ENV)
-
-
-def pytest_configure(config):
-  if not _path():
-    return
-  import jax.monitoring
-  jax.monitoring.register_event_duration_secs_listener(_duration)
-  jax.monitoring.register_event_listener(_count)
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -58,11 +38,13 @@ def pytest_runtest_protocol(item, nextitem):
   if not _path():
     yield
     return
-  before, t = dict(_acc), time.time()
-  yield
+  from relay_mjx.compile_cache import CompileTimes
+  t = time.time()
+  with CompileTimes() as ct:  # jax's compile events while the test runs
+    yield
   row = dict(test=item.nodeid, wall_s=round(time.time() - t, 2))
-  row.update({k: round(v - before.get(k, 0), 3) for k, v in _acc.items()
-              if v - before.get(k, 0)})
+  got = {**ct.seconds, **ct.counts}
+  row.update({_NAMES[k]: round(v, 3) for k, v in got.items() if v})
   worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
   with open(f"{_path()}.{worker}", "a", encoding="utf-8") as f:
     f.write(json.dumps(dict(row, worker=worker)) + "\n")
