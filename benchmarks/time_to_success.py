@@ -31,6 +31,7 @@ the file (``.png``).
 from __future__ import annotations
 
 import argparse
+import csv
 import itertools
 import json
 import os
@@ -112,6 +113,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       ev = json.load(f)
     if ev.get("error"):  # a Brax run that failed writes its error instead of a result
       return dict(error=ev["error"], process_wall_s=round(wall, 1))
+    curve = eval_curve(os.path.join(wd, "metrics.csv"))
   finally:
     shutil.rmtree(tmp, ignore_errors=True)
   first = ev.get("first_success_at_target")
@@ -125,7 +127,20 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       checkpoint_s=ev.get("checkpoint_s"),
       env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
       cache_entries_before=entries_before,
-      target_success=ev["config"]["train"]["target_success"])
+      target_success=ev["config"]["train"]["target_success"], curve=curve)
+
+
+def eval_curve(path: str) -> list[list[float]]:
+  """A run's evaluations as ``[env_steps, wall_time_s, success, confirm]`` rows (where the time
+  went between start-up and the target); empty where the learner writes no metrics.csv. Read
+  here with csv, not through relay_mjx.training: this process must not import jax, which could
+  take the GPU's memory from the training processes."""
+  if not os.path.exists(path):
+    return []
+  with open(path, encoding="utf-8", newline="") as f:
+    return [[int(float(r["env_steps"])), round(float(r["wall_time_s"]), 1),
+             round(float(r["success"]), 4), int(float(r.get("confirm") or 0))]
+            for r in csv.DictReader(f)]
 
 
 def summarise(points: list[dict[str, Any]], settings: list[dict[str, str]],
