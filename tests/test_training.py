@@ -450,6 +450,7 @@ BAD_VALUES = {
     "train.max_wall_time_s=0.0": "train.max_wall_time_s", "train.steps_per_call=0": "train.steps_per_call",
     "train.eval_every=0": "train.eval_every", "train.eval_episodes=0": "train.eval_episodes",
     "train.final_eval_episodes=-1": "train.final_eval_episodes",
+    "train.eval_gate=1.5": "train.eval_gate",
     "train.target_success=1.2": "train.target_success", "curriculum.advance_at=-0.5": "curriculum.advance_at",
     "checkpoint.keep=0": "checkpoint.keep", "checkpoint.every_s=-1.0": "checkpoint.every_s",
     "parallel.devices=3": "sac.num_envs",  # 512 envs do not split over 3 devices
@@ -934,6 +935,43 @@ def test_evaluate_cli_on_run_and_held_out_map(runs):
   assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8
   assert res["map"] == str(runs["map_file"])
   assert np.isfinite(res["return"]) and res["nonfinite"] == 0
+
+
+def test_the_eval_gate_skips_evals_until_training_episodes_succeed(tmp_path, monkeypatch):
+  """``train.eval_gate``: an eval due at ``eval_every`` runs only if the training episodes of
+  the last ``eval_every`` env steps succeeded at least that often; the lesson's last eval runs
+  regardless. The train steps are faked (their episode counts follow a schedule), so is the
+  eval."""
+  from relay_mjx.training.config import apply_overrides, load
+  cfg = load("room_l1")
+  cfg.unlock()
+  apply_overrides(cfg, [*C.SMOKE, "train.progress_bar=False", "checkpoint.every_s=0.0",
+                        "sac.min_replay_size=8", "train.eval_every=40", "train.eval_gate=0.5",
+                        "train.num_timesteps=320", "train.stop_at_target=False"])
+  # (successes, episodes) of each call of 40 env steps (steps 40, 80, ..., 320)
+  schedule = iter([(0, 4), (1, 4), (0, 0), (3, 4), (1, 4), (1, 4), (2, 4), (0, 4)])
+
+  def steps(self, ts, env_state, buffer_state, n, *_):
+    s, e = next(schedule) if n == cfg.train.steps_per_call else (0, 0)  # a fill: no episodes
+    m = dict(episodes=float(e), episode_return_sum=0.0, episode_success_sum=float(s),
+             episode_length_sum=0.0)
+    return ts.replace(env_steps=ts.env_steps + n * 8), env_state, buffer_state, m
+  monkeypatch.setattr(SAC, "train_steps", steps)
+  monkeypatch.setattr(SAC, "collect", steps)
+  calls = []
+
+  def fake(env, agent, ts, key, episodes, sample=False):
+    calls.append(int(ts.env_steps))
+    return dict(success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0,
+                nonfinite=0, **{"return": 0.0})
+  monkeypatch.setattr(loop, "_evaluate", fake)
+  loop.train(cfg, str(tmp_path / "run"))
+  # the fill is 8 steps: calls end at 48, 88, ...; 0.25, no episodes and 0.25 fall short of
+  # 0.5; 0.75 passes (step 168); 0.25, 0.25 do not; 0.5 passes (288); the last call (328, at
+  # num_timesteps) evaluates though 0.0; then the final eval
+  assert calls == [168, 288, 328, 328], calls
+  rows = read_csv(tmp_path / "run" / "metrics.csv")
+  assert [int(r["env_steps"]) for r in rows] == [168, 288, 328]
 
 
 def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatch):

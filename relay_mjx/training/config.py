@@ -39,6 +39,11 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           # first call (loop.precompile), instead of one by one at each first call
           precompile=True,
           eval_every=500_000,  # env steps between evaluations (each also checkpoints)
+          # > 0: an eval due at eval_every runs only if the training episodes that ended in the
+          # last eval_every env steps succeeded at least this often (sampled actions; free to count).
+          # Evals of a policy far from the target cost wall time and say little; 0: every eval
+          # runs. The lesson's last eval (budget, num_timesteps) always runs.
+          eval_gate=0.0,
           eval_episodes=256,
           final_eval_episodes=1024,
           # evaluations (and the final one, and the target's confirmation) act on the policy's
@@ -234,6 +239,7 @@ _CHECKS = {
     "train.steps_per_call": (lambda v: v > 0, _POSITIVE),
     "train.eval_every": (lambda v: v > 0, _POSITIVE),
     "train.eval_episodes": (lambda v: v > 0, _POSITIVE),
+    "train.eval_gate": (lambda v: 0 <= v <= 1, "in [0, 1] (0: every eval runs)"),
     "train.final_eval_episodes": (lambda v: v > 0, _POSITIVE),
     "train.target_success": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "train.map_refresh_every": (lambda v: v >= 0, "an integer >= 0 (env steps; 0: never)"),

@@ -492,6 +492,8 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       startup["compile"].setdefault("replay_fill", ct.totals())
     need_fill = False
     next_eval = (int(ts.env_steps) // cfg.train.eval_every + 1) * cfg.train.eval_every
+    gate = float(cfg.train.get("eval_gate", 0.0))
+    since_eval = np.zeros(2)  # training episodes ended since the last eval due: [successes, all]
     bar = _Progress(cfg, int(ts.env_steps), budgets[lesson_idx], t_lesson)
     say = bar.write
     ahead()
@@ -534,8 +536,14 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       log.scalars("train", train_m, steps)
       bar.update(steps, per_call / dt, train_m["episode_success"], lesson)
       out_of_time = time.time() - t_lesson > budgets[lesson_idx]
-      if steps >= next_eval or out_of_time or steps >= cfg.train.num_timesteps:
+      since_eval += (float(m["episode_success_sum"]), float(m["episodes"]))
+      last = out_of_time or steps >= cfg.train.num_timesteps
+      due = steps >= next_eval or last
+      skip = due and not last and _gated(gate, since_eval)
+      if due:
         next_eval += cfg.train.eval_every
+        since_eval[:] = 0  # the gate looks at one eval_every of training episodes
+      if due and not skip:
         ev = timed_eval("eval", eval_key, cfg.train.eval_episodes)
         row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
         history.append(row)
@@ -625,6 +633,13 @@ def _prepare_affordance(cfg, lessons, agent, ts, workdir, key):
   params = jax.tree.map(jnp.asarray, params)
   opt = aff.optimizer.init(params) if aff.trainable else {}
   return ts.replace(aux_params=params, aux_optimizer_state=opt)
+
+
+def _gated(gate: float, since_eval) -> bool:
+  """Whether ``train.eval_gate`` skips the eval now due: the training episodes that ended in the
+  last ``eval_every`` env steps (``[successes, episodes]``) succeeded less often than ``gate``
+  (none ended: skip)."""
+  return gate > 0 and (since_eval[1] == 0 or since_eval[0] < gate * since_eval[1])
 
 
 def _eval_row(lesson, ts, ev, t_start, train_time, confirm):
