@@ -147,6 +147,7 @@ def _sweeps(out: dict) -> None:
   compile cache and stopped at the config's own target count there and in the Brax ratio:
   the targets count compiles, and a lower target is another task."""
   fastest = {}  # (config, learner) -> its fastest point
+  fastest_warm = {}  # config -> our fastest point that started with the compile cache filled
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
     learner = r.get("learner", "ours")
@@ -165,18 +166,29 @@ def _sweeps(out: dict) -> None:
     target = _default_target(r["config"])
     for p in r["points"]:
       t = p.get("time_to_success_s")
-      if p.get("cache_entries_before") or p.get("target_success", target) != target:
-        continue  # a warm start, or another target
+      if t is None or p.get("target_success", target) != target:
+        continue  # not reached, or another target
+      point = dict(
+          value=t, overrides=[*r["overrides"], *(f"{k}={v}" for k, v in p["setting"].items())],
+          seed=p["seed"], success=p.get("success"), env_steps=p.get("env_steps_to_success"),
+          startup_s=startup_s(p), cache_entries_before=p.get("cache_entries_before", 0),
+          **_src(r, path))
+      if p.get("cache_entries_before"):  # a warm start: a run after another on this machine
+        if learner == "ours" and (r["config"] not in fastest_warm
+                                  or t < fastest_warm[r["config"]]["value"]):
+          fastest_warm[r["config"]] = point
+        continue
       key = (r["config"], learner)
-      if t is not None and (key not in fastest or t < fastest[key]["value"]):
-        fastest[key] = dict(
-            value=t, overrides=[*r["overrides"], *(f"{k}={v}" for k, v in p["setting"].items())],
-            seed=p["seed"], success=p.get("success"), env_steps=p.get("env_steps_to_success"),
-            startup_s=startup_s(p), cache_entries_before=p.get("cache_entries_before", 0),
-            **_src(r, path))
+      if key not in fastest or t < fastest[key]["value"]:
+        fastest[key] = point
   for (name, learner), f in fastest.items():
     if f"{name}_time_to_success_s" in TARGETS and learner == "ours":
       out[f"{name}_time_to_success_s_fastest_sweep_point"] = f
+  # the same with the persistent compile cache already filled by an earlier run of the same
+  # settings (train.py's default cache: the second run on a machine); not the target's figure
+  for name, f in fastest_warm.items():
+    if f"{name}_time_to_success_s" in TARGETS:
+      out[f"{name}_time_to_success_s_fastest_warm_point"] = f
   # the issue's other ratio: Brax's stock SAC at its best settings against ours at ours, each
   # the fastest confirmed point of its sweeps (``time_to_success.py --learner brax``)
   for name in sorted({n for n, _ in fastest}):
@@ -246,7 +258,8 @@ def main() -> int:
     out["sac_sps_by_num_envs"] = scal
   _sweeps(out)
   for key, (op, bound) in [*TARGETS.items(),
-                           *((k + "_fastest_sweep_point", v) for k, v in TARGETS.items())]:
+                           *((k + "_fastest_sweep_point", v) for k, v in TARGETS.items()),
+                           *((k + "_fastest_warm_point", v) for k, v in TARGETS.items())]:
     fig = out.get(key)
     if fig is not None:
       v = fig.get("value")

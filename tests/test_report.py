@@ -242,6 +242,9 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   assert fig["value"] == 50.0 and fig["overrides"] == ["sac.num_envs=1024"]
   assert fig["file"].endswith("time_to_success_room_l1_gpu_b.json") and fig["startup_s"] == 35.5
   assert fig["cache_entries_before"] == 0
+  # the warm one is the fastest point after another run filled the cache, a figure of its own
+  warm_fig = out["room_l1_time_to_success_s_fastest_warm_point"]
+  assert (warm_fig["value"], warm_fig["cache_entries_before"]) == (40.0, 9)
   rows = out["time_to_success_sweeps"][0]["settings"]
   assert [r["median_startup_s"] for r in rows] == [40.5, 50.5]
   assert "median_startup_warm_s" not in rows[0]
