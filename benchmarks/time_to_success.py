@@ -131,15 +131,18 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
 
 
 def eval_curve(path: str) -> list[list[float]]:
-  """A run's evaluations as ``[env_steps, wall_time_s, success, confirm]`` rows (where the time
-  went between start-up and the target); empty where the learner writes no metrics.csv. Read
+  """A run's evaluations as ``[env_steps, wall_time_s, success, confirm, train_success]`` rows
+  (where the time went between start-up and the target; ``train_success``: the training
+  episodes' since the eval before, None if none ended or not recorded); empty where the learner
+  writes no metrics.csv. Read
   here with csv, not through relay_mjx.training: this process must not import jax, which could
   take the GPU's memory from the training processes."""
   if not os.path.exists(path):
     return []
   with open(path, encoding="utf-8", newline="") as f:
     return [[int(float(r["env_steps"])), round(float(r["wall_time_s"]), 1),
-             round(float(r["success"]), 4), int(float(r.get("confirm") or 0))]
+             round(float(r["success"]), 4), int(float(r.get("confirm") or 0)),
+             round(float(r["train_success"]), 4) if r.get("train_success") else None]
             for r in csv.DictReader(f)]
 
 

@@ -972,6 +972,8 @@ def test_the_eval_gate_skips_evals_until_training_episodes_succeed(tmp_path, mon
   assert calls == [168, 288, 328, 328], calls
   rows = read_csv(tmp_path / "run" / "metrics.csv")
   assert [int(r["env_steps"]) for r in rows] == [168, 288, 328]
+  # each row's training-episode success: the window the gate read (the last: 0 of 4)
+  assert [float(r["train_success"]) for r in rows] == [0.75, 0.5, 0.0]
 
 
 def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatch):

@@ -62,7 +62,10 @@ RESUMABLE = ("train.num_timesteps", "train.max_wall_time_s", "curriculum.budget_
 
 CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s", "success",
               "success_ci95_low", "success_ci95_high", "return", "length", "episodes",
-              "nonfinite", "confirm"]  # confirm: 1 on the eval that checks a reached target
+              "nonfinite", "confirm",  # confirm: 1 on the eval that checks a reached target
+              # the training episodes (sampled actions) that ended since the last eval was due:
+              # their success rate (blank where none ended; what train.eval_gate reads)
+              "train_success"]
 
 
 def map_stream_every(cfg: ml_collections.ConfigDict,
@@ -540,12 +543,14 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       last = out_of_time or steps >= cfg.train.num_timesteps
       due = steps >= next_eval or last
       skip = due and not last and _gated(gate, since_eval)
+      train_success = since_eval[0] / since_eval[1] if since_eval[1] else None
       if due:
         next_eval += cfg.train.eval_every
         since_eval[:] = 0  # the gate looks at one eval_every of training episodes
       if due and not skip:
         ev = timed_eval("eval", eval_key, cfg.train.eval_episodes)
         row = _eval_row(lesson, ts, ev, t_start, train_time, confirm=0)
+        row["train_success"] = train_success
         history.append(row)
         log.eval_row(row)
         log.scalars("eval", {k: row[k] for k in ("success", "return", "length")}, steps)
