@@ -98,7 +98,10 @@ def pytest_configure(config):
 
 # The suite runs on two workers (``-n 2 --dist loadgroup`` in pyproject.toml), each test file
 # one group (its module fixtures are built once), except the notebooks, one group each: they are
-# independent and long. The longest files go first, so that no long file starts last.
+# independent and long. pytest-xdist hands the groups out in its own order (its default
+# --loadscope-reorder: the groups of the most tests first), so this order holds only among
+# groups of as many tests (the one-test notebooks: CACHE_USERS last). Handing them out in this
+# order instead (loadscopereorder off) was measured slower: 885 s against 837 s on 2 cores.
 LONGEST_FIRST = ("test_training.py", "test_notebooks.py", "test_envs.py", "test_affordance.py",
                  "test_standby.py", "test_benchmarks.py")
 # Notebook 02's small mode trains at the smoke sizes of tests/test_training.py's train.py runs

@@ -198,7 +198,10 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
       "sac.max_replay_size=400", "env.episode_length=20", "train.steps_per_call=4",
       "train.eval_every=100000", "train.num_timesteps=32", "train.progress_bar=False",
       "train.map_refresh_every=16", "train.final_eval_episodes=4", "env.maps=gen:0-1",
-      "init_from=", "train.stop_at_target=False"])
+      "init_from=", "train.stop_at_target=False",
+      # its acting and SGD steps and its evaluations are faked: compiling the real ones ahead
+      # (train.precompile, on in the CPU profile) would build programs that never run
+      "train.precompile=False"])
   built = []
   real_build = loop.build_envs
 
