@@ -37,6 +37,7 @@ import json
 import os
 import shlex
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -103,7 +104,18 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
     cmd += ["--set", s]
   t = time.time()
   try:
-    p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+      stdout, stderr = proc.communicate()
+    except KeyboardInterrupt:
+      # Ctrl-C, or a `timeout -s INT` around the sweep: the training process (which may have
+      # had the signal too) checkpoints and ends; its evaluations so far are kept
+      _end(proc)
+      raise Cut(dict(error="interrupted: the sweep was stopped during this point",
+                     process_wall_s=round(time.time() - t, 1),
+                     curve=eval_curve(os.path.join(wd, "metrics.csv"))))
+    p = subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
     wall = time.time() - t
     if p.returncode != 0:
       tail = (p.stderr or p.stdout).strip().splitlines()[-3:]
@@ -128,6 +140,27 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
       cache_entries_before=entries_before,
       target_success=ev["config"]["train"]["target_success"], curve=curve)
+
+
+class Cut(Exception):
+  """The sweep was interrupted during a point: ``point`` holds what its process left."""
+
+  def __init__(self, point: dict[str, Any]):
+    super().__init__(point["error"])
+    self.point = point
+
+
+def _end(proc: subprocess.Popen, grace_s: float = 60.0) -> None:
+  """Asks ``proc`` to stop as Ctrl-C does (train.py checkpoints first) and waits for it, killing
+  it after ``grace_s``."""
+  if proc.poll() is None:
+    proc.send_signal(signal.SIGINT)
+    try:
+      proc.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+      proc.kill()
+      proc.wait()
+  return 0.0
 
 
 def eval_curve(path: str) -> list[list[float]]:
@@ -187,7 +220,14 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
       if pid in done:
         continue
       say(f"[tts] {config} {pid} ...")
-      r = runner(config, setting, fixed, seed, budget_s, cache_dir, learner)
+      try:
+        r = runner(config, setting, fixed, seed, budget_s, cache_dir, learner)
+      except Cut as cut:  # the file keeps the points so far and this one's evaluations
+        points.append(dict(setting=setting, seed=seed, **cut.point))
+        write()
+        raise SystemExit(f"[tts] interrupted during {pid}: {len(points) - 1} finished point(s) "
+                         f"and this one's {len(cut.point['curve'])} evaluation(s) are in {out}; "
+                         "--resume runs it again") from None
       points.append(dict(setting=setting, seed=seed, **r))
       fin = "-" if r.get("success") is None else f"{r['success']:.3f}"
       say(f"[tts] {pid}: " + (r.get("error") or f"time to success {r['time_to_success_s']} s, "

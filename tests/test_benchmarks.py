@@ -268,6 +268,19 @@ def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
   assert json.loads(open(out).read())["points"] == r["points"]
   with pytest.raises(SystemExit, match="another sweep"):
     tts.earlier_points(out, "room_l1", [], 60.0, "abc")  # another budget
+  # interrupted during a point: the file keeps the points before it and that point's curve,
+  # marked as an error, which --resume runs again
+  def cut(config, setting, fixed, seed, budget, cache_dir=None, learner="ours"):
+    if seed == 1:
+      raise tts.Cut(dict(error="interrupted: ...", process_wall_s=7.0, curve=[[10, 5.0, 0.5, 0]]))
+    return runner(config, setting, fixed, seed, budget)
+  cut_out = str(tmp_path / "cut.json")
+  with pytest.raises(SystemExit, match="interrupted during .*seed=1: 1 finished point"):
+    tts.sweep("room_l1", settings[:1], [], [0, 1], 120.0, cut_out, prov, [], runner=cut,
+              say=lambda *_: None)
+  points = json.loads(open(cut_out).read())["points"]
+  assert [p["seed"] for p in points] == [0, 1] and points[1]["curve"] == [[10, 5.0, 0.5, 0]]
+  assert [p["seed"] for p in tts.earlier_points(cut_out, "room_l1", [], 120.0, "abc")] == [0]
 
 
 def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path, monkeypatch):
