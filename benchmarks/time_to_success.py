@@ -115,11 +115,10 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       raise Cut(dict(error="interrupted: the sweep was stopped during this point",
                      process_wall_s=round(time.time() - t, 1),
                      curve=eval_curve(os.path.join(wd, "metrics.csv"))))
-    p = subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
     wall = time.time() - t
-    if p.returncode != 0:
-      tail = (p.stderr or p.stdout).strip().splitlines()[-3:]
-      return dict(error=f"{os.path.basename(script)} exited {p.returncode}: " + " | ".join(tail),
+    if proc.returncode != 0:
+      tail = (stderr or stdout).strip().splitlines()[-3:]
+      return dict(error=f"{os.path.basename(script)} exited {proc.returncode}: " + " | ".join(tail),
                   process_wall_s=round(wall, 1))
     with open(os.path.join(wd, "eval.json"), encoding="utf-8") as f:
       ev = json.load(f)
@@ -152,24 +151,23 @@ class Cut(Exception):
 
 def _end(proc: subprocess.Popen, grace_s: float = 60.0) -> None:
   """Asks ``proc`` to stop as Ctrl-C does (train.py checkpoints first) and waits for it, killing
-  it after ``grace_s``."""
+  it after ``grace_s``. Its pipes are drained meanwhile: a process blocked on a full pipe would
+  never end."""
   if proc.poll() is None:
     proc.send_signal(signal.SIGINT)
-    try:
-      proc.wait(timeout=grace_s)
-    except subprocess.TimeoutExpired:
-      proc.kill()
-      proc.wait()
-  return 0.0
+  try:
+    proc.communicate(timeout=grace_s)
+  except subprocess.TimeoutExpired:
+    proc.kill()
+    proc.communicate()
 
 
 def eval_curve(path: str) -> list[list[float]]:
   """A run's evaluations as ``[env_steps, wall_time_s, success, confirm, train_success]`` rows
   (where the time went between start-up and the target; ``train_success``: the training
   episodes' since the eval before, None if none ended or not recorded); empty where the learner
-  writes no metrics.csv. Read
-  here with csv, not through relay_mjx.training: this process must not import jax, which could
-  take the GPU's memory from the training processes."""
+  writes no metrics.csv. Read here with csv, not through relay_mjx.training: this process must
+  not import jax, which could take the GPU's memory from the training processes."""
   if not os.path.exists(path):
     return []
   with open(path, encoding="utf-8", newline="") as f:
