@@ -10,6 +10,7 @@ wins. Programs that compile in under a second are not stored.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 
@@ -118,6 +119,17 @@ class CompileTimes:
     with _lock:
       if self in _active:
         _active.remove(self)
+
+  @contextlib.contextmanager
+  def paused(self):
+    """Counts nothing inside the block (another phase's compiles, counted by its own)."""
+    active = self in _active
+    self.__exit__()
+    try:
+      yield self
+    finally:
+      if active:
+        self.__enter__()
 
   def totals(self) -> dict[str, float | int]:
     return {**{k: round(v, 2) for k, v in self.seconds.items()},

@@ -195,20 +195,26 @@ def test_env_step_traced_at_most_twice(pm_run):
 
 
 def test_precompiled_programs_are_the_ones_the_first_calls_run():
-  """`loop.precompile` compiles a lesson's replay fill, train step and both evaluation sizes
-  ahead of them; the first calls then compile nothing (a lowering that differs from the call's
-  in a shape, a sharding or a weak type would compile a second program at the call)."""
+  """`loop.precompile` compiles the state's init, a lesson's replay fill, train step and both
+  evaluation sizes ahead of them, lowered on the state's shapes alone (`SAC.abstract_state`,
+  as a fresh run does); the init and the first calls then compile nothing (a lowering that
+  differs from the call's in a shape, a sharding or a weak type would compile a second program
+  at the call)."""
   from relay_mjx.compile_cache import CompileTimes
   _, agent = pm_agent()
   eval_env = PointMass()
   cfg = ml_collections.ConfigDict(dict(train=dict(steps_per_call=PM_CALL, eval_episodes=8,
                                                   final_eval_episodes=16)))
-  ts, es, bs = agent.init(jax.random.PRNGKey(5))
-  done = loop.precompile(loop._startup_jobs(cfg, eval_env, agent, ts, es, bs, PM_PREFILL,
-                                            False, False))
-  assert done["programs_asked"] == ["fill", "train", "eval_8", "eval_16"]
-  assert done["programs"] >= 4 and done["backend_compile_s"] > 0, done
+  key = jax.random.PRNGKey(5)
+  state = agent.abstract_state(key)
+  done = loop.precompile(agent.lower_init(key) + loop._startup_jobs(
+      cfg, eval_env, agent, *state, PM_PREFILL, False, False))
+  assert done["programs_asked"] == ["init_state", "init_envs", "fill", "train", "eval_8",
+                                    "eval_16"]
+  assert done["programs"] >= 6 and done["backend_compile_s"] > 0, done
   with CompileTimes() as ct:
+    ts, es, bs = agent.init(key)
+    assert loop._shapes((ts, es, bs)) == loop._shapes(state)
     ts, es, bs, _ = agent.collect(ts, es, bs, PM_PREFILL, False)
     ts, es, bs, _ = agent.train_steps(ts, es, bs, PM_CALL)
     for n in (8, 16):
@@ -911,7 +917,8 @@ def test_train_py_end_to_end_outputs(runs):
   # cache, the fill, the train step and the one eval size; the first calls compiled nothing
   assert set(compiled) == {"build", "precompile", "replay_fill", "first_train_call",
                            "first_eval"}, compiled
-  assert compiled["precompile"]["programs_asked"] == ["fill", "train", "eval_8"], compiled
+  assert compiled["precompile"]["programs_asked"] == ["init_state", "init_envs", "fill", "train",
+                                                      "eval_8"], compiled
   assert compiled["precompile"]["programs"] >= 3 and compiled["build"]["programs"] >= 1
   assert all(compiled[k]["programs"] == 0 for k in ("replay_fill", "first_train_call",
                                                      "first_eval")), compiled

@@ -288,13 +288,33 @@ class SAC:
 
   # ---- state ----
   def init(self, key: jax.Array):
-    """-> (TrainingState, env_state, buffer_state), all fresh and placed on the mesh."""
+    """-> (TrainingState, env_state, buffer_state), all fresh and placed on the mesh: two
+    programs (`lower_init`), with nothing run eagerly (each eager op compiles a program of its
+    own on first use)."""
+    return self.shard(self._init_training_state(key),
+                      *self._init_envs_and_replay(self.env.params, key))
+
+  def lower_init(self, key: jax.Array) -> list[tuple[str, Callable[[], Any]]]:
+    """``[(name, lower)]`` of the programs `init` runs on ``key``'s shape (`loop.precompile`
+    compiles them beside the training programs)."""
+    return [("init_state", lambda: type(self)._init_training_state.lower(self, key)),
+            ("init_envs", lambda: type(self)._init_envs_and_replay.lower(
+                self, self.env.params, key))]
+
+  def abstract_state(self, key: jax.Array):
+    """`init`'s result as `jax.ShapeDtypeStruct`s with its shardings (traced, not run): what
+    the training programs can be lowered on before any state exists."""
+    ts = jax.eval_shape(self._init_training_state, key)
+    es, bs = jax.eval_shape(self._init_envs_and_replay, self.env.params, key)
+    place = lambda tree, s: jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=s), tree)
+    return place(ts, self.replicated), place(es, self.split), place(bs, self.split)
+
+  @functools.partial(jax.jit, static_argnums=0)
+  def _init_envs_and_replay(self, env_params, key: jax.Array):
     k_env, k_buf = jax.random.split(key, 5)[2:4]
-    ts = self._init_training_state(key)
     buffer_state = jax.vmap(self.replay.init)(jax.random.split(k_buf, self.num_devices))
-    # strong types: init_state leaves python scalars (std_eps); as weak-typed leaves they made
-    # the first call of every jitted function on this state (an eval too) trace a second time
-    return self.shard(*strong_types((ts, self.reset_envs(k_env), buffer_state)))
+    return strong_types((self._reset_envs(env_params, k_env), buffer_state))
 
   # one program: eagerly, the parameter and optimiser inits ran as dozens of small programs,
   # each compiled on first use (seconds of a GPU run's start-up)
@@ -320,7 +340,9 @@ class SAC:
             specs.Array((self.input_size,), jnp.dtype("float32"))),
         env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32), key=k_run,
         aux_params=aux_params, aux_optimizer_state=aux_opt)
-    return ts
+    # strong types: init_state leaves python scalars (std_eps); as weak-typed leaves they made
+    # the first call of every jitted function on this state (an eval too) trace a second time
+    return strong_types(ts)
 
   def shard(self, ts, env_state, buffer_state):
     """Places the three states on the mesh (after a restore or a warm start, say)."""

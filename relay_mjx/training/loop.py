@@ -339,6 +339,40 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explo
   return jobs
 
 
+def _fill_calls(cfg) -> int:
+  """Acting steps of all envs that fill the replay to ``sac.min_replay_size``."""
+  return max(1, -(-int(cfg.sac.min_replay_size) // cfg.sac.num_envs))
+
+
+def _precompile_fresh(cfg, env, agent, key, lesson, sampled) -> dict[str, Any]:
+  """A fresh run's precompile (`precompile`), started before its state exists: the programs of
+  `SAC.init` and of the first lesson's first calls, lowered on the state's shapes
+  (`SAC.abstract_state`), all compile side by side. (Compiled after `init`, as a resumed run's
+  are, the two init programs would compile one after the other first: seconds on a GPU.)
+  -> {"pc": what `precompile` did, "state": the shapes lowered on}."""
+  state = agent.abstract_state(key)
+  jobs = agent.lower_init(key) + _startup_jobs(cfg, env, agent, *state, _fill_calls(cfg),
+                                               bool(cfg.init_from), sampled)
+  print(f"[compile] lesson {lesson}: compiling {', '.join(n for n, _ in jobs)} side by side "
+        "(train.precompile) ...", flush=True)
+  pc = precompile(jobs)
+  _say_compiled(lesson, pc)
+  return dict(pc=pc, state=state)
+
+
+def _say_compiled(lesson, pc):
+  print(f"[compile] lesson {lesson}: done in {pc['wall_s']:.0f} s"
+        f" ({pc['backend_compile_s']:.0f} s of XLA compiles side by side"
+        + (f", {pc['cache_loads']} loaded from the cache" if pc["cache_loads"] else "")
+        + ")", flush=True)
+
+
+def _shapes(tree):
+  """Each leaf's shape, dtype, weak type and sharding: what picks a jitted function's program."""
+  return [(x.shape, x.dtype, getattr(jax.typeof(x), "weak_type", False), x.sharding)
+          for x in jax.tree.leaves(tree)]
+
+
 def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
           command: str | None = None, overwrite: bool = False) -> dict[str, Any]:
   """Trains ``cfg`` in ``workdir``; returns the final evaluation record.
@@ -371,6 +405,11 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   key = jax.random.PRNGKey(cfg.seed)
   block = 0  # the block of generated maps trained on (map_block_at)
   env, tenv, agent = build(cfg, lessons[0])
+  sampled = bool(cfg.train.eval_sample)  # evaluations act on sampled actions
+  early = None  # a fresh run's precompile, before its state exists (`_precompile_fresh`)
+  if cfg.train.get("precompile", True) and not resume:
+    with build_ct.paused():
+      early = _precompile_fresh(cfg, env, agent, key, lessons[0], sampled)
   ts, env_state, buffer_state = agent.init(key)
   lesson_idx, restored_from, need_fill, train_time0, lesson_wall0 = 0, None, True, 0.0, 0.0
   if resume:
@@ -426,19 +465,29 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   compile_s = None
   # start-up, per phase (seconds; each first call includes its compile): building the envs and
   # the learner until the loop starts, the replay fill, the first train call, the first eval
-  startup: dict[str, Any] = dict(build_s=time.time() - t_start)
+  # (a fresh run's precompile ran inside the build: its wall time is its own phase's)
+  startup: dict[str, Any] = dict(build_s=time.time() - t_start
+                                 - (early["pc"]["wall_s"] if early else 0.0))
   build_ct.__exit__()
   # per phase: jax's compile events inside it (tracing, lowering, XLA or a cache load)
   startup["compile"] = dict(build=build_ct.totals())
+  precompiled: dict[int, dict[str, Any]] = {}  # lesson -> what its precompile did
+  if early:
+    startup["precompile_s"], startup["compile"]["precompile"] = early["pc"]["wall_s"], early["pc"]
+    # the programs were lowered on the state's shapes: they are the first calls' if the state
+    # the loop starts from (after a warm start or the affordance net's training) still has them
+    if _shapes(early["state"]) == _shapes((ts, env_state, buffer_state)):
+      precompiled[lessons[0]] = early["pc"]
+    else:
+      print("[compile] the training state's shapes changed after the precompile: "
+            "compiling the lesson's programs again", flush=True)
   eval_key = jax.random.PRNGKey(10_000 + cfg.seed)
-  sampled = bool(cfg.train.eval_sample)  # evaluations act on sampled actions
   final_key = jax.random.PRNGKey(20_000 + cfg.seed)  # the final eval's (and confirmations')
   final_ev = None
   stopped_by = None
   last_save = t_lesson = time.time()
 
   prefetch, every = MapPrefetch(), map_stream_every(cfg)
-  precompiled: dict[int, dict[str, Any]] = {}  # lesson -> what its precompile did
   # this process's wall time outside the train calls: evaluations (and confirmations), saves
   spent = dict(eval_s=0.0, checkpoint_s=0.0)
 
@@ -471,7 +520,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
     t_lesson, lesson_wall0 = time.time() - lesson_wall0, 0.0
     n_call = int(cfg.train.steps_per_call)
     per_call = n_call * cfg.sac.num_envs
-    fill = max(1, -(-int(cfg.sac.min_replay_size) // cfg.sac.num_envs)) if need_fill else 0
+    fill = _fill_calls(cfg) if need_fill else 0
     explore = restored_from is not None or bool(cfg.init_from)
     if cfg.train.get("precompile", True) and lesson not in precompiled:
       # every program of the lesson's first calls compiles now, side by side (`precompile`)
@@ -481,10 +530,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       pc = precompiled[lesson] = precompile(jobs)
       startup.setdefault("precompile_s", pc["wall_s"])
       startup["compile"].setdefault("precompile", pc)
-      print(f"[compile] lesson {lesson}: done in {pc['wall_s']:.0f} s"
-            f" ({pc['backend_compile_s']:.0f} s of XLA compiles side by side"
-            + (f", {pc['cache_loads']} loaded from the cache" if pc["cache_loads"] else "")
-            + ")", flush=True)
+      _say_compiled(lesson, pc)
     if need_fill:
       t_fill = time.time()
       with compile_cache.CompileTimes() as ct:
