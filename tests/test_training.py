@@ -207,10 +207,10 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
                                                   final_eval_episodes=16)))
   key = jax.random.PRNGKey(5)
   state = agent.abstract_state(key)
-  done = loop.precompile(agent.lower_init(key) + loop._startup_jobs(
-      cfg, eval_env, agent, *state, PM_PREFILL, False, False))
-  assert done["programs_asked"] == ["init_state", "init_envs", "fill", "train", "eval_8",
-                                    "eval_16"]
+  done = loop.precompile(loop._startup_jobs(cfg, eval_env, agent, *state, PM_PREFILL, False,
+                                            False) + agent.lower_init(key))
+  assert done["programs_asked"] == ["train", "eval_8", "eval_16", "fill", "init_state",
+                                    "init_envs"]
   assert done["programs"] >= 6 and done["backend_compile_s"] > 0, done
   with CompileTimes() as ct:
     ts, es, bs = agent.init(key)
@@ -909,6 +909,10 @@ def test_train_py_end_to_end_outputs(runs):
   # start-up per phase, each first call with its compile, all inside the run's wall time
   st = dict(ev["startup"])
   compiled = st.pop("compile")
+  parts = st.pop("build_parts")  # the build's parts add up to it
+  assert set(parts) == {"backend_s", "envs_s", "init_s", "rest_s"}, parts
+  assert all(v >= 0 for v in parts.values()) and parts["envs_s"] > 0, parts
+  assert abs(sum(parts.values()) - st["build_s"]) < 0.05, (parts, st["build_s"])
   assert set(st) == {"build_s", "precompile_s", "replay_fill_s", "first_train_call_s",
                      "first_eval_s"}
   assert all(v > 0 for v in st.values()) and sum(st.values()) < ev["wall_time_s"]
@@ -917,8 +921,8 @@ def test_train_py_end_to_end_outputs(runs):
   # cache, the fill, the train step and the one eval size; the first calls compiled nothing
   assert set(compiled) == {"build", "precompile", "replay_fill", "first_train_call",
                            "first_eval"}, compiled
-  assert compiled["precompile"]["programs_asked"] == ["init_state", "init_envs", "fill", "train",
-                                                      "eval_8"], compiled
+  assert compiled["precompile"]["programs_asked"] == ["train", "eval_8", "fill", "init_state",
+                                                      "init_envs"], compiled
   assert compiled["precompile"]["programs"] >= 3 and compiled["build"]["programs"] >= 1
   assert all(compiled[k]["programs"] == 0 for k in ("replay_fill", "first_train_call",
                                                      "first_eval")), compiled

@@ -324,18 +324,21 @@ def precompile(jobs: list[tuple[str, Callable[[], Any]]]) -> dict[str, Any]:
 
 def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explore: bool,
                   sampled: bool) -> list[tuple[str, Callable[[], Any]]]:
-  """What a lesson's first calls compile: the train step, the replay fill (``fill`` acting
-  steps; 0: none) and the evaluations of ``eval_episodes`` and ``final_eval_episodes``."""
+  """What a lesson's first calls compile: the train step, the evaluations of ``eval_episodes``
+  and ``final_eval_episodes`` and the replay fill (``fill`` acting steps; 0: none). The train
+  step comes first: its compile is the longest, and `precompile` starts each compile as soon
+  as its program is lowered, while the next one lowers."""
   n_call = int(cfg.train.steps_per_call)
   states = (ts, env_state, buffer_state)
 
   def evals(episodes):
     return lambda: lower_evaluate(env, key=jax.random.PRNGKey(0), episodes=episodes,
                                   **_eval_args(agent, ts, sampled))
-  jobs = [("fill", lambda: agent.lower_collect(*states, fill, explore))] if fill else []
-  jobs.append(("train", lambda: agent.lower_train_steps(*states, n_call)))
+  jobs = [("train", lambda: agent.lower_train_steps(*states, n_call))]
   for n in sorted({int(cfg.train.eval_episodes), int(cfg.train.final_eval_episodes)}):
     jobs.append((f"eval_{n}", evals(n)))
+  if fill:
+    jobs.append(("fill", lambda: agent.lower_collect(*states, fill, explore)))
   return jobs
 
 
@@ -351,8 +354,8 @@ def _precompile_fresh(cfg, env, agent, key, lesson, sampled) -> dict[str, Any]:
   are, the two init programs would compile one after the other first: seconds on a GPU.)
   -> {"pc": what `precompile` did, "state": the shapes lowered on}."""
   state = agent.abstract_state(key)
-  jobs = agent.lower_init(key) + _startup_jobs(cfg, env, agent, *state, _fill_calls(cfg),
-                                               bool(cfg.init_from), sampled)
+  jobs = _startup_jobs(cfg, env, agent, *state, _fill_calls(cfg), bool(cfg.init_from),
+                       sampled) + agent.lower_init(key)
   print(f"[compile] lesson {lesson}: compiling {', '.join(n for n, _ in jobs)} side by side "
         "(train.precompile) ...", flush=True)
   pc = precompile(jobs)
@@ -402,15 +405,29 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   lessons = tuple(cfg.curriculum.lessons) or (cfg.env.lesson,)
   budgets = tuple(cfg.curriculum.budget_s) or tuple(
       cfg.train.max_wall_time_s / len(lessons) for _ in lessons)
-  key = jax.random.PRNGKey(cfg.seed)
+  # the build's parts (seconds): the accelerator's start (jax's first array), the envs and the
+  # learner, the state's init (with the trace of its shapes for the precompile), the rest (a
+  # restore, a warm start, placing the state, logs)
+  parts, t_part = {}, time.time()
+
+  def part(name):
+    nonlocal t_part
+    parts[name] = round(time.time() - t_part, 2)
+    t_part = time.time()
+  key = jax.block_until_ready(jax.random.PRNGKey(cfg.seed))
+  part("backend_s")
   block = 0  # the block of generated maps trained on (map_block_at)
   env, tenv, agent = build(cfg, lessons[0])
+  part("envs_s")
   sampled = bool(cfg.train.eval_sample)  # evaluations act on sampled actions
   early = None  # a fresh run's precompile, before its state exists (`_precompile_fresh`)
   if cfg.train.get("precompile", True) and not resume:
     with build_ct.paused():
       early = _precompile_fresh(cfg, env, agent, key, lessons[0], sampled)
+    t_part += early["pc"]["wall_s"]  # its own phase
   ts, env_state, buffer_state = agent.init(key)
+  jax.block_until_ready(env_state)
+  part("init_s")
   lesson_idx, restored_from, need_fill, train_time0, lesson_wall0 = 0, None, True, 0.0, 0.0
   if resume:
     # a checkpoint's replay has the layout of the device count that wrote it (its marker says)
@@ -466,8 +483,9 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   # start-up, per phase (seconds; each first call includes its compile): building the envs and
   # the learner until the loop starts, the replay fill, the first train call, the first eval
   # (a fresh run's precompile ran inside the build: its wall time is its own phase's)
+  part("rest_s")
   startup: dict[str, Any] = dict(build_s=time.time() - t_start
-                                 - (early["pc"]["wall_s"] if early else 0.0))
+                                 - (early["pc"]["wall_s"] if early else 0.0), build_parts=parts)
   build_ct.__exit__()
   # per phase: jax's compile events inside it (tracing, lowering, XLA or a cache load)
   startup["compile"] = dict(build=build_ct.totals())
