@@ -301,9 +301,12 @@ def test_packed_losses_equal_the_plain_losses(layer_norm, normalize):
   batch = (tr, jax.random.normal(k[5], (b, 2, a)))
   params = (ts.q_params, noisy(ts.policy_params, k[6]), jnp.float32(-1.3))
   target_q = noisy(ts.q_params, k[7])
-  (v, parts), g = jax.value_and_grad(agent.losses, has_aux=True)(params, target_q, norm, batch)
-  (v_ref, parts_ref), g_ref = jax.value_and_grad(
-      functools.partial(_reference_losses, agent), has_aux=True)(params, target_q, norm, batch)
+  # each side jitted: one compiled program apiece (run op by op, the gradients' hundreds of
+  # primitives each compiled on their own cost ~40 s on a 2-core CPU)
+  (v, parts), g = jax.jit(jax.value_and_grad(agent.losses, has_aux=True))(
+      params, target_q, norm, batch)
+  (v_ref, parts_ref), g_ref = jax.jit(jax.value_and_grad(
+      functools.partial(_reference_losses, agent), has_aux=True))(params, target_q, norm, batch)
   np.testing.assert_allclose(v, v_ref, rtol=1e-5)
   for name in parts:
     np.testing.assert_allclose(parts[name], parts_ref[name], rtol=1e-5, atol=1e-6, err_msg=name)
