@@ -20,6 +20,7 @@ import functools
 import json
 import math
 import os
+import importlib.util
 import re
 import shutil
 import signal
@@ -421,7 +422,24 @@ def test_incomplete_and_corrupt_checkpoints(tmp_path):
 # train.py rejects bad input (before it builds anything)
 
 
-def test_train_py_rejects_bad_config_names_and_values(sub_env, tmp_path):
+def train_main(args, capfd, monkeypatch):
+  """``python train.py ARGS`` in this process: train.py's `main` (what its ``__main__`` runs,
+  exit status and all), for the cases that end before anything is built; returns (status,
+  stdout, stderr)."""
+  spec = importlib.util.spec_from_file_location("train_cli", REPO / "train.py")
+  cli = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(cli)
+  monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)  # main sets its own
+  capfd.readouterr()
+  try:
+    rc = cli.main([str(a) for a in args])
+  except SystemExit as e:  # argparse's errors
+    rc = e.code
+  out, err = capfd.readouterr()
+  return rc, out, err
+
+
+def test_train_py_rejects_bad_config_names_and_values(tmp_path, capfd, monkeypatch):
   cases = {
       "name": (["--config", "room_l9"], ["room_l9", "room_l1"]),
       "key": (["--config", "room_l1", "--set", "sac.num_env=8"], ["sac.num_env", "sac.num_envs"]),
@@ -429,16 +447,14 @@ def test_train_py_rejects_bad_config_names_and_values(sub_env, tmp_path):
       "bool": (["--config", "room_l1", "--set", "train.publish=3"], ["train.publish", "bool"]),
       "range": (["--config", "room_l1", "--set", "sac.num_envs=0"], ["sac.num_envs=0", "> 0"]),
   }
-  procs = {name: Proc(["train.py", *args, "--workdir", tmp_path / name], sub_env, tmp_path)
-           for name, (args, _) in cases.items()}
-  for name, (_, expect) in cases.items():
-    p = procs[name].result(timeout=300, ok=False)
-    assert p.returncode == 2, (name, p.stdout, p.stderr)
-    assert "Traceback" not in p.stderr, (name, p.stderr)
+  for name, (args, expect) in cases.items():
+    rc, out, err = train_main([*args, "--workdir", tmp_path / name], capfd, monkeypatch)
+    assert rc == 2, (name, out, err)
+    assert "Traceback" not in err, (name, err)
     for s in expect:
-      assert s in p.stderr, (name, s, p.stderr)
+      assert s in err, (name, s, err)
     assert not (tmp_path / name).exists(), name  # nothing was started
-    assert len(p.stderr.strip().splitlines()) == 1, (name, p.stderr)
+    assert len(err.strip().splitlines()) == 1, (name, err)
 
 
 # value -> what the one-line error must name; each would have crashed later (a ZeroDivisionError
@@ -734,8 +750,6 @@ def runs(first_run, work, sub_env):
   pool = concurrent.futures.ThreadPoolExecutor(1)
   out["stops"] = pool.submit(stop_and_resume, work / "stop", sub_env)
   pool.shutdown(wait=False)
-  # a second fresh run into the same workdir refuses (before it builds anything)
-  out["again"] = train_py(w["one"], ONE_RUN + REPLAY, sub_env)
   split1 = train_py(w["split"], SPLIT + REPLAY, sub_env)
   nobuf1 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env)
   map_file = work / "held_out.txt"
@@ -770,7 +784,6 @@ def runs(first_run, work, sub_env):
   out["nobuf_bad"] = bad
   nobuf2 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env, resume=True)
   out["split2"], out["nobuf2"] = split2.result(), nobuf2.result()
-  out["again"].result(ok=False)
   return out
 
 
@@ -828,12 +841,16 @@ def test_sigint_checkpoints_the_current_step_and_resume_goes_on_from_it(runs):
                          "stopped by SIGINT and resumed vs one run")
 
 
-def test_a_fresh_run_into_a_used_workdir_refuses(runs):
-  p = runs["again"]
-  assert p.returncode == 2, (p.returncode, p.stdout[-2000:], p.stderr[-3000:])
-  lines = p.stderr.strip().splitlines()
-  assert len(lines) == 1 and "is not empty" in lines[0], p.stderr
-  assert "--resume" in lines[0] and "--overwrite" in lines[0], p.stderr
+def test_a_fresh_run_into_a_used_workdir_refuses(runs, capfd, monkeypatch):
+  # a second fresh run into the one-process run's workdir refuses (before it builds anything)
+  args = ["--config", "room_l1", "--workdir", runs["dirs"]["one"], "--seed", "3"]
+  for s in TINY + ONE_RUN + REPLAY:
+    args += ["--set", s]
+  rc, out, err = train_main(args, capfd, monkeypatch)
+  assert rc == 2, (rc, out[-2000:], err[-3000:])
+  lines = err.strip().splitlines()
+  assert len(lines) == 1 and "is not empty" in lines[0], err
+  assert "--resume" in lines[0] and "--overwrite" in lines[0], err
 
 
 def test_overwrite_deletes_every_run_file_and_nothing_else(tmp_path):
