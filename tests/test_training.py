@@ -752,12 +752,6 @@ def runs(first_run, work, sub_env):
   pool.shutdown(wait=False)
   split1 = train_py(w["split"], SPLIT + REPLAY, sub_env)
   nobuf1 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env)
-  map_file = work / "held_out.txt"
-  map_file.write_text(HELD_OUT_MAP)
-  out["map_file"] = map_file
-  evaluate = ["-m", "relay_mjx.evaluate", "--run", w["one"], "--episodes", "8", "--json"]
-  out["eval_run"] = Proc(evaluate, sub_env, work)
-  out["eval_map"] = Proc(evaluate + ["--map", map_file], sub_env, work)
   split1.result()
   out["split1_eval"] = json.loads((w["split"] / "eval.json").read_text())
   # plant what a killed or confused run leaves behind: --resume must not take them
@@ -947,13 +941,22 @@ def test_train_py_end_to_end_outputs(runs):
   assert "room_l1: success" in runs["one"].stdout
 
 
-def test_evaluate_cli_on_run_and_held_out_map(runs):
-  res = json.loads(runs["eval_run"].result().stdout)  # stdout is the JSON alone
+def test_evaluate_cli_on_run_and_held_out_map(runs, tmp_path, capfd):
+  """``python -m relay_mjx.evaluate ... --json`` (its `main`, in this process: the module's own
+  subprocess runs are in tests/test_affordance.py) on the one-process run."""
+  from relay_mjx import evaluate
+  map_file = tmp_path / "held_out.txt"
+  map_file.write_text(HELD_OUT_MAP)
+  args = ["--run", str(runs["dirs"]["one"]), "--episodes", "8", "--json"]
+  capfd.readouterr()
+  assert evaluate.main(args) == 0
+  res = json.loads(capfd.readouterr().out)  # stdout is the JSON alone
   assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8 and res["lesson"] == 1
   assert res["map"] == "room"
-  res = json.loads(runs["eval_map"].result().stdout)
+  assert evaluate.main(args + ["--map", str(map_file)]) == 0
+  res = json.loads(capfd.readouterr().out)
   assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8
-  assert res["map"] == str(runs["map_file"])
+  assert res["map"] == str(map_file)
   assert np.isfinite(res["return"]) and res["nonfinite"] == 0
 
 
