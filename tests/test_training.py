@@ -728,11 +728,8 @@ EARLY: dict = {}  # runs started at module start that later fixtures pick up
 @pytest.fixture(scope="module", autouse=True)
 def first_run(work, sub_env):
   """Starts the one-process run at module start: the in-process tests overlap its compiles
-  (which fill the XLA cache the later runs reuse). The two-device run of the layouts tests needs
-  nothing else, so it starts now too. Kills what is left at the end."""
+  (which fill the XLA cache the later runs reuse). Kills what is left at the end."""
   one = train_py(work / "one", ONE_RUN + REPLAY, sub_env)
-  EARLY["two_to_one"] = train_py(work / "two_to_one", SPLIT + REPLAY + ["parallel.devices=2"],
-                                 two_devices(sub_env))
   yield one
   for proc in Proc.started:
     if proc.p.poll() is None:
@@ -754,6 +751,13 @@ def runs(first_run, work, sub_env):
   nobuf1 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env)
   split1.result()
   out["split1_eval"] = json.loads((w["split"] / "eval.json").read_text())
+  # the layouts tests' 1 -> 2 run starts from this checkpoint at K (its config and that alone)
+  b = work / "one_to_two"
+  (b / "checkpoints").mkdir(parents=True)
+  shutil.copyfile(w["split"] / "config.json", b / "config.json")
+  shutil.copytree(ckpt_dir(w["split"], K_STEPS), ckpt_dir(b, K_STEPS))
+  EARLY["one_to_two"] = train_py(b, SPLIT + REPLAY + ["parallel.devices=2"],
+                                 two_devices(sub_env), resume=True)
   # plant what a killed or confused run leaves behind: --resume must not take them
   good = ckpt_dir(w["split"], K_STEPS)
   partial = w["split"] / "checkpoints" / "step_999999999990"
@@ -1112,11 +1116,14 @@ def test_resume_without_replay_refills_and_keeps_counting(runs):
 
 
 # ---------------------------------------------------------------------------------------------
-# checkpoints across device layouts: written on two (forced CPU) devices, resumed on one, and
-# the reverse. Each ring keeps every row here (capacity 1000 > END_STEPS), so what a resumed run
-# holds at the end starts with exactly the re-laid-out rows of the checkpoint.
+# checkpoints across device layouts: written on one device and resumed on two (split's
+# checkpoint at K, to END_STEPS), then that run's two-device checkpoint at END_STEPS resumed on
+# one (to A_END_STEPS): one chain, with no fresh two-device run of its own. Each ring keeps every
+# row here (capacity 1000 > A_END_STEPS), so what a resumed run holds at the end starts with
+# exactly the re-laid-out rows of the checkpoint.
 
 TWO_DEVICES = "--xla_force_host_platform_device_count=2"
+A_END_STEPS = END_STEPS + 2 * PER_CALL  # the 2 -> 1 resume trains two calls on, as 1 -> 2 does
 
 
 def two_devices(sub_env):
@@ -1127,19 +1134,17 @@ def two_devices(sub_env):
 
 @pytest.fixture(scope="module")
 def layouts(runs, work, sub_env):
-  two = two_devices(sub_env)
   a, b = work / "two_to_one", work / "one_to_two"
-  first = EARLY["two_to_one"]  # started with the module (first_run)
-  # 1 -> 2 starts from the one-device split run's checkpoint at K (its config and that alone)
-  src = runs["dirs"]["split"]
-  (b / "checkpoints").mkdir(parents=True)
-  shutil.copyfile(src / "config.json", b / "config.json")
-  shutil.copytree(ckpt_dir(src, K_STEPS), ckpt_dir(b, K_STEPS))
-  b2 = train_py(b, SPLIT + REPLAY + ["parallel.devices=2"], two, resume=True)
-  first.result()
-  a_k = load_ckpt(a, K_STEPS)
-  a2 = train_py(a, SPLIT + REPLAY + ["parallel.devices=1"], sub_env, resume=True)
-  return dict(a=a, b=b, a_k=a_k, b_k=load_ckpt(b, K_STEPS), a2=a2.result(), b2=b2.result())
+  b2 = EARLY["one_to_two"].result()  # 1 -> 2, started by `runs` once split's K was there
+  # 2 -> 1 starts from that run's two-device checkpoint at END_STEPS (its config and that alone)
+  (a / "checkpoints").mkdir(parents=True)
+  shutil.copyfile(b / "config.json", a / "config.json")
+  shutil.copytree(ckpt_dir(b, END_STEPS), ckpt_dir(a, END_STEPS))
+  a2 = train_py(a, SPLIT + REPLAY + ["parallel.devices=1", f"train.num_timesteps={A_END_STEPS}"],
+                sub_env, resume=True)
+  return dict(a=a, b=b, a_saved=load_ckpt(a, END_STEPS), b_saved=load_ckpt(b, K_STEPS),
+              a_steps=(END_STEPS, A_END_STEPS), b_steps=(K_STEPS, END_STEPS),
+              a2=a2.result(), b2=b2)
 
 
 def _ring(d):
@@ -1150,23 +1155,24 @@ def _ring(d):
 
 @pytest.mark.parametrize("case,before,after", [("a", 2, 1), ("b", 1, 2)])
 def test_checkpoint_resumes_on_another_device_count(layouts, case, before, after):
-  wd, saved = layouts[case], layouts[f"{case}_k"]
+  wd, saved = layouts[case], layouts[f"{case}_saved"]
   proc = layouts[f"{case}2"]
-  assert json.loads((ckpt_dir(wd, K_STEPS) / ckpt.MARKER).read_text())["devices"] == before
+  start, stop = layouts[f"{case}_steps"]
+  assert json.loads((ckpt_dir(wd, start) / ckpt.MARKER).read_text())["devices"] == before
   assert saved["buffer"]["data"].shape[:2] == (before, 1000 // before)
   ev = json.loads((wd / "eval.json").read_text())
-  assert ev["resumed_from_step"] == K_STEPS and ev["env_steps"] == END_STEPS
+  assert ev["resumed_from_step"] == start and ev["env_steps"] == stop
   assert f"replay of {before} device(s) re-split over {after}" in proc.stdout
-  end = load_ckpt(wd, END_STEPS)
+  end = load_ckpt(wd, stop)
   ring = end["buffer"]
   assert ring["data"].shape[:2] == (after, 1000 // after)
-  np.testing.assert_array_equal(ring["sample_position"], [END_STEPS // after] * after)
+  np.testing.assert_array_equal(ring["sample_position"], [stop // after] * after)
   moved = sac.relayout_replay(_ring(saved["buffer"]), after)
   for t in range(after):  # the checkpoint's rows, dealt out, then what the resumed run added
     k = int(moved.sample_position[t])
     np.testing.assert_array_equal(ring["data"][t, :k], moved.data[t, :k])
   # the training state went on from the checkpoint's: same counters, then learning
-  assert int(end["ts"]["env_steps"]) == END_STEPS
+  assert int(end["ts"]["env_steps"]) == stop
   assert int(end["ts"]["grad_steps"]) == int(saved["ts"]["grad_steps"]) + 2 * 5 * 2
   assert differing(saved["ts"]["policy_params"], end["ts"]["policy_params"])
   # env states are global arrays: the checkpoint's, whatever the layout
