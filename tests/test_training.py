@@ -4,12 +4,15 @@ resume (in a new process), the train.py / evaluate CLIs.
 Compiling dominates on a 2-core CPU (~20-50 s per jitted MJX program), so:
 
 - the learner tests share one PointMass run (`pm_run`, in this process);
-- the end-to-end cases share one set of ``train.py`` / ``relay_mjx.evaluate`` subprocesses
-  (`runs`), all on the same tiny room_l1 settings, so their programs are identical and (through
-  the session's persistent XLA cache, passed to the subprocesses) compile once: the first run
-  pays, the others reuse it. The cache only changes compile time, never what runs.
+- the end-to-end cases share one set of ``train.py`` subprocesses (`runs`, `layouts`), all on
+  the same tiny room_l1 settings, so their programs are identical and (through the session's
+  persistent XLA cache, passed to the subprocesses) compile once: the first run pays, the others
+  reuse it. The cache only changes compile time, never what runs. A run's directory serves every
+  test that reads it; one that a later run must start from is copied (the device-layout chain).
 - that first run starts with the module (`first_run`, autouse) and compiles while the in-process
   tests run; the later subprocesses start as soon as what they need exists.
+- what ends before anything is built (train.py's refusals) or needs no process of its own (the
+  evaluate CLI on a finished run) calls the CLI's ``main`` in this process.
 """
 
 from __future__ import annotations
@@ -17,10 +20,10 @@ from __future__ import annotations
 import ast
 import concurrent.futures
 import functools
+import importlib.util
 import json
 import math
 import os
-import importlib.util
 import re
 import shutil
 import signal
