@@ -4,12 +4,15 @@ resume (in a new process), the train.py / evaluate CLIs.
 Compiling dominates on a 2-core CPU (~20-50 s per jitted MJX program), so:
 
 - the learner tests share one PointMass run (`pm_run`, in this process);
-- the end-to-end cases share one set of ``train.py`` / ``relay_mjx.evaluate`` subprocesses
-  (`runs`), all on the same tiny room_l1 settings, so their programs are identical and (through
-  the session's persistent XLA cache, passed to the subprocesses) compile once: the first run
-  pays, the others reuse it. The cache only changes compile time, never what runs.
+- the end-to-end cases share one set of ``train.py`` subprocesses (`runs`, `layouts`), all on
+  the same tiny room_l1 settings, so their programs are identical and (through the session's
+  persistent XLA cache, passed to the subprocesses) compile once: the first run pays, the others
+  reuse it. The cache only changes compile time, never what runs. A run's directory serves every
+  test that reads it; one that a later run must start from is copied (the device-layout chain).
 - that first run starts with the module (`first_run`, autouse) and compiles while the in-process
   tests run; the later subprocesses start as soon as what they need exists.
+- what ends before anything is built (train.py's refusals) or needs no process of its own (the
+  evaluate CLI on a finished run) calls the CLI's ``main`` in this process.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import ast
 import concurrent.futures
 import functools
+import importlib.util
 import json
 import math
 import os
@@ -307,9 +311,12 @@ def test_packed_losses_equal_the_plain_losses(layer_norm, normalize):
   batch = (tr, jax.random.normal(k[5], (b, 2, a)))
   params = (ts.q_params, noisy(ts.policy_params, k[6]), jnp.float32(-1.3))
   target_q = noisy(ts.q_params, k[7])
-  (v, parts), g = jax.value_and_grad(agent.losses, has_aux=True)(params, target_q, norm, batch)
-  (v_ref, parts_ref), g_ref = jax.value_and_grad(
-      functools.partial(_reference_losses, agent), has_aux=True)(params, target_q, norm, batch)
+  # each side jitted: one compiled program apiece (run op by op, the gradients' hundreds of
+  # primitives each compiled on their own cost ~40 s on a 2-core CPU)
+  (v, parts), g = jax.jit(jax.value_and_grad(agent.losses, has_aux=True))(
+      params, target_q, norm, batch)
+  (v_ref, parts_ref), g_ref = jax.jit(jax.value_and_grad(
+      functools.partial(_reference_losses, agent), has_aux=True))(params, target_q, norm, batch)
   np.testing.assert_allclose(v, v_ref, rtol=1e-5)
   for name in parts:
     np.testing.assert_allclose(parts[name], parts_ref[name], rtol=1e-5, atol=1e-6, err_msg=name)
@@ -424,7 +431,24 @@ def test_incomplete_and_corrupt_checkpoints(tmp_path):
 # train.py rejects bad input (before it builds anything)
 
 
-def test_train_py_rejects_bad_config_names_and_values(sub_env, tmp_path):
+def train_main(args, capfd, monkeypatch):
+  """``python train.py ARGS`` in this process: train.py's `main` (what its ``__main__`` runs,
+  exit status and all), for the cases that end before anything is built; returns (status,
+  stdout, stderr)."""
+  spec = importlib.util.spec_from_file_location("train_cli", REPO / "train.py")
+  cli = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(cli)
+  monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)  # main sets its own
+  capfd.readouterr()
+  try:
+    rc = cli.main([str(a) for a in args])
+  except SystemExit as e:  # argparse's errors
+    rc = e.code
+  out, err = capfd.readouterr()
+  return rc, out, err
+
+
+def test_train_py_rejects_bad_config_names_and_values(tmp_path, capfd, monkeypatch):
   cases = {
       "name": (["--config", "room_l9"], ["room_l9", "room_l1"]),
       "key": (["--config", "room_l1", "--set", "sac.num_env=8"], ["sac.num_env", "sac.num_envs"]),
@@ -432,16 +456,14 @@ def test_train_py_rejects_bad_config_names_and_values(sub_env, tmp_path):
       "bool": (["--config", "room_l1", "--set", "train.publish=3"], ["train.publish", "bool"]),
       "range": (["--config", "room_l1", "--set", "sac.num_envs=0"], ["sac.num_envs=0", "> 0"]),
   }
-  procs = {name: Proc(["train.py", *args, "--workdir", tmp_path / name], sub_env, tmp_path)
-           for name, (args, _) in cases.items()}
-  for name, (_, expect) in cases.items():
-    p = procs[name].result(timeout=300, ok=False)
-    assert p.returncode == 2, (name, p.stdout, p.stderr)
-    assert "Traceback" not in p.stderr, (name, p.stderr)
+  for name, (args, expect) in cases.items():
+    rc, out, err = train_main([*args, "--workdir", tmp_path / name], capfd, monkeypatch)
+    assert rc == 2, (name, out, err)
+    assert "Traceback" not in err, (name, err)
     for s in expect:
-      assert s in p.stderr, (name, s, p.stderr)
+      assert s in err, (name, s, err)
     assert not (tmp_path / name).exists(), name  # nothing was started
-    assert len(p.stderr.strip().splitlines()) == 1, (name, p.stderr)
+    assert len(err.strip().splitlines()) == 1, (name, err)
 
 
 # value -> what the one-line error must name; each would have crashed later (a ZeroDivisionError
@@ -715,11 +737,8 @@ EARLY: dict = {}  # runs started at module start that later fixtures pick up
 @pytest.fixture(scope="module", autouse=True)
 def first_run(work, sub_env):
   """Starts the one-process run at module start: the in-process tests overlap its compiles
-  (which fill the XLA cache the later runs reuse). The two-device run of the layouts tests needs
-  nothing else, so it starts now too. Kills what is left at the end."""
+  (which fill the XLA cache the later runs reuse). Kills what is left at the end."""
   one = train_py(work / "one", ONE_RUN + REPLAY, sub_env)
-  EARLY["two_to_one"] = train_py(work / "two_to_one", SPLIT + REPLAY + ["parallel.devices=2"],
-                                 two_devices(sub_env))
   yield one
   for proc in Proc.started:
     if proc.p.poll() is None:
@@ -737,18 +756,17 @@ def runs(first_run, work, sub_env):
   pool = concurrent.futures.ThreadPoolExecutor(1)
   out["stops"] = pool.submit(stop_and_resume, work / "stop", sub_env)
   pool.shutdown(wait=False)
-  # a second fresh run into the same workdir refuses (before it builds anything)
-  out["again"] = train_py(w["one"], ONE_RUN + REPLAY, sub_env)
   split1 = train_py(w["split"], SPLIT + REPLAY, sub_env)
   nobuf1 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env)
-  map_file = work / "held_out.txt"
-  map_file.write_text(HELD_OUT_MAP)
-  out["map_file"] = map_file
-  evaluate = ["-m", "relay_mjx.evaluate", "--run", w["one"], "--episodes", "8", "--json"]
-  out["eval_run"] = Proc(evaluate, sub_env, work)
-  out["eval_map"] = Proc(evaluate + ["--map", map_file], sub_env, work)
   split1.result()
   out["split1_eval"] = json.loads((w["split"] / "eval.json").read_text())
+  # the layouts tests' 1 -> 2 run starts from this checkpoint at K (its config and that alone)
+  b = work / "one_to_two"
+  (b / "checkpoints").mkdir(parents=True)
+  shutil.copyfile(w["split"] / "config.json", b / "config.json")
+  shutil.copytree(ckpt_dir(w["split"], K_STEPS), ckpt_dir(b, K_STEPS))
+  EARLY["one_to_two"] = train_py(b, SPLIT + REPLAY + ["parallel.devices=2"],
+                                 two_devices(sub_env), resume=True)
   # plant what a killed or confused run leaves behind: --resume must not take them
   good = ckpt_dir(w["split"], K_STEPS)
   partial = w["split"] / "checkpoints" / "step_999999999990"
@@ -773,7 +791,6 @@ def runs(first_run, work, sub_env):
   out["nobuf_bad"] = bad
   nobuf2 = train_py(w["nobuf"], SPLIT + NO_REPLAY, sub_env, resume=True)
   out["split2"], out["nobuf2"] = split2.result(), nobuf2.result()
-  out["again"].result(ok=False)
   return out
 
 
@@ -831,12 +848,16 @@ def test_sigint_checkpoints_the_current_step_and_resume_goes_on_from_it(runs):
                          "stopped by SIGINT and resumed vs one run")
 
 
-def test_a_fresh_run_into_a_used_workdir_refuses(runs):
-  p = runs["again"]
-  assert p.returncode == 2, (p.returncode, p.stdout[-2000:], p.stderr[-3000:])
-  lines = p.stderr.strip().splitlines()
-  assert len(lines) == 1 and "is not empty" in lines[0], p.stderr
-  assert "--resume" in lines[0] and "--overwrite" in lines[0], p.stderr
+def test_a_fresh_run_into_a_used_workdir_refuses(runs, capfd, monkeypatch):
+  # a second fresh run into the one-process run's workdir refuses (before it builds anything)
+  args = ["--config", "room_l1", "--workdir", runs["dirs"]["one"], "--seed", "3"]
+  for s in TINY + ONE_RUN + REPLAY:
+    args += ["--set", s]
+  rc, out, err = train_main(args, capfd, monkeypatch)
+  assert rc == 2, (rc, out[-2000:], err[-3000:])
+  lines = err.strip().splitlines()
+  assert len(lines) == 1 and "is not empty" in lines[0], err
+  assert "--resume" in lines[0] and "--overwrite" in lines[0], err
 
 
 def test_overwrite_deletes_every_run_file_and_nothing_else(tmp_path):
@@ -938,13 +959,22 @@ def test_train_py_end_to_end_outputs(runs):
   assert "room_l1: success" in runs["one"].stdout
 
 
-def test_evaluate_cli_on_run_and_held_out_map(runs):
-  res = json.loads(runs["eval_run"].result().stdout)  # stdout is the JSON alone
+def test_evaluate_cli_on_run_and_held_out_map(runs, tmp_path, capfd):
+  """``python -m relay_mjx.evaluate ... --json`` (its `main`, in this process: the module's own
+  subprocess runs are in tests/test_affordance.py) on the one-process run."""
+  from relay_mjx import evaluate
+  map_file = tmp_path / "held_out.txt"
+  map_file.write_text(HELD_OUT_MAP)
+  args = ["--run", str(runs["dirs"]["one"]), "--episodes", "8", "--json"]
+  capfd.readouterr()
+  assert evaluate.main(args) == 0
+  res = json.loads(capfd.readouterr().out)  # stdout is the JSON alone
   assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8 and res["lesson"] == 1
   assert res["map"] == "room"
-  res = json.loads(runs["eval_map"].result().stdout)
+  assert evaluate.main(args + ["--map", str(map_file)]) == 0
+  res = json.loads(capfd.readouterr().out)
   assert 0.0 <= res["success"] <= 1.0 and res["episodes"] == 8
-  assert res["map"] == str(runs["map_file"])
+  assert res["map"] == str(map_file)
   assert np.isfinite(res["return"]) and res["nonfinite"] == 0
 
 
@@ -1100,11 +1130,14 @@ def test_resume_without_replay_refills_and_keeps_counting(runs):
 
 
 # ---------------------------------------------------------------------------------------------
-# checkpoints across device layouts: written on two (forced CPU) devices, resumed on one, and
-# the reverse. Each ring keeps every row here (capacity 1000 > END_STEPS), so what a resumed run
-# holds at the end starts with exactly the re-laid-out rows of the checkpoint.
+# checkpoints across device layouts: written on one device and resumed on two (split's
+# checkpoint at K, to END_STEPS), then that run's two-device checkpoint at END_STEPS resumed on
+# one (to A_END_STEPS): one chain, with no fresh two-device run of its own. Each ring keeps every
+# row here (capacity 1000 > A_END_STEPS), so what a resumed run holds at the end starts with
+# exactly the re-laid-out rows of the checkpoint.
 
 TWO_DEVICES = "--xla_force_host_platform_device_count=2"
+A_END_STEPS = END_STEPS + 2 * PER_CALL  # the 2 -> 1 resume trains two calls on, as 1 -> 2 does
 
 
 def two_devices(sub_env):
@@ -1115,19 +1148,17 @@ def two_devices(sub_env):
 
 @pytest.fixture(scope="module")
 def layouts(runs, work, sub_env):
-  two = two_devices(sub_env)
   a, b = work / "two_to_one", work / "one_to_two"
-  first = EARLY["two_to_one"]  # started with the module (first_run)
-  # 1 -> 2 starts from the one-device split run's checkpoint at K (its config and that alone)
-  src = runs["dirs"]["split"]
-  (b / "checkpoints").mkdir(parents=True)
-  shutil.copyfile(src / "config.json", b / "config.json")
-  shutil.copytree(ckpt_dir(src, K_STEPS), ckpt_dir(b, K_STEPS))
-  b2 = train_py(b, SPLIT + REPLAY + ["parallel.devices=2"], two, resume=True)
-  first.result()
-  a_k = load_ckpt(a, K_STEPS)
-  a2 = train_py(a, SPLIT + REPLAY + ["parallel.devices=1"], sub_env, resume=True)
-  return dict(a=a, b=b, a_k=a_k, b_k=load_ckpt(b, K_STEPS), a2=a2.result(), b2=b2.result())
+  b2 = EARLY["one_to_two"].result()  # 1 -> 2, started by `runs` once split's K was there
+  # 2 -> 1 starts from that run's two-device checkpoint at END_STEPS (its config and that alone)
+  (a / "checkpoints").mkdir(parents=True)
+  shutil.copyfile(b / "config.json", a / "config.json")
+  shutil.copytree(ckpt_dir(b, END_STEPS), ckpt_dir(a, END_STEPS))
+  a2 = train_py(a, SPLIT + REPLAY + ["parallel.devices=1", f"train.num_timesteps={A_END_STEPS}"],
+                sub_env, resume=True)
+  return dict(a=a, b=b, a_saved=load_ckpt(a, END_STEPS), b_saved=load_ckpt(b, K_STEPS),
+              a_steps=(END_STEPS, A_END_STEPS), b_steps=(K_STEPS, END_STEPS),
+              a2=a2.result(), b2=b2)
 
 
 def _ring(d):
@@ -1138,23 +1169,24 @@ def _ring(d):
 
 @pytest.mark.parametrize("case,before,after", [("a", 2, 1), ("b", 1, 2)])
 def test_checkpoint_resumes_on_another_device_count(layouts, case, before, after):
-  wd, saved = layouts[case], layouts[f"{case}_k"]
+  wd, saved = layouts[case], layouts[f"{case}_saved"]
   proc = layouts[f"{case}2"]
-  assert json.loads((ckpt_dir(wd, K_STEPS) / ckpt.MARKER).read_text())["devices"] == before
+  start, stop = layouts[f"{case}_steps"]
+  assert json.loads((ckpt_dir(wd, start) / ckpt.MARKER).read_text())["devices"] == before
   assert saved["buffer"]["data"].shape[:2] == (before, 1000 // before)
   ev = json.loads((wd / "eval.json").read_text())
-  assert ev["resumed_from_step"] == K_STEPS and ev["env_steps"] == END_STEPS
+  assert ev["resumed_from_step"] == start and ev["env_steps"] == stop
   assert f"replay of {before} device(s) re-split over {after}" in proc.stdout
-  end = load_ckpt(wd, END_STEPS)
+  end = load_ckpt(wd, stop)
   ring = end["buffer"]
   assert ring["data"].shape[:2] == (after, 1000 // after)
-  np.testing.assert_array_equal(ring["sample_position"], [END_STEPS // after] * after)
+  np.testing.assert_array_equal(ring["sample_position"], [stop // after] * after)
   moved = sac.relayout_replay(_ring(saved["buffer"]), after)
   for t in range(after):  # the checkpoint's rows, dealt out, then what the resumed run added
     k = int(moved.sample_position[t])
     np.testing.assert_array_equal(ring["data"][t, :k], moved.data[t, :k])
   # the training state went on from the checkpoint's: same counters, then learning
-  assert int(end["ts"]["env_steps"]) == END_STEPS
+  assert int(end["ts"]["env_steps"]) == stop
   assert int(end["ts"]["grad_steps"]) == int(saved["ts"]["grad_steps"]) + 2 * 5 * 2
   assert differing(saved["ts"]["policy_params"], end["ts"]["policy_params"])
   # env states are global arrays: the checkpoint's, whatever the layout
