@@ -43,7 +43,8 @@ TARGETS = {
 
 def _src(r, path):
   return dict(file=os.path.relpath(path, os.path.join(RES, "..")), device=r.get("device"),
-              commit=r.get("commit"), command=r.get("command"))
+              commit=r.get("commit"), command=r.get("command"),
+              **({"xla_flags": r["xla_flags"]} if r.get("xla_flags") else {}))
 
 
 def _sac_scaling() -> list[dict]:
@@ -147,6 +148,7 @@ def _sweeps(out: dict) -> None:
   compile cache and stopped at the config's own target count there and in the Brax ratio:
   the targets count compiles, and a lower target is another task."""
   fastest = {}  # (config, learner) -> its fastest point
+  unreached = {}  # (config, learner) -> the longest cold point that ran out of its budget
   fastest_warm = {}  # config -> our fastest point that started with the compile cache filled
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
@@ -166,6 +168,12 @@ def _sweeps(out: dict) -> None:
     target = _default_target(r["config"])
     for p in r["points"]:
       t = p.get("time_to_success_s")
+      if (t is None and p.get("stopped_by") == "wall_time" and not p.get("cache_entries_before")
+          and p.get("target_success", target) == target):
+        key = (r["config"], learner)
+        if key not in unreached or p["wall_time_s"] > unreached[key]["wall_time_s"]:
+          unreached[key] = dict(wall_time_s=p["wall_time_s"], success=p.get("success"),
+                                env_steps=p.get("env_steps"), seed=p["seed"], **_src(r, path))
       if t is None or p.get("target_success", target) != target:
         continue  # not reached, or another target
       point = dict(
@@ -205,6 +213,10 @@ def _sweeps(out: dict) -> None:
                           w["config"] == name and w["learner"] == "brax"
                           for w in out["time_to_success_sweeps"])
                       else "no Brax sweep yet (time_to_success.py --learner brax)")
+      miss = unreached.get((name, "brax"))
+      if miss:  # Brax ran that long without reaching it: the ratio is at least this
+        out[key].update(at_least=round(miss["wall_time_s"] / ours["value"], 2),
+                        ours_s=ours["value"], ours_file=ours["file"], brax_unreached=miss)
 
 
 def main() -> int:
@@ -226,7 +238,7 @@ def main() -> int:
       v, _ = _load(os.path.basename(path))  # the same comparison under other XLA flags
       out.setdefault("sac_vs_brax_variants", []).append(dict(
           value=v.get("sps_ratio_ours_over_brax"), ours_sps=v["ours"].get("sps"),
-          brax_sps=v["brax"].get("sps"), xla_flags=v.get("xla_flags"), **_src(v, path)))
+          brax_sps=v["brax"].get("sps"), **{"xla_flags": None, **_src(v, path)}))
   else:
     out["sac_vs_brax_sps_ratio"] = dict(value=None, why="no GPU run of benchmarks/sac_throughput.py yet")
   prof = [(r.get("date", ""), p, r) for p in glob.glob(os.path.join(RES, "env_throughput_gpu*.json"))

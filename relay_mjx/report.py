@@ -141,6 +141,9 @@ def table() -> str:
     for key, f in shown_figs.items():
       v = f.get("value")
       shown = "-" if v is None else (f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2f}")
+      if v is None and f.get("at_least") is not None:  # a bound: the other ran out of budget
+        shown = f">= {f['at_least']:.2f} (unreached)"
+        f = {**f, **{k: f["brax_unreached"].get(k) for k in ("device", "commit", "file")}}
       if f.get("impl"):
         shown += f" (MJX-{'Warp' if f['impl'] == 'warp' else 'JAX'})"
       met = "-" if f.get("met") is None else ("yes" if f["met"] else "no")
@@ -326,7 +329,8 @@ def _sweep_tables(figs) -> str:
     lines = [f"Time to a confirmed {w['config']} success{who} per setting"
              + (f" (with `{fixed}`)" if fixed else "") + " (median over seeds "
              f"{w['seeds']}, budget {w['budget_s']:.0f} s each, compiles included; "
-             f"`{w['file']}`, {w.get('device', '-')}):", "",
+             + (f"`XLA_FLAGS={w['xla_flags']}`; " if w.get("xla_flags") else "")
+             + f"`{w['file']}`, {w.get('device', '-')}):", "",
              "| setting | seeds reached | median time to success | median start-up |",
              "|---|---|---|---|"]
     if "shared" in w.get("compile_cache", ""):

@@ -252,6 +252,18 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   assert (row["median_startup_s"], row["median_startup_warm_s"]) == (35.5, 31.5)
   assert "room_l3_time_to_success_s_fastest_sweep_point" not in out  # no room_l3 sweep
   assert out["room_l1_time_to_success_ratio_brax_over_ours"]["value"] is None  # no Brax sweep
+  # a Brax sweep that ran out of its budget: no ratio, but a bound from its longest cold run
+  # (a warm one, and one at another target, bound nothing)
+  miss = dict(sweep([], [("512", None)], [1.0]), learner="brax")
+  p0 = dict(miss["points"][0], stopped_by="wall_time", wall_time_s=150.0, success=0.0)
+  miss["points"] = [p0, dict(p0, wall_time_s=400.0, cache_entries_before=3),
+                    dict(p0, wall_time_s=500.0, target_success=0.5)]
+  (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(miss))
+  out = {}
+  ps._sweeps(out)
+  ratio = out["room_l1_time_to_success_ratio_brax_over_ours"]
+  assert ratio["value"] is None and ratio["at_least"] == 3.0, ratio  # 150 s over our 50 s
+  assert ratio["brax_unreached"]["wall_time_s"] == 150.0
   # Brax's stock SAC's sweep: its fastest point over ours, and never ours' figure
   brax = dict(sweep([], [("256", 100.0), ("512", 60.0)], [1.0, 1.0]), learner="brax")
   (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(brax))

@@ -216,6 +216,13 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
   assert done["programs_asked"] == ["train", "eval_8", "eval_16", "fill", "init_state",
                                     "init_envs"]
   assert done["programs"] >= 6 and done["backend_compile_s"] > 0, done
+  # each program's lowering ends in the order asked, and its compile after it, within the wall
+  line = done["programs_timeline"]
+  assert list(line) == done["programs_asked"], line
+  lowered = [line[n]["lowered_s"] for n in line]
+  assert lowered == sorted(lowered), line
+  assert all(0 <= t["lowered_s"] <= t["compiled_s"] <= done["wall_s"] + 0.01
+             for t in line.values()), line
   with CompileTimes() as ct:
     ts, es, bs = agent.init(key)
     assert loop._shapes((ts, es, bs)) == loop._shapes(state)
@@ -931,7 +938,7 @@ def test_train_py_end_to_end_outputs(runs):
   st = dict(ev["startup"])
   compiled = st.pop("compile")
   parts = st.pop("build_parts")  # the build's parts add up to it
-  assert set(parts) == {"backend_s", "envs_s", "init_s", "rest_s"}, parts
+  assert set(parts) == {"backend_s", "envs_s", "init_s", "state_s", "logs_s"}, parts
   assert all(v >= 0 for v in parts.values()) and parts["envs_s"] > 0, parts
   assert abs(sum(parts.values()) - st["build_s"]) < 0.05, (parts, st["build_s"])
   assert set(st) == {"build_s", "precompile_s", "replay_fill_s", "first_train_call_s",

@@ -314,12 +314,24 @@ def precompile(jobs: list[tuple[str, Callable[[], Any]]]) -> dict[str, Any]:
   and the compile events (`compile_cache.CompileTimes`); the first calls then compile nothing."""
   from concurrent.futures import ThreadPoolExecutor
   t0 = time.time()
+  # per program, seconds from the start: when its lowering ended and when its compile did (the
+  # last to end is the critical path)
+  when: dict[str, dict[str, float]] = {}
+
+  def compile_one(name, lowered):
+    lowered.compile()
+    when[name]["compiled_s"] = round(time.time() - t0, 2)
+
   with compile_cache.CompileTimes() as ct, ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-    pending = [pool.submit(lower().compile) for _, lower in jobs]
+    pending = []
+    for name, lower in jobs:
+      lowered = lower()
+      when[name] = dict(lowered_s=round(time.time() - t0, 2))
+      pending.append(pool.submit(compile_one, name, lowered))
     for f in pending:
       f.result()
   return dict(wall_s=round(time.time() - t0, 2), programs_asked=[n for n, _ in jobs],
-              **ct.totals())
+              **ct.totals(), programs_timeline=when)
 
 
 def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explore: bool,
@@ -406,8 +418,8 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   budgets = tuple(cfg.curriculum.budget_s) or tuple(
       cfg.train.max_wall_time_s / len(lessons) for _ in lessons)
   # the build's parts (seconds): the accelerator's start (jax's first array), the envs and the
-  # learner, the state's init (with the trace of its shapes for the precompile), the rest (a
-  # restore, a warm start, placing the state, logs)
+  # learner, the state's init (with the trace of its shapes for the precompile), the state's
+  # restore, warm start, affordance net and placement on the mesh, and the logs and provenance
   parts, t_part = {}, time.time()
 
   def part(name):
@@ -472,6 +484,8 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   if agent.aux is not None and restored_from is None:
     ts = _prepare_affordance(cfg, lessons, agent, ts, workdir, jax.random.fold_in(key, 0xAF))
   ts, env_state, buffer_state = agent.shard(ts, env_state, buffer_state)
+  jax.block_until_ready((ts, env_state, buffer_state))
+  part("state_s")
   log = _Logger(workdir, upto=restored_from)
   prov = provenance.provenance(command)
   # every evaluation of the run, those of the processes before a resume included
@@ -483,7 +497,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   # start-up, per phase (seconds; each first call includes its compile): building the envs and
   # the learner until the loop starts, the replay fill, the first train call, the first eval
   # (a fresh run's precompile ran inside the build: its wall time is its own phase's)
-  part("rest_s")
+  part("logs_s")
   startup: dict[str, Any] = dict(build_s=time.time() - t_start
                                  - (early["pc"]["wall_s"] if early else 0.0), build_parts=parts)
   build_ct.__exit__()
