@@ -148,7 +148,7 @@ def _sweeps(out: dict) -> None:
   compile cache and stopped at the config's own target count there and in the Brax ratio:
   the targets count compiles, and a lower target is another task."""
   fastest = {}  # (config, learner) -> its fastest point
-  unreached = {}  # (config, learner) -> the longest cold point that ran out of its budget
+  unreached = {}  # (config, learner) -> its unreached points (None: no bound) and warm hits
   fastest_warm = {}  # config -> our fastest point that started with the compile cache filled
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
@@ -157,6 +157,8 @@ def _sweeps(out: dict) -> None:
       mine = [p for p in r["points"] if p["setting"] == row["setting"]]
       row["median_startup_s"] = _median([startup_s(p) for p in mine
                                          if not p.get("cache_entries_before")])
+      # how its points ended (the target, the budget, the step count; "error": failed or cut)
+      row["stopped_by"] = sorted({p.get("stopped_by") or "error" for p in mine})
       warm = [startup_s(p) for p in mine if p.get("cache_entries_before")]
       if warm:  # points that found a shared cache filled
         row["median_startup_warm_s"] = _median(warm)
@@ -168,12 +170,17 @@ def _sweeps(out: dict) -> None:
     target = _default_target(r["config"])
     for p in r["points"]:
       t = p.get("time_to_success_s")
-      if (t is None and p.get("stopped_by") == "wall_time" and not p.get("cache_entries_before")
-          and p.get("target_success", target) == target):
+      if t is None and p.get("target_success", target) == target:
+        # unreached: a run that ended by its budget or its step count did not reach the target
+        # in its wall time; one that failed or was cut bounds nothing (None)
         key = (r["config"], learner)
-        if key not in unreached or p["wall_time_s"] > unreached[key]["wall_time_s"]:
-          unreached[key] = dict(wall_time_s=p["wall_time_s"], success=p.get("success"),
-                                env_steps=p.get("env_steps"), seed=p["seed"], **_src(r, path))
+        ended = p.get("stopped_by") in ("wall_time", "num_timesteps") and not p.get("error")
+        miss = dict(wall_time_s=p["wall_time_s"], success=p.get("success"),
+                    env_steps=p.get("env_steps"), seed=p["seed"],
+                    warm=bool(p.get("cache_entries_before")), **_src(r, path)) if ended else None
+        unreached.setdefault(key, []).append(miss)
+      elif t is not None and p.get("cache_entries_before"):
+        unreached.setdefault((r["config"], learner), []).append("warm reached")
       if t is None or p.get("target_success", target) != target:
         continue  # not reached, or another target
       point = dict(
@@ -213,10 +220,17 @@ def _sweeps(out: dict) -> None:
                           w["config"] == name and w["learner"] == "brax"
                           for w in out["time_to_success_sweeps"])
                       else "no Brax sweep yet (time_to_success.py --learner brax)")
-      miss = unreached.get((name, "brax"))
-      if miss:  # Brax ran that long without reaching it: the ratio is at least this
+      # no Brax point reached it: Brax's fastest time is above the shortest wall time any of
+      # its points ran without reaching it, so the ratio is at least that over ours. Only
+      # where every point bounds it (cold, ended by budget or steps; no warm point reached).
+      misses = unreached.get((name, "brax"), [])
+      cold = [m for m in misses if isinstance(m, dict) and not m["warm"]]
+      if cold and all(isinstance(m, dict) for m in misses):
+        miss = min(cold, key=lambda m: m["wall_time_s"])
         out[key].update(at_least=round(miss["wall_time_s"] / ours["value"], 2),
-                        ours_s=ours["value"], ours_file=ours["file"], brax_unreached=miss)
+                        ours_s=ours["value"], ours_file=ours["file"], brax_unreached=miss,
+                        ours_xla_flags=ours.get("xla_flags"),
+                        brax_xla_flags=miss.get("xla_flags"))
 
 
 def main() -> int:

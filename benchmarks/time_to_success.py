@@ -114,17 +114,20 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       _end(proc)
       raise Cut(dict(error="interrupted: the sweep was stopped during this point",
                      process_wall_s=round(time.time() - t, 1),
-                     curve=eval_curve(os.path.join(wd, "metrics.csv"))))
+                     curve=eval_curve(os.path.join(wd, "metrics.csv")),
+                     train_curve=train_curve(os.path.join(wd, "train.csv"))))
     wall = time.time() - t
     if proc.returncode != 0:
       tail = (stderr or stdout).strip().splitlines()[-3:]
       return dict(error=f"{os.path.basename(script)} exited {proc.returncode}: " + " | ".join(tail),
-                  process_wall_s=round(wall, 1))
+                  process_wall_s=round(wall, 1),
+                  train_curve=train_curve(os.path.join(wd, "train.csv")))
     with open(os.path.join(wd, "eval.json"), encoding="utf-8") as f:
       ev = json.load(f)
     if ev.get("error"):  # a Brax run that failed writes its error instead of a result
       return dict(error=ev["error"], process_wall_s=round(wall, 1))
     curve = eval_curve(os.path.join(wd, "metrics.csv"))
+    trained = train_curve(os.path.join(wd, "train.csv"))
   finally:
     shutil.rmtree(tmp, ignore_errors=True)
   first = ev.get("first_success_at_target")
@@ -138,7 +141,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       checkpoint_s=ev.get("checkpoint_s"),
       env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
       cache_entries_before=entries_before,
-      target_success=ev["config"]["train"]["target_success"], curve=curve)
+      target_success=ev["config"]["train"]["target_success"], curve=curve, train_curve=trained)
 
 
 class Cut(Exception):
@@ -175,6 +178,35 @@ def eval_curve(path: str) -> list[list[float]]:
              round(float(r["success"]), 4), int(float(r.get("confirm") or 0)),
              round(float(r["train_success"]), 4) if r.get("train_success") else None]
             for r in csv.DictReader(f)]
+
+
+TRAIN_CURVE_ROWS = 200  # at most this many rows of a point's train curve (evenly thinned)
+
+
+def train_curve(path: str) -> list[list[float | None]]:
+  """A run's train calls (its train.csv) as ``[env_steps, wall_time_s, episode_success,
+  alpha, critic_loss]`` rows: what the training did between evaluations, as a collapse or a
+  stall far from the target shows there only. At most `TRAIN_CURVE_ROWS` (every k-th and the
+  last); empty where the learner writes no train.csv. Read with csv, as `eval_curve`."""
+  if not os.path.exists(path):
+    return []
+  num = lambda v, d=4: round(float(v), d) if v not in (None, "") else None
+  rows = []
+  with open(path, encoding="utf-8", newline="") as f:
+    reader = csv.DictReader(f)
+    for r in reader:
+      if r.get(reader.fieldnames[-1]) is None:  # a killed process's half-written last line
+        continue
+      try:
+        rows.append([int(float(r["env_steps"])), num(r["wall_time_s"], 1),
+                     num(r["episode_success"]), num(r.get("alpha"), 6),
+                     num(r.get("critic_loss"), 6)])
+      except (KeyError, TypeError, ValueError):  # a field that is not a number
+        continue
+  k = -(-len(rows) // TRAIN_CURVE_ROWS)
+  if k <= 1:
+    return rows
+  return [rows[i] for i in range(0, len(rows) - 1, k)][:TRAIN_CURVE_ROWS - 1] + rows[-1:]
 
 
 def summarise(points: list[dict[str, Any]], settings: list[dict[str, str]],

@@ -113,6 +113,40 @@ def plot_learning_curves(panels, png_path: str | None = None):
   return fig
 
 
+def plot_scaling(rows, budget_s: float, title: str, png_path: str | None = None):
+  """Time to a confirmed success against the number of parallel envs: ``rows`` are
+  ``(num_envs, median seconds or None, seeds reached, seeds run, how its unreached points
+  ended)``; a setting no seed reached is drawn as an x at ``budget_s``, labelled with how its
+  runs ended (its budget, its step count). Returns the figure (saved to ``png_path`` if given,
+  then closed)."""
+  fig, ax = plt.subplots(figsize=(5.0, 3.4))
+  rows = sorted(rows, key=lambda r: r[0])
+  hit = [(n, t) for n, t, *_ in rows if t is not None]
+  if hit:
+    ax.plot(*zip(*hit), "-o", label="median time to success (seeds that reached it)")
+  miss = [n for n, t, *_ in rows if t is None]
+  if miss:
+    ax.plot(miss, [budget_s] * len(miss), "x", ms=9, color="C3",
+            label=f"not reached (drawn at its {budget_s:.0f} s budget)")
+  for n, t, reached, run, ended in rows:
+    note = f"{reached}/{run} seeds" + ("" if t is not None else f" ({ended})")
+    ax.annotate(note, (n, t if t is not None else budget_s), fontsize=7,
+                xytext=(4, 4), textcoords="offset points")
+  ax.set_xscale("log", base=2)
+  ax.set_xticks([r[0] for r in rows], [f"{r[0]:,}" for r in rows])
+  ax.set_xlabel("parallel envs (sac.num_envs)")
+  ax.set_ylabel("time to a confirmed success (s)")
+  ax.set_ylim(bottom=0, top=1.15 * max([budget_s] + [t for _, t in hit]))
+  ax.set_title(title, fontsize=9)
+  ax.grid(alpha=0.3)
+  ax.legend(fontsize=7, loc="lower left")
+  fig.tight_layout()
+  if png_path:
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+  return fig
+
+
 def _drawn_steps(trace: dict, episode: int) -> int:
   """Steps of ``episode`` worth drawing: up to and including the delivering step."""
   done = trace["delivered"][episode]

@@ -28,6 +28,7 @@ CURVES = (
     ("Standby", [("standby", "standby")], None),
 )
 CURVES_PNG = "learning_curves.png"
+SCALING_PNG = "time_to_success_scaling.png"
 # the paper's figure beside each result of ours that it has one for (the results table)
 PAPER_BY_RESULT = {**{f"room_l{i}": "{:g}-{:g}".format(*PAPER["room"]) for i in (1, 2, 3)},
                    "corridor_l2": f"about {PAPER['corridor'][0][0]:g}",
@@ -132,7 +133,7 @@ def table() -> str:
   perf_path = os.path.join(res, "perf.json")
   if os.path.exists(perf_path):  # benchmarks/perf_summary.py: the headline performance figures
     perf_r = _load(perf_path)
-    figs = perf_r["figures"]
+    figs = perf_r.get("figures", {})
     perf = ["| figure (`results/perf.json`) | measured | target | met | device | commit | file |",
             "|---|---|---|---|---|---|---|"]
     shown_figs = {k: f for k, f in figs.items()
@@ -143,6 +144,9 @@ def table() -> str:
       shown = "-" if v is None else (f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2f}")
       if v is None and f.get("at_least") is not None:  # a bound: the other ran out of budget
         shown = f">= {f['at_least']:.2f} (unreached)"
+        if f.get("ours_xla_flags") != f.get("brax_xla_flags"):
+          shown += (f"; ours with `XLA_FLAGS={f.get('ours_xla_flags') or ''}`, Brax with "
+                    f"`{f.get('brax_xla_flags') or 'none'}`")
         f = {**f, **{k: f["brax_unreached"].get(k) for k in ("device", "commit", "file")}}
       if f.get("impl"):
         shown += f" (MJX-{'Warp' if f['impl'] == 'warp' else 'JAX'})"
@@ -152,6 +156,12 @@ def table() -> str:
     out += "\n\n" + "\n".join(perf)
     out += "".join("\n\n" + t for t in (_backend_throughput_table(figs), _sweep_tables(figs))
                    if t)
+    w = scaling_sweep(figs)
+    if w is not None and os.path.exists(os.path.join(res, SCALING_PNG)):  # main drew it
+      out += (f"\n\n![Time to a confirmed success against the number of parallel envs]"
+              f"(results/{SCALING_PNG})\n\nTime to success against `sac.num_envs` "
+              f"(`results/{SCALING_PNG}`, drawn by this script from `{w['file']}`, the sweep "
+              f"of the widest num_envs range; an x: no seed reached it within the budget).")
     files = sorted({f["file"] for f in shown_figs.values() if f.get("file")}
                    | {b["file"] for f in shown_figs.values()
                       for b in f.get("by_backend", {}).values()}
@@ -544,6 +554,54 @@ def _corridor_tables(r) -> str:
           "`results/ablations/world_frame/corridor_transfer.json`\n\n" + "\n".join(tr))
 
 
+def scaling_sweep(figs: dict) -> dict | None:
+  """Of perf.json's time-to-success sweeps, the one that shows time to success against
+  ``sac.num_envs``: our learner's, over at least three env counts, one setting per count (the
+  other swept keys, if any, zipped with it), at least one of them reached; the widest range
+  (then the most settings). None if no sweep is such."""
+  best, key = None, None
+  for w in figs.get("time_to_success_sweeps", []):
+    ns = [int(r["setting"]["sac.num_envs"]) for r in w["settings"]
+          if "sac.num_envs" in r["setting"]]
+    if (w.get("learner", "ours") != "ours" or len(set(ns)) < 3 or len(ns) != len(set(ns))
+        or len(ns) != len(w["settings"])
+        or all(r.get("median_time_to_success_s") is None for r in w["settings"])):
+      continue
+    ns = set(ns)
+    k = (max(ns) / min(ns), len(ns))
+    if key is None or k > key:
+      best, key = w, k
+  return best
+
+
+def scaling_plot(res: str, figs: dict) -> str | None:
+  """Draws results/time_to_success_scaling.png from `scaling_sweep` and writes its sources to
+  time_to_success_scaling.json. Returns the PNG's path, None if no sweep varies num_envs."""
+  from relay_mjx import provenance, render
+  w = scaling_sweep(figs)
+  if w is None:
+    return None
+  ended = {"wall_time": "budget", "num_timesteps": "step count", "error": "failed or cut"}
+  rows = [(int(r["setting"]["sac.num_envs"]), r["median_time_to_success_s"], r["seeds_reached"],
+           r["seeds_run"], ", ".join(ended.get(e, e) for e in r.get("stopped_by", [])
+                                     if e != "target") or "-")
+          for r in w["settings"]]
+  zipped = sorted({k for r in w["settings"] for k in r["setting"]} - {"sac.num_envs"})
+  png = os.path.join(res, SCALING_PNG)
+  title = (f"{w['config']} on {w.get('device', '-')} ({os.path.basename(w['file'])})"
+           + (f"\nswept with it: {', '.join(zipped)}" if zipped else "")
+           + (f"\n{' '.join(w['overrides'])}" if w.get("overrides") else ""))
+  render.plot_scaling(rows, float(w["budget_s"]), title, png)
+  provenance.write_json(os.path.join(res, "time_to_success_scaling.json"), dict(
+      name="time_to_success_scaling", picture=f"results/{SCALING_PNG}", source=w["file"],
+      config=w["config"], sweep_device=w.get("device"), sweep_commit=w.get("commit"),
+      overrides=w.get("overrides"), swept_with_num_envs=zipped, sweep_xla_flags=w.get("xla_flags"),
+      rows=[dict(num_envs=n, median_time_to_success_s=t, seeds_reached=a, seeds_run=b,
+                 unreached_ended_by=e) for n, t, a, b, e in sorted(rows)],
+      **provenance.provenance("python -m relay_mjx.report")))
+  return png
+
+
 def learning_curves(res: str) -> str | None:
   """Draws results/learning_curves.png from the committed curves (results/<name>_curve.csv, each
   written by its training run beside results/<name>.json) and writes learning_curves.json, which
@@ -580,7 +638,10 @@ def main() -> int:
   if START not in text or END not in text:
     print(f"{readme} has no results markers", file=sys.stderr)
     return 2
-  learning_curves(os.path.join(REPO, "results"))
+  res = os.path.join(REPO, "results")
+  learning_curves(res)
+  if os.path.exists(os.path.join(res, "perf.json")):
+    scaling_plot(res, _load(os.path.join(res, "perf.json")).get("figures", {}))
   head, rest = text.split(START, 1)
   _, tail = rest.split(END, 1)
   new = head + START + "\n" + table() + "\n" + END + tail  # built first: a failure keeps README

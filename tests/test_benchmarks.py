@@ -223,6 +223,28 @@ def test_env_throughput_scale_quick(tmp_path, monkeypatch):
     assert row["nonfinite"] == 0
 
 
+def test_a_points_train_curve_is_its_train_csv_thinned(tmp_path):
+  """time_to_success keeps a run's train.csv as ``train_curve``: every row of a short one; of a
+  long one at most TRAIN_CURVE_ROWS, evenly spaced, ending on the last row (once); a blank
+  episode success (no episode ended) stays None and a half-written last line is dropped."""
+  tts = _load("time_to_success")
+  path = tmp_path / "train.csv"
+  head = "lesson,env_steps,wall_time_s,train_time_s,sps,episodes,episode_success,"
+  head += "episode_return,critic_loss,actor_loss,alpha,nonfinite\n"
+  row = lambda i, ok: f"1,{i * 100},{i / 10},{i / 10},1000,4,{ok},1.0,0.5,-1.0,0.1,0\n"
+  path.write_text(head + row(1, "0.25") + row(2, ""))
+  assert tts.train_curve(str(path)) == [[100, 0.1, 0.25, 0.1, 0.5], [200, 0.2, None, 0.1, 0.5]]
+  for n in (401, 450, 1000):
+    path.write_text(head + "".join(row(i, "0.5") for i in range(1, n + 1)) + "1,99")
+    curve = tts.train_curve(str(path))
+    steps = [c[0] for c in curve]
+    assert len(curve) <= tts.TRAIN_CURVE_ROWS and steps[0] == 100 and steps[-1] == n * 100
+    assert steps == sorted(set(steps)), n  # no row twice
+    gaps = np.diff(steps[:-1])
+    assert len(set(gaps)) == 1 and len(curve) >= tts.TRAIN_CURVE_ROWS // 2, n
+  assert tts.train_curve(str(tmp_path / "none.csv")) == []  # a learner that writes none
+
+
 def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
   """The learner-tuning sweep: every (setting, seed) of the grid runs once, the file is rewritten
   after each, --resume keeps an earlier run's points and refuses another sweep's file, and the

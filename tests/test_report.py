@@ -256,14 +256,22 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   # (a warm one, and one at another target, bound nothing)
   miss = dict(sweep([], [("512", None)], [1.0]), learner="brax")
   p0 = dict(miss["points"][0], stopped_by="wall_time", wall_time_s=150.0, success=0.0)
-  miss["points"] = [p0, dict(p0, wall_time_s=400.0, cache_entries_before=3),
-                    dict(p0, wall_time_s=500.0, target_success=0.5)]
+  # (Brax's fastest time is above the shortest of its cold walls: 150 s, not 200 s)
+  miss["points"] = [dict(p0, wall_time_s=200.0, stopped_by="num_timesteps"), p0,
+                    dict(p0, wall_time_s=40.0, cache_entries_before=3),
+                    dict(p0, wall_time_s=20.0, target_success=0.5)]
   (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(miss))
   out = {}
   ps._sweeps(out)
   ratio = out["room_l1_time_to_success_ratio_brax_over_ours"]
   assert ratio["value"] is None and ratio["at_least"] == 3.0, ratio  # 150 s over our 50 s
   assert ratio["brax_unreached"]["wall_time_s"] == 150.0
+  # a point that failed bounds nothing: no bound at all
+  miss["points"].append(dict(p0, wall_time_s=300.0, stopped_by=None, error="exited 1"))
+  (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(miss))
+  out = {}
+  ps._sweeps(out)
+  assert "at_least" not in out["room_l1_time_to_success_ratio_brax_over_ours"]
   # Brax's stock SAC's sweep: its fastest point over ours, and never ours' figure
   brax = dict(sweep([], [("256", 100.0), ("512", 60.0)], [1.0, 1.0]), learner="brax")
   (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(brax))
@@ -405,3 +413,39 @@ def test_a_sweep_of_rows_from_two_machines_names_both(tmp_path, monkeypatch):
   assert (f"| f | {v} | 1.000 (0.800-1.000) | 16 | 2 | 150 steps | cpu + gpu | cpucpucpuc + "
           "gpugpugpug |") in text
   assert f"| g | {v} | 1.000 (0.700-1.000) | 8 | 1 | 150 steps | cpu |" in text  # the file's
+
+
+def test_the_scaling_plot_draws_the_widest_num_envs_sweep(tmp_path, monkeypatch):
+  """Time to success against sac.num_envs: drawn from our learner's sweep over the widest
+  range of env counts (three at least; Brax's sweeps and narrower ones are not it), with each
+  setting's seeds reached, and none drawn where no sweep varies num_envs."""
+  def sweep(name, ns, times, learner="ours"):
+    rows = [dict(setting={"sac.num_envs": str(n), "sac.batch_size": "512"}, seeds_run=2,
+                 seeds_reached=int(t is not None) * 2, median_time_to_success_s=t)
+            for n, t in zip(ns, times)]
+    return dict(config="room_l1", learner=learner, overrides=[], budget_s=100.0, seeds=[0, 1],
+                compile_cache="empty at every point", best=None, settings=rows,
+                file=f"results/{name}", device="H100", commit="c" * 40, command="tts")
+  sweeps = [sweep("narrow.json", [512, 1024, 2048], [50.0, 40.0, 45.0]),
+            sweep("wide.json", [512, 4096, 16384, 2048], [80.0, 55.0, None, 60.0]),
+            sweep("brax.json", [64, 512, 65536], [90.0, 80.0, 70.0], learner="brax"),
+            sweep("two.json", [64, 65536], [1.0, 2.0]),
+            sweep("none.json", [64, 1024, 65536], [None, None, None])]  # nothing reached
+  readme = _repo(tmp_path, {"perf.json": dict(figures=dict(time_to_success_sweeps=sweeps),
+                                              command="perf")})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  assert (tmp_path / "results" / report.SCALING_PNG).stat().st_size > 1000
+  meta = json.loads((tmp_path / "results" / "time_to_success_scaling.json").read_text())
+  assert meta["source"] == "results/wide.json"
+  assert [(r["num_envs"], r["median_time_to_success_s"], r["seeds_reached"])
+          for r in meta["rows"]] == [(512, 80.0, 2), (2048, 60.0, 2), (4096, 55.0, 2),
+                                     (16384, None, 0)]
+  text = readme.read_text()
+  assert f"(results/{report.SCALING_PNG})" in text and "`results/wide.json`" in text
+  # no sweep of three env counts or more: no picture named
+  sweeps[:] = [sweeps[3]]
+  (tmp_path / "results" / "perf.json").write_text(json.dumps(dict(
+      figures=dict(time_to_success_sweeps=sweeps), command="perf")))
+  assert report.main() == 0
+  assert report.SCALING_PNG not in readme.read_text()

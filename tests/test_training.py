@@ -1022,6 +1022,12 @@ def test_the_eval_gate_skips_evals_until_training_episodes_succeed(tmp_path, mon
   assert [int(r["env_steps"]) for r in rows] == [168, 288, 328]
   # each row's training-episode success: the window the gate read (the last: 0 of 4)
   assert [float(r["train_success"]) for r in rows] == [0.75, 0.5, 0.0]
+  # train.csv: every call, skipped evals or not, with its own episodes (blank: none ended)
+  rows = read_csv(tmp_path / "run" / "train.csv")
+  assert [int(r["env_steps"]) for r in rows] == list(range(48, 329, 40))
+  assert [int(r["episodes"]) for r in rows] == [4, 4, 0, 4, 4, 4, 4, 4]
+  assert [r["episode_success"] for r in rows] == ["0.0", "0.25", "", "0.75", "0.25", "0.25",
+                                                  "0.5", "0.0"]
 
 
 def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatch):
@@ -1110,6 +1116,11 @@ def test_resume_with_replay_is_bitwise_equal_to_one_run(runs):
     assert ev[k] == ev_one[k], k
   rows_one, rows_split = read_csv(one / "metrics.csv"), read_csv(split / "metrics.csv")
   keys = ("env_steps", "grad_steps", "success", "return", "length")
+  assert [[r[k] for k in keys] for r in rows_one] == [[r[k] for k in keys] for r in rows_split]
+  # and train.csv: the resumed process appends its calls to the first one's, the same calls
+  rows_one, rows_split = read_csv(one / "train.csv"), read_csv(split / "train.csv")
+  keys = ("env_steps", "episodes", "episode_success", "critic_loss", "actor_loss", "alpha")
+  assert len(rows_one) == 4 and int(rows_one[-1]["env_steps"]) == END_STEPS, rows_one
   assert [[r[k] for k in keys] for r in rows_one] == [[r[k] for k in keys] for r in rows_split]
 
 

@@ -52,7 +52,8 @@ from relay_mjx.training.config import REPO
 from relay_mjx.training.rollout import evaluate_policy, lower_evaluate, wilson_ci
 
 # what a run writes in its workdir (``overwrite`` deletes these, and nothing else)
-RUN_FILES = ("config.json", "metrics.csv", "metrics.csv.tmp", "eval.json", "eval.json.tmp",
+RUN_FILES = ("config.json", "metrics.csv", "metrics.csv.tmp", "train.csv", "train.csv.tmp",
+             "eval.json", "eval.json.tmp",
              "train.log", "checkpoints", "policy", "policy.tmp", "policy.old", "affordance",
              "affordance.tmp", "affordance.old", "affordance.json", "affordance.json.tmp")
 TB_PREFIX = "events.out.tfevents."
@@ -66,6 +67,12 @@ CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s"
               # the training episodes (sampled actions) that ended since the last eval was due:
               # their success rate (blank where none ended; what train.eval_gate reads)
               "train_success"]
+# train.csv: one row per train call (`train.steps_per_call` steps of every env); the episode
+# columns are of the training episodes that ended in the call (blank where none did), the
+# losses and alpha the call's means
+TRAIN_CSV_FIELDS = ["lesson", "env_steps", "wall_time_s", "train_time_s", "sps", "episodes",
+                    "episode_success", "episode_return", "critic_loss", "actor_loss", "alpha",
+                    "nonfinite"]
 
 
 def map_stream_every(cfg: ml_collections.ConfigDict,
@@ -216,34 +223,48 @@ class Interrupted(Exception):
                      f"(lesson {lesson}), checkpoint {checkpoint}")
 
 
+def _open_csv(path: str, fields: list[str], upto: int | None):
+  """-> (file, writer, kept rows) of a CSV log appended to: a resumed run (``upto``: the env
+  step it resumed from) keeps the rows up to it, a fresh one none. Written whole and renamed
+  into place first, so that once the file exists it has its header (an older killed run's
+  missing header is written back)."""
+  rows = _read_rows(path, fields) if upto is not None else []
+  rows = [r for r in rows if _int(r.get("env_steps")) is not None
+          and _int(r["env_steps"]) <= upto]
+  tmp = path + ".tmp"
+  with open(tmp, "w", newline="", encoding="utf-8") as f:
+    w = csv.DictWriter(f, fieldnames=fields)
+    w.writeheader()
+    w.writerows({k: r.get(k) for k in fields} for r in rows)
+  os.replace(tmp, path)
+  f = open(path, "a", newline="", encoding="utf-8")
+  return f, csv.DictWriter(f, fieldnames=fields), rows
+
+
 class _Logger:
-  """metrics.csv (never without its header: created whole, then appended to) and TensorBoard.
+  """metrics.csv (the evaluations), train.csv (every train call) and TensorBoard.
 
   ``upto``: a resumed run keeps only the rows up to the env step it resumed from (rows a killed
-  process wrote after its last checkpoint would be trained again); a missing header, as an
-  older killed run left, is written back.
+  process wrote after its last checkpoint would be trained again).
   """
 
   def __init__(self, workdir: str, upto: int | None = None):
     self.csv_path = os.path.join(workdir, "metrics.csv")
-    rows = _read_rows(self.csv_path) if upto is not None else []
-    rows = [r for r in rows if _int(r.get("env_steps")) is not None
-            and _int(r["env_steps"]) <= upto]
-    # written whole and renamed into place: once metrics.csv exists, it has its header
-    tmp = self.csv_path + ".tmp"
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
-      w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
-      w.writeheader()
-      w.writerows({k: r.get(k) for k in CSV_FIELDS} for r in rows)
-    os.replace(tmp, self.csv_path)
+    self._csv, self._writer, rows = _open_csv(self.csv_path, CSV_FIELDS, upto)
     self.kept = [_typed_row(r) for r in rows]  # the evaluations of the processes before this
-    self._csv = open(self.csv_path, "a", newline="", encoding="utf-8")
-    self._writer = csv.DictWriter(self._csv, fieldnames=CSV_FIELDS)
+    # what the training episodes and losses did between evaluations (with the eval gate on,
+    # the only record of a run far from its target)
+    self._train_csv, self._train_writer, _ = _open_csv(os.path.join(workdir, "train.csv"),
+                                                       TRAIN_CSV_FIELDS, upto)
     try:
       from tensorboardX import SummaryWriter
       self.tb = SummaryWriter(workdir)
     except ImportError:  # TensorBoard logging is optional
       self.tb = None
+
+  def train_row(self, row: dict[str, Any]):
+    self._train_writer.writerow({k: row.get(k) for k in TRAIN_CSV_FIELDS})
+    self._train_csv.flush()
 
   def scalars(self, prefix: str, metrics: dict[str, float], step: int):
     if self.tb is not None:
@@ -256,6 +277,7 @@ class _Logger:
 
   def close(self):
     self._csv.close()
+    self._train_csv.close()
     if self.tb is not None:
       self.tb.close()
 
@@ -275,17 +297,18 @@ def _typed_row(r: dict[str, str]) -> dict[str, Any]:
               success=num(r.get("success")), wall_time_s=num(r.get("wall_time_s")))
 
 
-def _read_rows(path: str) -> list[dict[str, str]]:
-  """The rows of a metrics.csv, with or without its header line (a killed run's may lack it)."""
+def _read_rows(path: str, fields: list[str] = CSV_FIELDS) -> list[dict[str, str]]:
+  """The rows of a CSV log of ``fields`` (metrics.csv's by default), with or without its header
+  line (a killed run's may lack it)."""
   if not os.path.exists(path):
     return []
   with open(path, encoding="utf-8", newline="") as f:
     lines = f.read().splitlines()
   if not lines:
     return []
-  has_header = lines[0].split(",")[:2] == CSV_FIELDS[:2]
+  has_header = lines[0].split(",")[:2] == fields[:2]
   return list(csv.DictReader(lines[1:] if has_header else lines,
-                             fieldnames=lines[0].split(",") if has_header else CSV_FIELDS))
+                             fieldnames=lines[0].split(",") if has_header else fields))
 
 
 def _evaluate(env, agent, ts, key, episodes, sample: bool = False) -> dict[str, Any]:
@@ -409,7 +432,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
 
 
 def _train(cfg, workdir, resume, command, stop, build_ct):
-  t_start = time.time()
+  t_start = t_build0 = time.time()  # (t_start goes back by a resumed run's earlier wall time)
   ckpt_dir = os.path.join(workdir, "checkpoints")
   cfg_path = os.path.join(workdir, "config.json")
   with open(cfg_path, "w", encoding="utf-8") as f:
@@ -438,7 +461,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       early = _precompile_fresh(cfg, env, agent, key, lessons[0], sampled)
     t_part += early["pc"]["wall_s"]  # its own phase
   ts, env_state, buffer_state = agent.init(key)
-  jax.block_until_ready(env_state)
+  jax.block_until_ready((ts, env_state, buffer_state))
   part("init_s")
   lesson_idx, restored_from, need_fill, train_time0, lesson_wall0 = 0, None, True, 0.0, 0.0
   if resume:
@@ -498,7 +521,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   # the learner until the loop starts, the replay fill, the first train call, the first eval
   # (a fresh run's precompile ran inside the build: its wall time is its own phase's)
   part("logs_s")
-  startup: dict[str, Any] = dict(build_s=time.time() - t_start
+  startup: dict[str, Any] = dict(build_s=time.time() - t_build0
                                  - (early["pc"]["wall_s"] if early else 0.0), build_parts=parts)
   build_ct.__exit__()
   # per phase: jax's compile events inside it (tracing, lowering, XLA or a cache load)
@@ -560,6 +583,9 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       print(f"[compile] lesson {lesson}: compiling {', '.join(n for n, _ in jobs)} side by side "
             "(train.precompile) ...", flush=True)
       pc = precompiled[lesson] = precompile(jobs)
+      if early and lesson == lessons[0]:  # the early one's programs were not the loop's
+        startup["precompile_s"] += pc["wall_s"]
+        startup["compile"]["precompile_again"] = pc
       startup.setdefault("precompile_s", pc["wall_s"])
       startup["compile"].setdefault("precompile", pc)
       _say_compiled(lesson, pc)
@@ -615,6 +641,14 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
                      episode_success=float(m["episode_success_sum"]) / eps,
                      episode_length=float(m["episode_length_sum"]) / eps)
       log.scalars("train", train_m, steps)
+      ended = float(m["episodes"]) > 0
+      log.train_row(dict(
+          lesson=lesson, env_steps=steps, wall_time_s=round(time.time() - t_start, 2),
+          train_time_s=round(train_time, 2), sps=round(train_m["sps"]), episodes=int(m["episodes"]),
+          **{k: round(train_m[k], 4) if ended else None
+             for k in ("episode_success", "episode_return")},
+          **{k: float(f"{train_m[k]:.5g}") for k in ("critic_loss", "actor_loss", "alpha")
+             if k in train_m}, nonfinite=int(m.get("nonfinite", 0))))
       bar.update(steps, per_call / dt, train_m["episode_success"], lesson)
       out_of_time = time.time() - t_lesson > budgets[lesson_idx]
       since_eval += (float(m["episode_success_sum"]), float(m["episodes"]))
