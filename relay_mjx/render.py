@@ -104,8 +104,17 @@ def plot_learning_curves(panels, png_path: str | None = None):
     ax.set_ylabel("eval success")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    _grid_and_legend(ax, "lower right")
+  return _saved(fig, png_path)
+
+
+def _grid_and_legend(ax, where: str):
+  ax.grid(alpha=0.3)
+  ax.legend(fontsize=7, loc=where)
+
+
+def _saved(fig, png_path: str | None):
+  """``fig`` laid out, saved to ``png_path`` (then closed) if given; returned."""
   fig.tight_layout()
   if png_path:
     fig.savefig(png_path, dpi=110)
@@ -138,13 +147,8 @@ def plot_scaling(rows, budget_s: float, title: str, png_path: str | None = None)
   ax.set_ylabel("time to a confirmed success (s)")
   ax.set_ylim(bottom=0, top=1.15 * max([budget_s] + [t for _, t in hit]))
   ax.set_title(title, fontsize=9)
-  ax.grid(alpha=0.3)
-  ax.legend(fontsize=7, loc="lower left")
-  fig.tight_layout()
-  if png_path:
-    fig.savefig(png_path, dpi=110)
-    plt.close(fig)
-  return fig
+  _grid_and_legend(ax, "lower left")
+  return _saved(fig, png_path)
 
 
 def _drawn_steps(trace: dict, episode: int) -> int:
