@@ -235,6 +235,19 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
   with CompileTimes() as ct:  # and the counter does count: another size compiles
     loop._evaluate(eval_env, agent, ts, jax.random.PRNGKey(0), 4)
   assert ct.totals()["programs"] >= 1, ct.totals()
+  # train.eval_batch: both sizes run batches of the training batch, one program, asked for
+  # once; each eval's results are those of its single batch (an episode draws from its key)
+  cfg.train.eval_batch = int(pm_config().num_envs)
+  cfg.train.final_eval_episodes = 40  # two batches and a padded third
+  jobs = loop._startup_jobs(cfg, eval_env, agent, ts, es, bs, 0, False, False)
+  assert [n for n, _ in jobs] == ["train", "eval_batch_16"]
+  loop.precompile(jobs[1:])
+  with CompileTimes() as ct:
+    batched = [loop._evaluate(eval_env, agent, ts, jax.random.PRNGKey(5), n, batch=16)
+               for n in (8, 40)]
+  assert ct.totals()["programs"] == 0, ct.totals()
+  for n, ev in zip((8, 40), batched):
+    assert ev == loop._evaluate(eval_env, agent, ts, jax.random.PRNGKey(5), n), n
 
 
 def test_evaluation_stops_once_every_episode_is_done():
@@ -485,7 +498,7 @@ BAD_VALUES = {
     "train.max_wall_time_s=0.0": "train.max_wall_time_s", "train.steps_per_call=0": "train.steps_per_call",
     "train.eval_every=0": "train.eval_every", "train.eval_episodes=0": "train.eval_episodes",
     "train.final_eval_episodes=-1": "train.final_eval_episodes",
-    "train.eval_gate=1.5": "train.eval_gate",
+    "train.eval_gate=1.5": "train.eval_gate", "train.eval_batch=-8": "train.eval_batch",
     "train.target_success=1.2": "train.target_success", "curriculum.advance_at=-0.5": "curriculum.advance_at",
     "checkpoint.keep=0": "checkpoint.keep", "checkpoint.every_s=-1.0": "checkpoint.every_s",
     "parallel.devices=3": "sac.num_envs",  # 512 envs do not split over 3 devices

@@ -46,6 +46,12 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           eval_gate=0.0,
           eval_episodes=256,
           final_eval_episodes=1024,
+          # > 0: every evaluation runs in batches of this many episodes, through one compiled
+          # rollout for both sizes (the last batch padded; the results are the same as in one
+          # batch: each episode draws from its own key). At sac.num_envs, the rollout also
+          # reuses the train step's batching of the physics step, traced once. 0: each size in
+          # one batch, a rollout program per size.
+          eval_batch=0,
           # evaluations (and the final one, and the target's confirmation) act on the policy's
           # sampled actions, not its mean: for a skill whose noise is part of how it works
           eval_sample=False,
@@ -240,6 +246,7 @@ _CHECKS = {
     "train.eval_every": (lambda v: v > 0, _POSITIVE),
     "train.eval_episodes": (lambda v: v > 0, _POSITIVE),
     "train.eval_gate": (lambda v: 0 <= v <= 1, "in [0, 1] (0: every eval runs)"),
+    "train.eval_batch": (lambda v: v >= 0, "an integer >= 0 (episodes; 0: one batch per eval)"),
     "train.final_eval_episodes": (lambda v: v > 0, _POSITIVE),
     "train.target_success": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "train.map_refresh_every": (lambda v: v >= 0, "an integer >= 0 (env steps; 0: never)"),

@@ -59,6 +59,7 @@ RUN_FILES = ("config.json", "metrics.csv", "metrics.csv.tmp", "train.csv", "trai
 TB_PREFIX = "events.out.tfevents."
 # config keys a resume may change: how long to train, and how the run is done (not what)
 RESUMABLE = ("train.num_timesteps", "train.max_wall_time_s", "curriculum.budget_s",
+             "train.eval_batch",
              "train.progress_bar", "checkpoint.keep", "checkpoint.every_s", "parallel.devices")
 
 CSV_FIELDS = ["lesson", "env_steps", "grad_steps", "wall_time_s", "train_time_s", "success",
@@ -311,12 +312,15 @@ def _read_rows(path: str, fields: list[str] = CSV_FIELDS) -> list[dict[str, str]
                              fieldnames=lines[0].split(",") if has_header else fields))
 
 
-def _evaluate(env, agent, ts, key, episodes, sample: bool = False) -> dict[str, Any]:
+def _evaluate(env, agent, ts, key, episodes, sample: bool = False,
+              batch: int = 0) -> dict[str, Any]:
   # params as an argument: every eval of the run reuses one compiled rollout (a policy closing
   # over its params recompiled the env rollout at each eval); on the learner's mesh: its
   # devices share the episodes, and the physics step traced for training is reused.
   # ``sample`` (train.eval_sample): the policy's sampled actions instead of its mean
-  r = evaluate_policy(env, key=key, episodes=episodes, **_eval_args(agent, ts, sample))
+  # ``batch`` (train.eval_batch): the episodes in batches of that many (0: one batch)
+  r = evaluate_policy(env, key=key, episodes=episodes, batch=batch or None,
+                      **_eval_args(agent, ts, sample))
   s = float(r["success"].mean())
   lo, hi = wilson_ci(float(r["success"].sum()), len(r["success"]))
   return dict(success=s, success_ci95=[lo, hi], episodes=int(len(r["success"])),
@@ -366,12 +370,17 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explo
   n_call = int(cfg.train.steps_per_call)
   states = (ts, env_state, buffer_state)
 
-  def evals(episodes):
+  def evals(episodes, batch, also=()):
     return lambda: lower_evaluate(env, key=jax.random.PRNGKey(0), episodes=episodes,
+                                  batch=batch or None, also=also,
                                   **_eval_args(agent, ts, sampled))
   jobs = [("train", lambda: agent.lower_train_steps(*states, n_call))]
-  for n in sorted({int(cfg.train.eval_episodes), int(cfg.train.final_eval_episodes)}):
-    jobs.append((f"eval_{n}", evals(n)))
+  batch = int(cfg.train.get("eval_batch", 0))
+  sizes = {int(cfg.train.eval_episodes), int(cfg.train.final_eval_episodes)}
+  if batch:  # both sizes run batches of one shape: one program
+    jobs.append((f"eval_batch_{batch}", evals(batch, batch, tuple(sorted(sizes)))))
+  for n in ([] if batch else sorted(sizes)):
+    jobs.append((f"eval_{n}", evals(n, 0)))
   if fill:
     jobs.append(("fill", lambda: agent.lower_collect(*states, fill, explore)))
   return jobs
@@ -455,6 +464,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   env, tenv, agent = build(cfg, lessons[0])
   part("envs_s")
   sampled = bool(cfg.train.eval_sample)  # evaluations act on sampled actions
+  eval_batch = int(cfg.train.get("eval_batch", 0))  # episodes per rollout call (0: all)
   early = None  # a fresh run's precompile, before its state exists (`_precompile_fresh`)
   if cfg.train.get("precompile", True) and not resume:
     with build_ct.paused():
@@ -553,7 +563,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   def timed_eval(phase, key, episodes):  # an evaluation of the current policy, timed
     t_ev = time.time()
     with compile_cache.CompileTimes() as ct:
-      r = _evaluate(env, agent, ts, key, episodes, sampled)
+      r = _evaluate(env, agent, ts, key, episodes, sampled, eval_batch)
     startup.setdefault(f"first_{phase}_s", time.time() - t_ev)  # the first of each kind
     startup["compile"].setdefault(f"first_{phase}", ct.totals())
     spent["eval_s"] += time.time() - t_ev
@@ -700,8 +710,8 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       t_lesson = time.time()
       save()
   t_ev = time.time()
-  ev = final_ev if final_ev is not None else _evaluate(env, agent, ts, final_key,
-                                                       cfg.train.final_eval_episodes, sampled)
+  ev = final_ev if final_ev is not None else _evaluate(
+      env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled, eval_batch)
   spent["eval_s"] += time.time() - t_ev
   wall = time.time() - t_start
   final = dict(

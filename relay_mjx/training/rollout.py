@@ -56,12 +56,17 @@ def lower_evaluate(env, policy: Callable, key: jax.Array, episodes: int,
                    episode_length: int | None = None, batch: int | None = None,
                    params: Any = None, compiler_options: dict | None = None,
                    maps: np.ndarray | None = None, mesh: Mesh | None = None,
-                   sample: bool = False) -> jax.stages.Lowered:
+                   sample: bool = False, also: tuple[int, ...] = ()) -> jax.stages.Lowered:
   """The rollout program `evaluate_policy` with these arguments (``params`` given) runs,
   traced and lowered but not compiled. Compiling it (in any thread) fills the cache that
-  `evaluate_policy` looks in, so its call then compiles nothing."""
+  `evaluate_policy` looks in, so its call then compiles nothing. ``also``: other episode
+  counts run through the same program (a ``batch``): their keys' split, slices and padding,
+  small programs of their own, are compiled here, so their calls compile nothing either."""
   if params is None:
     raise ValueError("lower_evaluate needs params: only a rollout taking them is cached")
+  for n in also:
+    _rollout_calls(env, policy, key, n, episode_length, batch, params, compiler_options, maps,
+                   mesh, sample)
   run, calls = _rollout_calls(env, policy, key, episodes, episode_length, batch, params,
                               compiler_options, maps, mesh, sample)
   args, kw = calls[0]  # every batch has one shape: one program
