@@ -223,7 +223,7 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   monkeypatch.setattr(loop, "SAC", lambda *a, **k: agents.append(real_sac(*a, **k)) or agents[-1])
   monkeypatch.setattr(SAC, "train_steps", steps)
   monkeypatch.setattr(SAC, "collect", steps)
-  never = lambda env, agent, ts, key, episodes, sample=False: dict(
+  never = lambda env, agent, ts, key, episodes, sample=False, batch=0: dict(
       success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0, nonfinite=0,
       **{"return": 0.0})
   monkeypatch.setattr(loop, "_evaluate", never)

@@ -1021,7 +1021,7 @@ def test_the_eval_gate_skips_evals_until_training_episodes_succeed(tmp_path, mon
   monkeypatch.setattr(SAC, "collect", steps)
   calls = []
 
-  def fake(env, agent, ts, key, episodes, sample=False):
+  def fake(env, agent, ts, key, episodes, sample=False, batch=0):
     calls.append(int(ts.env_steps))
     return dict(success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0,
                 nonfinite=0, **{"return": 0.0})
@@ -1058,7 +1058,7 @@ def test_a_reached_target_is_confirmed_before_the_run_stops(tmp_path, monkeypatc
                                f"train.num_timesteps={END_STEPS + 4 * PER_CALL}"])
   calls, samples = [], []
 
-  def fake(env, agent, ts, key, episodes, sample=False):
+  def fake(env, agent, ts, key, episodes, sample=False, batch=0):
     calls.append((int(ts.env_steps), episodes))
     samples.append(sample)
     confirmations = sum(e == 16 for _, e in calls)

@@ -563,7 +563,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
   def timed_eval(phase, key, episodes):  # an evaluation of the current policy, timed
     t_ev = time.time()
     with compile_cache.CompileTimes() as ct:
-      r = _evaluate(env, agent, ts, key, episodes, sampled, eval_batch)
+      r = _evaluate(env, agent, ts, key, episodes, sampled, batch=eval_batch)
     startup.setdefault(f"first_{phase}_s", time.time() - t_ev)  # the first of each kind
     startup["compile"].setdefault(f"first_{phase}", ct.totals())
     spent["eval_s"] += time.time() - t_ev
@@ -711,7 +711,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct):
       save()
   t_ev = time.time()
   ev = final_ev if final_ev is not None else _evaluate(
-      env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled, eval_batch)
+      env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled, batch=eval_batch)
   spent["eval_s"] += time.time() - t_ev
   wall = time.time() - t_start
   final = dict(
