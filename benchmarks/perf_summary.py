@@ -148,7 +148,10 @@ def _sweeps(out: dict) -> None:
   compile cache and stopped at the config's own target count there and in the Brax ratio:
   the targets count compiles, and a lower target is another task."""
   fastest = {}  # (config, learner) -> its fastest point
-  unreached = {}  # (config, learner) -> its unreached points (None: no bound) and warm hits
+  # (config, learner) -> its cold points that ran out of budget or steps unreached (each bounds
+  # its time from below); and those with a point that bounds nothing (failed or cut, or warm
+  # and reached)
+  misses, unbounded = {}, set()
   fastest_warm = {}  # config -> our fastest point that started with the compile cache filled
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
@@ -170,17 +173,18 @@ def _sweeps(out: dict) -> None:
     target = _default_target(r["config"])
     for p in r["points"]:
       t = p.get("time_to_success_s")
+      key, warm = (r["config"], learner), bool(p.get("cache_entries_before"))
       if t is None and p.get("target_success", target) == target:
         # unreached: a run that ended by its budget or its step count did not reach the target
-        # in its wall time; one that failed or was cut bounds nothing (None)
-        key = (r["config"], learner)
-        ended = p.get("stopped_by") in ("wall_time", "num_timesteps") and not p.get("error")
-        miss = dict(wall_time_s=p["wall_time_s"], success=p.get("success"),
-                    env_steps=p.get("env_steps"), seed=p["seed"],
-                    warm=bool(p.get("cache_entries_before")), **_src(r, path)) if ended else None
-        unreached.setdefault(key, []).append(miss)
-      elif t is not None and p.get("cache_entries_before"):
-        unreached.setdefault((r["config"], learner), []).append("warm reached")
+        # in its wall time; one that failed or was cut bounds nothing
+        if p.get("stopped_by") not in ("wall_time", "num_timesteps") or p.get("error"):
+          unbounded.add(key)
+        elif not warm:
+          misses.setdefault(key, []).append(dict(
+              wall_time_s=p["wall_time_s"], success=p.get("success"),
+              env_steps=p.get("env_steps"), seed=p["seed"], **_src(r, path)))
+      elif t is not None and warm:
+        unbounded.add(key)
       if t is None or p.get("target_success", target) != target:
         continue  # not reached, or another target
       point = dict(
@@ -223,9 +227,8 @@ def _sweeps(out: dict) -> None:
       # no Brax point reached it: Brax's fastest time is above the shortest wall time any of
       # its points ran without reaching it, so the ratio is at least that over ours. Only
       # where every point bounds it (cold, ended by budget or steps; no warm point reached).
-      misses = unreached.get((name, "brax"), [])
-      cold = [m for m in misses if isinstance(m, dict) and not m["warm"]]
-      if cold and all(isinstance(m, dict) for m in misses):
+      cold = misses.get((name, "brax"))
+      if cold and (name, "brax") not in unbounded:
         miss = min(cold, key=lambda m: m["wall_time_s"])
         out[key].update(at_least=round(miss["wall_time_s"] / ours["value"], 2),
                         ours_s=ours["value"], ours_file=ours["file"], brax_unreached=miss,

@@ -113,9 +113,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       # had the signal too) checkpoints and ends; its evaluations so far are kept
       _end(proc)
       raise Cut(dict(error="interrupted: the sweep was stopped during this point",
-                     process_wall_s=round(time.time() - t, 1),
-                     curve=eval_curve(os.path.join(wd, "metrics.csv")),
-                     train_curve=train_curve(os.path.join(wd, "train.csv"))))
+                     process_wall_s=round(time.time() - t, 1), **_curves(wd)))
     wall = time.time() - t
     if proc.returncode != 0:
       tail = (stderr or stdout).strip().splitlines()[-3:]
@@ -126,8 +124,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       ev = json.load(f)
     if ev.get("error"):  # a Brax run that failed writes its error instead of a result
       return dict(error=ev["error"], process_wall_s=round(wall, 1))
-    curve = eval_curve(os.path.join(wd, "metrics.csv"))
-    trained = train_curve(os.path.join(wd, "train.csv"))
+    curves = _curves(wd)
   finally:
     shutil.rmtree(tmp, ignore_errors=True)
   first = ev.get("first_success_at_target")
@@ -141,7 +138,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       checkpoint_s=ev.get("checkpoint_s"),
       env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
       cache_entries_before=entries_before,
-      target_success=ev["config"]["train"]["target_success"], curve=curve, train_curve=trained)
+      target_success=ev["config"]["train"]["target_success"], **curves)
 
 
 class Cut(Exception):
@@ -163,6 +160,12 @@ def _end(proc: subprocess.Popen, grace_s: float = 60.0) -> None:
   except subprocess.TimeoutExpired:
     proc.kill()
     proc.communicate()
+
+
+def _curves(wd: str) -> dict[str, list]:
+  """A point's run directory's ``curve`` (`eval_curve`) and ``train_curve`` (`train_curve`)."""
+  return dict(curve=eval_curve(os.path.join(wd, "metrics.csv")),
+              train_curve=train_curve(os.path.join(wd, "train.csv")))
 
 
 def eval_curve(path: str) -> list[list[float]]:
