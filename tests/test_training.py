@@ -676,6 +676,44 @@ def test_a_warm_start_takes_the_saved_alpha_only_with_init_from_alpha(tmp_path):
   assert np.asarray(on.log_alpha).tobytes() == np.float32(-0.7).tobytes()
 
 
+class _AtFill(Exception):
+  """Raised by a stand-in `SAC.collect`: the run is stopped at its replay fill."""
+
+
+@pytest.mark.parametrize("with_alpha", [False, True])
+def test_a_warm_started_run_fills_its_replay_with_the_saved_networks(runs, monkeypatch, tmp_path,
+                                                                       with_alpha):
+  """``init_from`` through `loop.train` end to end: the state the first replay fill acts with
+  holds the saved run's policy, Q, target Q and normalizer, and its ``log_alpha`` is the saved
+  one only with ``init_from_alpha``. The fill is replaced by a stand-in that records its state
+  and stops the run (nothing is compiled)."""
+  run = runs["dirs"]["one"]
+  cfg = C.load("room_l1")
+  cfg.unlock()
+  C.apply_cpu_profile(cfg)
+  C.apply_overrides(cfg, TINY + [f"init_from={run}", f"init_from_alpha={with_alpha}"])
+  seen = {}
+
+  def at_fill(self, ts, env_state, buffer_state, n, explore):
+    seen.update(ts=ts, agent=self, explore=explore)
+    raise _AtFill
+  monkeypatch.setattr(SAC, "collect", at_fill)
+  with pytest.raises(_AtFill):
+    loop.train(cfg, str(tmp_path / "warm"))
+  ts, agent = seen["ts"], seen["agent"]
+  assert seen["explore"] is True  # a warm start fills with its policy, not uniform actions
+  saved, _ = loop.load_policy_dir(str(run), agent)
+  assert_bitwise_equal(ts.policy_params, saved["policy_params"], "policy")
+  assert_bitwise_equal(ts.q_params, saved["q_params"], "q")
+  assert_bitwise_equal(ts.target_q_params, saved["q_params"], "target q")
+  assert_bitwise_equal(ts.normalizer_params, saved["normalizer_params"], "normalizer")
+  fresh, _, _ = agent.init(jax.random.PRNGKey(int(cfg.seed)))
+  assert differing(fresh.policy_params, saved["policy_params"])  # the checks above could fail
+  assert float(saved["log_alpha"]) != float(fresh.log_alpha)  # the saved run's alpha moved
+  want = saved["log_alpha"] if with_alpha else fresh.log_alpha
+  assert np.asarray(ts.log_alpha).tobytes() == np.asarray(want, np.float32).tobytes()
+
+
 def test_init_from_alpha_needs_init_from_and_a_resume_keeps_it():
   cfg = C.apply_overrides(C.load("room_l1"), ["init_from_alpha=True"])
   assert not cfg.init_from
