@@ -125,28 +125,40 @@ def _saved(fig, png_path: str | None):
 def plot_scaling(rows, budget_s: float, title: str, png_path: str | None = None):
   """Time to a confirmed success against the number of parallel envs: ``rows`` are
   ``(num_envs, median seconds or None, seeds reached, seeds run, how its unreached points
-  ended)``; a setting no seed reached is drawn as an x at ``budget_s``, labelled with how its
-  runs ended (its budget, its step count). Returns the figure (saved to ``png_path`` if given,
-  then closed)."""
-  fig, ax = plt.subplots(figsize=(5.0, 3.4))
+  ended[, seconds an unreached point was last seen short of the target])``. A setting no seed
+  reached is an x at that last-seen time (its time to success is at least that), or at
+  ``budget_s`` (the training budget) where it is unknown, labelled with how its runs ended.
+  ``title`` is wrapped to the figure's width. Returns the figure (saved to ``png_path`` if
+  given, then closed)."""
+  import textwrap
   rows = sorted(rows, key=lambda r: r[0])
-  hit = [(n, t) for n, t, *_ in rows if t is not None]
+  lines = [w for part in title.split("\n") for w in textwrap.wrap(part, 64) or [""]]
+  fig, ax = plt.subplots(figsize=(5.0, 3.0 + 0.17 * len(lines)))
+  hit = [(r[0], r[1]) for r in rows if r[1] is not None]
   if hit:
     ax.plot(*zip(*hit), "-o", label="median time to success (seeds that reached it)")
-  miss = [n for n, t, *_ in rows if t is None]
+
+  def missed_at(r):
+    return r[5] if len(r) > 5 and r[5] is not None else budget_s
+  miss = [r for r in rows if r[1] is None]
   if miss:
-    ax.plot(miss, [budget_s] * len(miss), "x", ms=9, color="C3",
-            label=f"not reached (drawn at its {budget_s:.0f} s budget)")
-  for n, t, reached, run, ended in rows:
+    known = all(len(r) > 5 and r[5] is not None for r in miss)
+    ax.plot([r[0] for r in miss], [missed_at(r) for r in miss], "x", ms=9, color="C3",
+            label="not reached: at least this long" if known
+            else f"not reached (drawn at the {budget_s:.0f} s training budget where unknown)")
+  for r in rows:
+    n, t, reached, run, ended = r[:5]
     note = f"{reached}/{run} seeds" + ("" if t is not None else f" ({ended})")
-    ax.annotate(note, (n, t if t is not None else budget_s), fontsize=7,
+    ax.annotate(note, (n, t if t is not None else missed_at(r)), fontsize=7,
                 xytext=(4, 4), textcoords="offset points")
   ax.set_xscale("log", base=2)
   ax.set_xticks([r[0] for r in rows], [f"{r[0]:,}" for r in rows])
+  ax.set_xlim(rows[0][0] / 1.5, rows[-1][0] * 2.5)  # room for the last point's label
   ax.set_xlabel("parallel envs (sac.num_envs)")
   ax.set_ylabel("time to a confirmed success (s)")
-  ax.set_ylim(bottom=0, top=1.15 * max([budget_s] + [t for _, t in hit]))
-  ax.set_title(title, fontsize=9)
+  ax.set_ylim(bottom=0, top=1.2 * max([t for _, t in hit] + [missed_at(r) for r in miss]
+                                      or [budget_s]))
+  ax.set_title("\n".join(lines), fontsize=8)
   _grid_and_legend(ax, "lower left")
   return _saved(fig, png_path)
 

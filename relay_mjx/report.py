@@ -163,7 +163,8 @@ def table() -> str:
       out += (f"\n\n![Time to a confirmed success against the number of parallel envs]"
               f"(results/{SCALING_PNG})\n\nTime to success against `sac.num_envs` "
               f"(`results/{SCALING_PNG}`, drawn by this script from `{w['file']}`, the sweep "
-              f"of the widest num_envs range; an x: no seed reached it within the budget).")
+              f"of the widest num_envs range; an x: no seed reached the target, drawn at the "
+              f"last wall time a seed was seen short of it, a lower bound on its time).")
     files = sorted({f["file"] for f in shown_figs.values() if f.get("file")}
                    | {b["file"] for f in shown_figs.values()
                       for b in f.get("by_backend", {}).values()}
@@ -592,7 +593,7 @@ def scaling_plot(res: str, figs: dict) -> str | None:
   ended = {"wall_time": "budget", "num_timesteps": "step count", "error": "failed or cut"}
   rows = [(int(r["setting"]["sac.num_envs"]), r["median_time_to_success_s"], r["seeds_reached"],
            r["seeds_run"], ", ".join(ended.get(e, e) for e in r.get("stopped_by", [])
-                                     if e != "target") or "-")
+                                     if e != "target") or "-", r.get("unreached_seen_s"))
           for r in w["settings"]]
   zipped = sorted({k for r in w["settings"] for k in r["setting"]} - {"sac.num_envs"})
   png = os.path.join(res, SCALING_PNG)
@@ -605,7 +606,7 @@ def scaling_plot(res: str, figs: dict) -> str | None:
       config=w["config"], sweep_device=w.get("device"), sweep_commit=w.get("commit"),
       overrides=w.get("overrides"), swept_with_num_envs=zipped, sweep_xla_flags=w.get("xla_flags"),
       rows=[dict(num_envs=n, median_time_to_success_s=t, seeds_reached=a, seeds_run=b,
-                 unreached_ended_by=e) for n, t, a, b, e in sorted(rows)],
+                 unreached_ended_by=e, unreached_seen_s=u) for n, t, a, b, e, u in sorted(rows)],
       **provenance.provenance("python -m relay_mjx.report")))
   return png
 

@@ -438,6 +438,17 @@ def test_a_sweep_of_rows_from_two_machines_names_both(tmp_path, monkeypatch):
   assert f"| g | {v} | 1.000 (0.700-1.000) | 8 | 1 | 150 steps | cpu |" in text  # the file's
 
 
+def test_an_unreached_sweep_point_is_bounded_by_the_last_time_it_was_seen():
+  """perf_summary's ``unreached_seen_s``: an unreached point's end, or, if it was cut before it
+  ended, its last eval's wall time; nothing where it recorded neither."""
+  ps = _perf_summary()
+  ended = dict(wall_time_s=112.0, curve=[[100, 50.0, 0.1, 0, 1.0], [200, 90.0, 0.2, 0, 1.0]])
+  cut = dict(wall_time_s=None, curve=[[100, 94.4, 0.0, 0, 1.0], [200, 112.3, 0.0, 0, 0.0]])
+  assert ps._last_seen_s(ended) == 112.0
+  assert ps._last_seen_s(cut) == 112.3
+  assert ps._last_seen_s(dict(curve=[])) is None and ps._last_seen_s({}) is None
+
+
 def test_the_scaling_plot_draws_the_widest_num_envs_sweep(tmp_path, monkeypatch):
   """Time to success against sac.num_envs: drawn from our learner's sweep over the widest
   range of env counts (three at least; Brax's sweeps and narrower ones are not it), with each
@@ -454,6 +465,7 @@ def test_the_scaling_plot_draws_the_widest_num_envs_sweep(tmp_path, monkeypatch)
             sweep("brax.json", [64, 512, 65536], [90.0, 80.0, 70.0], learner="brax"),
             sweep("two.json", [64, 65536], [1.0, 2.0]),
             sweep("none.json", [64, 1024, 65536], [None, None, None])]  # nothing reached
+  sweeps[1]["settings"][2]["unreached_seen_s"] = 121.5  # perf_summary's, for an unreached one
   readme = _repo(tmp_path, {"perf.json": dict(figures=dict(time_to_success_sweeps=sweeps),
                                               command="perf")})
   monkeypatch.setattr(report, "REPO", str(tmp_path))
@@ -464,6 +476,7 @@ def test_the_scaling_plot_draws_the_widest_num_envs_sweep(tmp_path, monkeypatch)
   assert [(r["num_envs"], r["median_time_to_success_s"], r["seeds_reached"])
           for r in meta["rows"]] == [(512, 80.0, 2), (2048, 60.0, 2), (4096, 55.0, 2),
                                      (16384, None, 0)]
+  assert [r["unreached_seen_s"] for r in meta["rows"]] == [None, None, None, 121.5]
   text = readme.read_text()
   assert f"(results/{report.SCALING_PNG})" in text and "`results/wide.json`" in text
   # no sweep of three env counts or more: no picture named
