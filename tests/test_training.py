@@ -214,7 +214,8 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
   state = agent.abstract_state(key)
   done = loop.precompile(loop._startup_jobs(cfg, eval_env, agent, *state, PM_PREFILL, False,
                                             False) + agent.lower_init(key))
-  assert done["programs_asked"] == ["train", "eval_8", "eval_16", "fill", "init_state",
+  # the longest compiles lower first (`_startup_jobs`): the train step, the fill, the evals
+  assert done["programs_asked"] == ["train", "fill", "eval_16", "eval_8", "init_state",
                                     "init_envs"]
   assert done["programs"] >= 6 and done["backend_compile_s"] > 0, done
   # each program's lowering ends in the order asked, and its compile after it, within the wall

@@ -494,10 +494,15 @@ class _Later:
 
 def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explore: bool,
                   sampled: bool) -> Jobs:
-  """What a lesson's first calls compile: the train step, the evaluations of ``eval_episodes``
-  and ``final_eval_episodes`` (named ``eval_...``) and the replay fill (``fill`` acting steps;
-  0: none). The train step comes first: its compile is the longest, and `precompile` starts
-  each compile as soon as its program is lowered, while the next one lowers."""
+  """What a lesson's first calls compile, in the order they lower: the train step, the replay
+  fill (``fill`` acting steps; 0: none) and the evaluations of ``final_eval_episodes`` and
+  ``eval_episodes`` (named ``eval_...``). `precompile` lowers them one at a time on one thread
+  and starts each compile as soon as its program is lowered, so the wall time is the latest
+  (lowering end + compile) of any: the longest compiles lower first. On a GPU those are the
+  train step's and the fill's (each one whole env step; an H200's programs_timeline in
+  results/time_to_success_room_l1_gpu_s33_scaling.json: 28 s and 25-29 s), then the evals'
+  (17-21 s). The fill used to lower last, after 4-5 s of lowering for each eval, and was the
+  last to compile there."""
   n_call = int(cfg.train.steps_per_call)
   states = (ts, env_state, buffer_state)
 
@@ -506,14 +511,14 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explo
                                   batch=batch or None, also=also,
                                   **_eval_args(agent, ts, sampled))
   jobs = [("train", lambda: agent.lower_train_steps(*states, n_call))]
+  if fill:
+    jobs.append(("fill", lambda: agent.lower_collect(*states, fill, explore)))
   batch = eval_batch_of(cfg)
   sizes = {int(cfg.train.eval_episodes), int(cfg.train.final_eval_episodes)}
   if batch:  # both sizes run batches of one shape: one program
     jobs.append((f"eval_batch_{batch}", evals(batch, batch, tuple(sorted(sizes)))))
-  for n in ([] if batch else sorted(sizes)):
+  for n in ([] if batch else sorted(sizes, reverse=True)):  # the larger batch compiles longer
     jobs.append((f"eval_{n}", evals(n, 0)))
-  if fill:
-    jobs.append(("fill", lambda: agent.lower_collect(*states, fill, explore)))
   return jobs
 
 
