@@ -500,9 +500,9 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explo
   and starts each compile as soon as its program is lowered, so the wall time is the latest
   (lowering end + compile) of any: the longest compiles lower first. On a GPU those are the
   train step's and the fill's (each one whole env step; an H200's programs_timeline in
-  results/time_to_success_room_l1_gpu_s33_scaling.json: 28 s and 25-29 s), then the evals'
-  (17-21 s). The fill used to lower last, after 4-5 s of lowering for each eval, and was the
-  last to compile there."""
+  results/time_to_success_room_l1_gpu_s33_scaling.json: 28-30 s and 25-26 s), then the
+  evals' (17-21 s). The fill used to lower last, after 4-5 s of lowering for each eval, and
+  was the last to compile there."""
   n_call = int(cfg.train.steps_per_call)
   states = (ts, env_state, buffer_state)
 
