@@ -454,6 +454,101 @@ def test_checkpoint_round_trip_is_exact(pm_run, tmp_path):
   assert_bitwise_equal(pol, params, "policy checkpoint")
 
 
+def test_background_writes_are_exact_in_order_and_hold_their_own_host_copy(pm_run, tmp_path):
+  """`ckpt.Writer`: the checkpoint it writes in the background, from a host copy, restores
+  bit for bit though the device arrays are deleted right after the submit (a train call
+  donates them); writes run in the order submitted (the pruning keeps the newest); a failed
+  write is raised by the next submit or wait as one `CheckpointError` naming it, and `close`
+  then logs instead of raising."""
+  ts = pm_run["ts"]
+  payload = {"ts": jax.tree.map(jnp.array, ts)}  # device arrays of their own, to delete
+  expect = jax.tree.map(np.asarray, payload)
+  root = str(tmp_path / "checkpoints")
+  w = ckpt.Writer()
+  copy = ckpt.host_copy(payload)
+  for x in jax.tree.leaves(payload):
+    x.delete()
+  w.submit("first", ckpt.save, root, 10, copy, {}, 2)
+  for step in (20, 30):
+    w.submit(f"step {step}", ckpt.save, root, step, _small(float(step)), {}, 2)
+  w.wait()
+  assert ckpt.complete_steps(root) == [20, 30]  # saved in order: 10 was pruned last
+  again = ckpt.Writer()
+  again.submit("first", ckpt.save, root, 10, copy, {}, 5)  # the same copy, kept this time
+  again.wait()
+  assert ckpt.complete_steps(root) == [10, 20, 30]
+
+  def broken(*_):
+    raise OSError("No space left on device")
+  again.submit("the policy /x/policy", broken)
+  with pytest.raises(ckpt.CheckpointError) as e:
+    again.wait()
+  assert str(e.value) == "writing the policy /x/policy failed (OSError: No space left on device)"
+  again.submit("broken again", broken)
+  time.sleep(0.2)
+  with pytest.raises(ckpt.CheckpointError, match="broken again"):
+    again.submit("next", lambda: None)  # the next submit raises the failed one
+  again.submit("last", broken)
+  again.close()  # logs it: nothing raised
+  w.close()
+  step, got = ckpt.restore_latest(root, jax.tree.map(np.zeros_like, _small(0.0)))
+  assert step == 30 and float(got["ts"]["w"][0]) == 30.0
+  restored = ckpt.restore(root, 10, jax.tree.map(np.zeros_like, expect))
+  assert_bitwise_equal(expect, restored, "a background write from a host copy")
+
+
+def test_training_goes_on_while_checkpoints_are_written(tmp_path, monkeypatch):
+  """A run's checkpoints and policies are written in the background: slow writes (1 s each,
+  a stand-in around the real ones) do not stop the train calls, `checkpoint_s` counts only the
+  host copies and the wait at the end, and every checkpoint and the policy are complete when
+  the run returns. Train steps and evals are faked (nothing compiles)."""
+  cfg = C.load("room_l1")
+  cfg.unlock()
+  C.apply_overrides(cfg, [*C.SMOKE, "train.progress_bar=False", "checkpoint.every_s=0.0",
+                          "sac.min_replay_size=8", "train.eval_every=40", "checkpoint.keep=10",
+                          "train.num_timesteps=160", "train.stop_at_target=False"])
+  calls = []
+
+  def steps(self, ts, env_state, buffer_state, n, *_):
+    calls.append(time.time())
+    m = dict(episodes=0.0, episode_return_sum=0.0, episode_success_sum=0.0,
+             episode_length_sum=0.0)
+    return ts.replace(env_steps=ts.env_steps + n * 8), env_state, buffer_state, m
+  monkeypatch.setattr(SAC, "train_steps", steps)
+  monkeypatch.setattr(SAC, "collect", steps)
+  monkeypatch.setattr(loop, "_evaluate", lambda *a, **k: dict(
+      success=0.0, success_ci95=[0.0, 0.0], episodes=8, length=1.0, nonfinite=0,
+      **{"return": 0.0}))
+  real_save, real_policy, written = ckpt.save, ckpt.save_policy, []
+
+  def slow(real):
+    def write(*a):
+      time.sleep(1.0)
+      written.append(threading.current_thread().name)
+      return real(*a)
+    return write
+  monkeypatch.setattr(ckpt, "save", slow(real_save))
+  monkeypatch.setattr(ckpt, "save_policy", slow(real_policy))
+  t0 = time.time()
+  final = loop.train(cfg, str(tmp_path / "run"))
+  wall = time.time() - t0
+  # evals (each with a checkpoint and the policy) after the calls ending at 48, 88, 128, 168
+  root = str(tmp_path / "run" / "checkpoints")
+  assert ckpt.complete_steps(root) == [480, 880, 1280, 1680]
+  meta = json.loads((tmp_path / "run" / "policy" / ckpt.MARKER).read_text())
+  assert meta["env_steps"] == 168
+  # 8 background writes of 1 s and the final policy (written last, in this thread)
+  assert written.count("MainThread") == 1 and len(written) == 9, written
+  # neither the train calls nor the evals waited for the writes: the calls and evals after
+  # the first eval's two writes were submitted came within well under those 2 s
+  assert calls[-1] - calls[1] < 1.5, [round(c - t0, 2) for c in calls]
+  rows = read_csv(tmp_path / "run" / "metrics.csv")
+  at = [float(r["wall_time_s"]) for r in rows]
+  assert len(at) == 4 and at[-1] - at[0] < 1.5, at
+  # checkpoint_s: the host copies and the wait at the end, for the writes still under way
+  assert 5.0 < final["checkpoint_s"] < wall, (final["checkpoint_s"], wall)
+
+
 def corrupt_data(state_dir: Path):
   """Truncates or overwrites every array data file of an orbax checkpoint."""
   data = [f for f in state_dir.rglob("*") if f.is_file() and f.parent.name == "d"]

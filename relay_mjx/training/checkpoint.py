@@ -178,6 +178,58 @@ def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], ke
   return path
 
 
+def host_copy(tree):
+  """``tree`` copied to host memory (numpy): what a background write (`Writer`) may hold while
+  the next train calls reuse, or donate, the device buffers."""
+  return _to_numpy(tree)
+
+
+class Writer:
+  """Checkpoint writes on one background thread, in the order submitted, while training goes
+  on. The caller hands over host copies (`host_copy`). A write's error is raised, as a
+  `CheckpointError` naming it, by the next `submit` or by `wait`. `close` waits for what is
+  under way; a write cut short by the process's end is never a checkpoint (its marker is
+  written last, `save`)."""
+
+  def __init__(self):
+    from concurrent.futures import ThreadPoolExecutor
+    self._pool = ThreadPoolExecutor(1, thread_name_prefix="relay_mjx-checkpoint")
+    self._pending: list = []
+
+  def submit(self, what: str, fn: Callable[..., Any], *args) -> None:
+    """Runs ``fn(*args)`` after the writes before it; ``what`` names it in an error."""
+    self._check(only_done=True)
+    self._pending.append((what, self._pool.submit(fn, *args)))
+
+  def wait(self) -> None:
+    """Blocks until every submitted write has finished; raises the first that failed."""
+    self._check(only_done=False)
+
+  def _check(self, only_done: bool) -> None:
+    keep, failed = [], None
+    for what, f in self._pending:
+      if only_done and not f.done():
+        keep.append((what, f))
+        continue
+      e = f.exception()
+      if e is not None and failed is None:
+        failed = (what, e)
+    self._pending = keep
+    if failed is not None:
+      what, e = failed
+      raise CheckpointError(f"writing {what} failed ({_short(e)})") from e
+
+  def close(self) -> None:
+    """Waits for the writes under way (their errors are logged, not raised: `wait` raises
+    them) and ends the thread."""
+    try:
+      self.wait()
+    except CheckpointError as e:
+      _log.error("%s", e)
+    finally:
+      self._pool.shutdown(wait=True)
+
+
 def read_meta(root: str, step: int) -> dict[str, Any]:
   with open(os.path.join(step_dir(root, step), MARKER), encoding="utf-8") as f:
     return json.load(f)

@@ -725,13 +725,21 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     spent["eval_s"] += time.time() - t_ev
     return r
 
-  def save(policy=False):  # the current step's checkpoint (and policy)
+  # checkpoints and policies are written on a background thread (`ckpt.Writer`) from host
+  # copies taken here: training goes on while orbax writes (0.6-0.9 s a save on a GPU host in
+  # results/time_to_success_room_l1_gpu_s33_scaling.json, counted in the time to success)
+  # (one process only: orbax's save waits for every process of a multi-host run, in step)
+  writer = ckpt.Writer() if jax.process_count() == 1 else None
+  if writer is not None:
+    on_exit.callback(writer.close)
+
+  def save(policy=False):  # the current step's checkpoint (and policy), written in the background
     nonlocal last_save
     t_save = time.time()
     path = _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
-                 (time.time() - t_start, train_time, time.time() - t_lesson))
+                 (time.time() - t_start, train_time, time.time() - t_lesson), writer)
     if policy:
-      _save_policy(workdir, ts, cfg, lessons[lesson_idx], prov, env)
+      _save_policy(workdir, ts, cfg, lessons[lesson_idx], prov, env, writer)
     last_save = time.time()
     spent["checkpoint_s"] += last_save - t_save
     return path
@@ -777,6 +785,8 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     while int(ts.env_steps) < cfg.train.num_timesteps:
       if stop.signum is not None:  # after the last completed call (or eval, or refill)
         path = save(policy=True)
+        if writer is not None:  # the checkpoint is complete before the run says it stopped
+          writer.wait()
         bar.close()
         log.close()
         raise Interrupted(stop.signum, int(ts.env_steps), lesson, path)
@@ -884,6 +894,10 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
   if blocks:  # the batches of maps trained on, in order (this process's)
     final["maps_trained_on"] = blocks
     final["map_refreshes"] = refreshes
+  if writer is not None:  # every checkpoint and policy written (a failed write raises here)
+    t_wait = time.time()
+    writer.wait()
+    final["checkpoint_s"] = round(final["checkpoint_s"] + time.time() - t_wait, 2)
   provenance.write_json(os.path.join(workdir, "eval.json"), final)
   _save_policy(workdir, ts, cfg, lessons[-1], prov, env)
   if cfg.train.publish:
@@ -965,22 +979,35 @@ def _payload(ts, env_state, buffer_state, cfg):
   return p
 
 
-def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times):
-  """Checkpoints the current step; ``times``: (run wall time, train time, lesson wall time)."""
+def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times, writer=None):
+  """Checkpoints the current step; ``times``: (run wall time, train time, lesson wall time).
+  With ``writer`` (`ckpt.Writer`) the state is copied to the host here and written in the
+  background. -> the checkpoint's folder."""
+  step = int(ts.env_steps) * 10 + lesson_idx
   meta = dict(env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps), lesson_idx=lesson_idx,
               wall_time_s=times[0], train_time_s=times[1], lesson_wall_s=times[2],
               devices=buffer_state.data.shape[0], commit=prov["commit"], name=cfg.name)
-  return ckpt.save(ckpt_dir, int(ts.env_steps) * 10 + lesson_idx,
-                   _payload(ts, env_state, buffer_state, cfg), meta, cfg.checkpoint.keep)
+  payload = _payload(ts, env_state, buffer_state, cfg)
+  if writer is None:
+    return ckpt.save(ckpt_dir, step, payload, meta, cfg.checkpoint.keep)
+  writer.submit(f"checkpoint {ckpt.step_dir(ckpt_dir, step)}", ckpt.save, ckpt_dir, step,
+                ckpt.host_copy(payload), meta, cfg.checkpoint.keep)
+  return ckpt.step_dir(ckpt_dir, step)
 
 
-def _save_policy(workdir, ts, cfg, lesson, prov, env=None):
+def _save_policy(workdir, ts, cfg, lesson, prov, env=None, writer=None):
+  """Writes the policy of ``ts`` to WORKDIR/policy (in the background with ``writer``)."""
   meta = dict(name=cfg.name, env_kind=cfg.env_kind, lesson=lesson, env_steps=int(ts.env_steps),
               commit=prov["commit"], config=json.loads(cfg.to_json_best_effort()))
   if env is not None:  # what `load_policy` needs to rebuild the networks without an env
     meta.update(obs_size=int(env.observation_size), action_size=int(env.action_size),
                 obs_layout={k: [s.start, s.stop] for k, s in env.obs_layout.items()})
-  ckpt.save_policy(os.path.join(workdir, "policy"), policy_payload(ts), meta)
+  path = os.path.join(workdir, "policy")
+  if writer is None:
+    ckpt.save_policy(path, policy_payload(ts), meta)
+  else:
+    writer.submit(f"the policy {path}", ckpt.save_policy, path,
+                  ckpt.host_copy(policy_payload(ts)), meta)
 
 
 def _fmt_s(s: float) -> str:
