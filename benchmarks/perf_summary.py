@@ -146,7 +146,7 @@ def startup_s(point: dict) -> float | None:
 
 def _last_seen_s(point: dict) -> float | None:
   """Wall time (from the run's start) of an unreached point's end, or of its last eval if it was
-  cut before it ended; None if it recorded neither."""
+  cut before it ended: it had no confirmed success by then. None if it recorded neither."""
   times = [row[1] for row in point.get("curve") or []]
   if point.get("wall_time_s") is not None:
     times.append(point["wall_time_s"])
@@ -175,12 +175,13 @@ def _sweeps(out: dict) -> None:
                                          if not p.get("cache_entries_before")])
       # how its points ended (the target, the budget, the step count; "error": failed or cut)
       row["stopped_by"] = sorted({p.get("stopped_by") or "error" for p in mine})
-      # the latest wall time at which an unreached point was still short of the target (its
-      # end, or a cut run's last eval): its time to success is at least that
+      # each unreached seed's last wall time without a confirmed success (its end, or a cut
+      # run's last eval) bounds its time to success from below, so their median bounds the
+      # setting's median where no seed reached it
       seen = [_last_seen_s(p) for p in mine if p.get("time_to_success_s") is None]
       seen = [t for t in seen if t is not None]
       if seen:
-        row["unreached_seen_s"] = max(seen)
+        row["unreached_seen_s"] = _median(seen)
       warm = [startup_s(p) for p in mine if p.get("cache_entries_before")]
       if warm:  # points that found a shared cache filled
         row["median_startup_warm_s"] = _median(warm)

@@ -125,8 +125,8 @@ def _saved(fig, png_path: str | None):
 def plot_scaling(rows, budget_s: float, title: str, png_path: str | None = None):
   """Time to a confirmed success against the number of parallel envs: ``rows`` are
   ``(num_envs, median seconds or None, seeds reached, seeds run, how its unreached points
-  ended[, seconds an unreached point was last seen short of the target])``. A setting no seed
-  reached is an x at that last-seen time (its time to success is at least that), or at
+  ended[, the unreached seeds' median last wall time without a confirmed success])``. A
+  setting no seed reached is an x at that time (its time to success is at least that), or at
   ``budget_s`` (the training budget) where it is unknown, labelled with how its runs ended.
   ``title`` is wrapped to the figure's width. Returns the figure (saved to ``png_path`` if
   given, then closed)."""

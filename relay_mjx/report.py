@@ -164,7 +164,8 @@ def table() -> str:
               f"(results/{SCALING_PNG})\n\nTime to success against `sac.num_envs` "
               f"(`results/{SCALING_PNG}`, drawn by this script from `{w['file']}`, the sweep "
               f"of the widest num_envs range; an x: no seed reached the target, drawn at the "
-              f"last wall time a seed was seen short of it, a lower bound on its time).")
+              f"median of the seeds' last wall times without a confirmed success, a lower "
+              f"bound on the time).")
     files = sorted({f["file"] for f in shown_figs.values() if f.get("file")}
                    | {b["file"] for f in shown_figs.values()
                       for b in f.get("by_backend", {}).values()}

@@ -456,27 +456,41 @@ def test_checkpoint_round_trip_is_exact(pm_run, tmp_path):
 
 def test_background_writes_are_exact_in_order_and_hold_their_own_host_copy(pm_run, tmp_path):
   """`ckpt.Writer`: the checkpoint it writes in the background, from a host copy, restores
-  bit for bit though the device arrays are deleted right after the submit (a train call
-  donates them); writes run in the order submitted (the pruning keeps the newest); a failed
-  write is raised by the next submit or wait as one `CheckpointError` naming it, and `close`
-  then logs instead of raising."""
+  bit for bit though the device arrays are deleted before it is written (a train call donates
+  them); writes run in the order submitted (the pruning keeps the newest); at most
+  ``max_pending`` wait at a time; a failed write is raised by the next submit or wait as one
+  `CheckpointError` naming it, and `close` then says it on stderr instead of raising."""
   ts = pm_run["ts"]
   payload = {"ts": jax.tree.map(jnp.array, ts)}  # device arrays of their own, to delete
   expect = jax.tree.map(np.asarray, payload)
   root = str(tmp_path / "checkpoints")
-  w = ckpt.Writer()
+  w = ckpt.Writer(max_pending=2)
   copy = ckpt.host_copy(payload)
   for x in jax.tree.leaves(payload):
     x.delete()
-  w.submit("first", ckpt.save, root, 10, copy, {}, 2)
-  for step in (20, 30):
-    w.submit(f"step {step}", ckpt.save, root, step, _small(float(step)), {}, 2)
+  gate = threading.Event()
+
+  def held(*a):  # the first write waits until the test lets it go
+    assert gate.wait(30)
+    return ckpt.save(*a)
+  w.submit("first", held, root, 10, copy, {}, 2)
+  w.submit("step 20", ckpt.save, root, 20, _small(20.0), {}, 2)
+  room = threading.Thread(target=w.room)  # two pending: room() waits for the first to end
+  room.start()
+  room.join(0.5)
+  assert room.is_alive() and ckpt.complete_steps(root) == []
+  gate.set()
+  room.join(30)
+  assert not room.is_alive()
+  w.submit("step 30", ckpt.save, root, 30, _small(30.0), {}, 2)
   w.wait()
   assert ckpt.complete_steps(root) == [20, 30]  # saved in order: 10 was pruned last
   again = ckpt.Writer()
   again.submit("first", ckpt.save, root, 10, copy, {}, 5)  # the same copy, kept this time
   again.wait()
   assert ckpt.complete_steps(root) == [10, 20, 30]
+  restored = ckpt.restore(root, 10, jax.tree.map(np.zeros_like, expect))
+  assert_bitwise_equal(expect, restored, "a background write from a host copy")
 
   def broken(*_):
     raise OSError("No space left on device")
@@ -484,51 +498,69 @@ def test_background_writes_are_exact_in_order_and_hold_their_own_host_copy(pm_ru
   with pytest.raises(ckpt.CheckpointError) as e:
     again.wait()
   assert str(e.value) == "writing the policy /x/policy failed (OSError: No space left on device)"
+  after = threading.Event()
   again.submit("broken again", broken)
-  time.sleep(0.2)
+  again.submit("a write after it", after.set)
+  assert after.wait(30)  # one thread, in order: the broken write has ended
   with pytest.raises(ckpt.CheckpointError, match="broken again"):
     again.submit("next", lambda: None)  # the next submit raises the failed one
   again.submit("last", broken)
-  again.close()  # logs it: nothing raised
+  again.close()  # says it: nothing raised
   w.close()
-  step, got = ckpt.restore_latest(root, jax.tree.map(np.zeros_like, _small(0.0)))
-  assert step == 30 and float(got["ts"]["w"][0]) == 30.0
-  restored = ckpt.restore(root, 10, jax.tree.map(np.zeros_like, expect))
-  assert_bitwise_equal(expect, restored, "a background write from a host copy")
 
 
 def test_training_goes_on_while_checkpoints_are_written(tmp_path, monkeypatch):
-  """A run's checkpoints and policies are written in the background: slow writes (1 s each,
-  a stand-in around the real ones) do not stop the train calls, `checkpoint_s` counts only the
-  host copies and the wait at the end, and every checkpoint and the policy are complete when
-  the run returns. Train steps and evals are faked (nothing compiles)."""
+  """A run's checkpoints and policies are written in the background: each write (a stand-in
+  around the real one) is held until the run has gone on past it, to its next train call or
+  evaluation, which a write in line would wait for in vain; the run returns with every
+  checkpoint and the policy complete, and `checkpoint_s` (which counts the wait at the end)
+  stays inside `wall_time_s`. Train steps and evals are faked (nothing compiles)."""
   cfg = C.load("room_l1")
   cfg.unlock()
   C.apply_overrides(cfg, [*C.SMOKE, "train.progress_bar=False", "checkpoint.every_s=0.0",
                           "sac.min_replay_size=8", "train.eval_every=40", "checkpoint.keep=10",
                           "train.num_timesteps=160", "train.stop_at_target=False"])
-  calls = []
+  progress = threading.Condition()
+  done = [0]  # train calls and evaluations so far
+
+  def went_on():
+    with progress:
+      done[0] += 1
+      progress.notify_all()
 
   def steps(self, ts, env_state, buffer_state, n, *_):
-    calls.append(time.time())
+    went_on()
     m = dict(episodes=0.0, episode_return_sum=0.0, episode_success_sum=0.0,
              episode_length_sum=0.0)
     return ts.replace(env_steps=ts.env_steps + n * 8), env_state, buffer_state, m
   monkeypatch.setattr(SAC, "train_steps", steps)
   monkeypatch.setattr(SAC, "collect", steps)
-  monkeypatch.setattr(loop, "_evaluate", lambda *a, **k: dict(
-      success=0.0, success_ci95=[0.0, 0.0], episodes=8, length=1.0, nonfinite=0,
-      **{"return": 0.0}))
-  real_save, real_policy, written = ckpt.save, ckpt.save_policy, []
 
-  def slow(real):
+  def fake(*a, **k):
+    went_on()
+    return dict(success=0.0, success_ci95=[0.0, 0.0], episodes=8, length=1.0, nonfinite=0,
+                **{"return": 0.0})
+  monkeypatch.setattr(loop, "_evaluate", fake)
+  real_save, real_policy, real_copy, writes = ckpt.save, ckpt.save_policy, ckpt.host_copy, []
+  submitted = []  # the progress count at each write's host copy (taken just before its submit)
+
+  def copy(tree):
+    submitted.append(done[0])
+    return real_copy(tree)
+
+  def held(real):
     def write(*a):
-      time.sleep(1.0)
-      written.append(threading.current_thread().name)
+      if threading.current_thread() is threading.main_thread():  # the final policy, in line
+        writes.append("main")
+        return real(*a)
+      n0 = submitted.pop(0)  # the writes run in the order submitted
+      with progress:  # in line, nothing could go on: this would wait out its 10 s
+        writes.append(progress.wait_for(lambda: done[0] > n0, timeout=10))
       return real(*a)
     return write
-  monkeypatch.setattr(ckpt, "save", slow(real_save))
-  monkeypatch.setattr(ckpt, "save_policy", slow(real_policy))
+  monkeypatch.setattr(ckpt, "host_copy", copy)
+  monkeypatch.setattr(ckpt, "save", held(real_save))
+  monkeypatch.setattr(ckpt, "save_policy", held(real_policy))
   t0 = time.time()
   final = loop.train(cfg, str(tmp_path / "run"))
   wall = time.time() - t0
@@ -537,16 +569,55 @@ def test_training_goes_on_while_checkpoints_are_written(tmp_path, monkeypatch):
   assert ckpt.complete_steps(root) == [480, 880, 1280, 1680]
   meta = json.loads((tmp_path / "run" / "policy" / ckpt.MARKER).read_text())
   assert meta["env_steps"] == 168
-  # 8 background writes of 1 s and the final policy (written last, in this thread)
-  assert written.count("MainThread") == 1 and len(written) == 9, written
-  # neither the train calls nor the evals waited for the writes: the calls and evals after
-  # the first eval's two writes were submitted came within well under those 2 s
-  assert calls[-1] - calls[1] < 1.5, [round(c - t0, 2) for c in calls]
-  rows = read_csv(tmp_path / "run" / "metrics.csv")
-  at = [float(r["wall_time_s"]) for r in rows]
-  assert len(at) == 4 and at[-1] - at[0] < 1.5, at
-  # checkpoint_s: the host copies and the wait at the end, for the writes still under way
-  assert 5.0 < final["checkpoint_s"] < wall, (final["checkpoint_s"], wall)
+  # 8 background writes, each with the run going on meanwhile, then the final policy
+  assert writes == [True] * 8 + ["main"], writes
+  assert final["checkpoint_s"] <= final["wall_time_s"] <= wall, (final["checkpoint_s"], wall)
+
+
+def test_a_stop_after_a_failed_background_write_still_checkpoints_its_step(tmp_path, monkeypatch,
+                                                                          capfd):
+  """Ctrl-C after a background checkpoint write failed (a full disk, say): the stop's own
+  checkpoint and policy are still written, in line, the failure is said on stderr, and the
+  run ends `Interrupted` naming that checkpoint. Train steps and evals are faked."""
+  cfg = C.load("room_l1")
+  cfg.unlock()
+  C.apply_overrides(cfg, [*C.SMOKE, "train.progress_bar=False", "checkpoint.every_s=0.0",
+                          "sac.min_replay_size=8", "train.eval_every=40",
+                          "train.num_timesteps=100000", "train.stop_at_target=False"])
+  calls = []
+
+  def steps(self, ts, env_state, buffer_state, n, *_):
+    calls.append(n)
+    if len(calls) == 4:  # the fill, then the calls ending at 48, 88 and (here) 128
+      os.kill(os.getpid(), signal.SIGINT)
+    m = dict(episodes=0.0, episode_return_sum=0.0, episode_success_sum=0.0,
+             episode_length_sum=0.0)
+    return ts.replace(env_steps=ts.env_steps + n * 8), env_state, buffer_state, m
+  monkeypatch.setattr(SAC, "train_steps", steps)
+  monkeypatch.setattr(SAC, "collect", steps)
+  monkeypatch.setattr(loop, "_evaluate", lambda *a, **k: dict(
+      success=0.0, success_ci95=[0.0, 0.0], episodes=8, length=1.0, nonfinite=0,
+      **{"return": 0.0}))
+  real_policy, failed = ckpt.save_policy, []
+
+  def full_disk_in_the_background(path, params, meta):  # the last write before the stop
+    if threading.current_thread() is not threading.main_thread() and meta["env_steps"] == 128:
+      failed.append(meta["env_steps"])
+      raise OSError("No space left on device")
+    return real_policy(path, params, meta)
+  monkeypatch.setattr(ckpt, "save_policy", full_disk_in_the_background)
+  with pytest.raises(loop.Interrupted) as e:
+    loop.train(cfg, str(tmp_path / "run"))
+  root = str(tmp_path / "run" / "checkpoints")
+  assert failed == [128]  # the policy of the eval at step 128 failed in the background
+  assert e.value.env_steps == 128 and e.value.checkpoint == ckpt.step_dir(root, 1280)
+  assert ckpt.complete_steps(root)[-1] == 1280
+  assert ckpt.read_meta(root, 1280)["env_steps"] == 128
+  meta = json.loads((tmp_path / "run" / "policy" / ckpt.MARKER).read_text())
+  assert meta["env_steps"] == 128  # written again, in line
+  err = capfd.readouterr().err
+  policy = tmp_path / "run" / "policy"
+  assert f"writing the policy {policy} failed (OSError: No space left on device)" in err, err
 
 
 def corrupt_data(state_dir: Path):

@@ -179,26 +179,38 @@ def save(root: str, step: int, payload: dict[str, Any], meta: dict[str, Any], ke
 
 
 def host_copy(tree):
-  """``tree`` copied to host memory (numpy): what a background write (`Writer`) may hold while
-  the next train calls reuse, or donate, the device buffers."""
+  """``tree`` as host (numpy) arrays: what a background write (`Writer`) may hold while the
+  next train calls reuse, or donate, the device buffers. (On a CPU an array can share its
+  device buffer; XLA then leaves that buffer alone rather than donate it.)"""
   return _to_numpy(tree)
 
 
 class Writer:
   """Checkpoint writes on one background thread, in the order submitted, while training goes
-  on. The caller hands over host copies (`host_copy`). A write's error is raised, as a
-  `CheckpointError` naming it, by the next `submit` or by `wait`. `close` waits for what is
-  under way; a write cut short by the process's end is never a checkpoint (its marker is
-  written last, `save`)."""
+  on. The caller hands over host copies (`host_copy`), taken after `room`: at most
+  ``max_pending`` writes wait or run at a time, so that copies of a large state (a saved replay)
+  cannot pile up in host memory when the disk is slower than the saves come. A write's error
+  is raised, as a `CheckpointError` naming it, by the next `room` or `submit`, or by `wait`.
+  `close` waits for what is under way; a write cut short by the process's end is never a
+  checkpoint (its marker is written last, `save`)."""
 
-  def __init__(self):
+  def __init__(self, max_pending: int = 2):
     from concurrent.futures import ThreadPoolExecutor
     self._pool = ThreadPoolExecutor(1, thread_name_prefix="relay_mjx-checkpoint")
     self._pending: list = []
+    self.max_pending = int(max_pending)
+
+  def room(self) -> None:
+    """Blocks until fewer than ``max_pending`` writes are pending (call it before taking the
+    next host copy); raises a write that failed."""
+    self._check(only_done=True)
+    while len(self._pending) >= self.max_pending:
+      self._pending[0][1].exception()  # blocks until the oldest has finished
+      self._check(only_done=True)
 
   def submit(self, what: str, fn: Callable[..., Any], *args) -> None:
     """Runs ``fn(*args)`` after the writes before it; ``what`` names it in an error."""
-    self._check(only_done=True)
+    self.room()
     self._pending.append((what, self._pool.submit(fn, *args)))
 
   def wait(self) -> None:
@@ -220,12 +232,14 @@ class Writer:
       raise CheckpointError(f"writing {what} failed ({_short(e)})") from e
 
   def close(self) -> None:
-    """Waits for the writes under way (their errors are logged, not raised: `wait` raises
-    them) and ends the thread."""
+    """Waits for the writes under way and ends the thread. A failed write is said on stderr
+    (and logged), not raised: ``close`` runs while a run unwinds from another error, which
+    must not be masked; `wait` is what raises."""
     try:
       self.wait()
     except CheckpointError as e:
       _log.error("%s", e)
+      print(f"[checkpoint] {e}", file=sys.stderr, flush=True)
     finally:
       self._pool.shutdown(wait=True)
 

@@ -570,7 +570,8 @@ def train(cfg: ml_collections.ConfigDict, workdir: str, resume: bool = False,
 
   Raises `RunError` (the workdir or the resume refused, before anything is built),
   `Interrupted` (a signal stopped the run, after checkpointing it), ``config.ConfigError`` (a
-  value out of range) and ``checkpoint.CheckpointError`` (no checkpoint of a resume restores).
+  value out of range) and ``checkpoint.CheckpointError`` (no checkpoint of a resume restores,
+  or a checkpoint or policy write failed: raised at the next save or at the end).
   """
   C.validate(cfg, num_devices=jax.device_count())
   found = _prepare_workdir(workdir, resume, overwrite)
@@ -733,16 +734,26 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
   if writer is not None:
     on_exit.callback(writer.close)
 
-  def save(policy=False):  # the current step's checkpoint (and policy), written in the background
+  saved = {}  # the step of the last checkpoint submitted, and whether its policy was
+
+  def save(policy=False, in_line=False):
+    """The current step's checkpoint (and policy), written in the background unless
+    ``in_line``. A step already saved is not written again (a stop right after an eval would
+    delete its complete checkpoint to rewrite the same one)."""
     nonlocal last_save
     t_save = time.time()
-    path = _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
-                 (time.time() - t_start, train_time, time.time() - t_lesson), writer)
-    if policy:
-      _save_policy(workdir, ts, cfg, lessons[lesson_idx], prov, env, writer)
+    step = int(ts.env_steps) * 10 + lesson_idx
+    w = None if in_line else writer
+    if saved.get("step") != step:
+      _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
+            (time.time() - t_start, train_time, time.time() - t_lesson), w)
+      saved.update(step=step, policy=False)
+    if policy and not saved["policy"]:
+      _save_policy(workdir, ts, cfg, lessons[lesson_idx], prov, env, w)
+      saved["policy"] = True
     last_save = time.time()
     spent["checkpoint_s"] += last_save - t_save
-    return path
+    return ckpt.step_dir(ckpt_dir, step)
 
   while lesson_idx < len(lessons):
     lesson = lessons[lesson_idx]
@@ -784,9 +795,18 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     stopped_by = "num_timesteps"
     while int(ts.env_steps) < cfg.train.num_timesteps:
       if stop.signum is not None:  # after the last completed call (or eval, or refill)
-        path = save(policy=True)
-        if writer is not None:  # the checkpoint is complete before the run says it stopped
-          writer.wait()
+        # the writes under way end first; the stop's own checkpoint is written in line, so it
+        # is complete before the run says it stopped, even if an earlier write failed
+        failed = None
+        if writer is not None:
+          try:
+            writer.wait()
+          except ckpt.CheckpointError as e:
+            failed = e
+            saved.clear()  # what failed may be this step's: write it again
+        path = save(policy=True, in_line=True)
+        if failed is not None:
+          print(f"[checkpoint] {failed}", file=sys.stderr, flush=True)
         bar.close()
         log.close()
         raise Interrupted(stop.signum, int(ts.env_steps), lesson, path)
@@ -883,6 +903,10 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
   ev = final_ev if final_ev is not None else _evaluate(
       env, agent, ts, final_key, cfg.train.final_eval_episodes, sampled, batch=eval_batch)
   spent["eval_s"] += time.time() - t_ev
+  if writer is not None:  # every checkpoint and policy written (a failed write raises here)
+    t_wait = time.time()
+    writer.wait()
+    spent["checkpoint_s"] += time.time() - t_wait
   wall = time.time() - t_start
   final = dict(
       name=cfg.name, **ev, env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps),
@@ -894,10 +918,6 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
   if blocks:  # the batches of maps trained on, in order (this process's)
     final["maps_trained_on"] = blocks
     final["map_refreshes"] = refreshes
-  if writer is not None:  # every checkpoint and policy written (a failed write raises here)
-    t_wait = time.time()
-    writer.wait()
-    final["checkpoint_s"] = round(final["checkpoint_s"] + time.time() - t_wait, 2)
   provenance.write_json(os.path.join(workdir, "eval.json"), final)
   _save_policy(workdir, ts, cfg, lessons[-1], prov, env)
   if cfg.train.publish:
@@ -990,6 +1010,7 @@ def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times, w
   payload = _payload(ts, env_state, buffer_state, cfg)
   if writer is None:
     return ckpt.save(ckpt_dir, step, payload, meta, cfg.checkpoint.keep)
+  writer.room()  # before the host copy: at most writer.max_pending copies wait
   writer.submit(f"checkpoint {ckpt.step_dir(ckpt_dir, step)}", ckpt.save, ckpt_dir, step,
                 ckpt.host_copy(payload), meta, cfg.checkpoint.keep)
   return ckpt.step_dir(ckpt_dir, step)
@@ -1006,6 +1027,7 @@ def _save_policy(workdir, ts, cfg, lesson, prov, env=None, writer=None):
   if writer is None:
     ckpt.save_policy(path, policy_payload(ts), meta)
   else:
+    writer.room()
     writer.submit(f"the policy {path}", ckpt.save_policy, path,
                   ckpt.host_copy(policy_payload(ts)), meta)
 
