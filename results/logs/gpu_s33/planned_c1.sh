@@ -1,5 +1,4 @@
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-source .devcmd/common.sh
+LOGDIR=results/logs/gpu_s34 source scripts/device_common.sh
 # room_l1's cold start-up three ways, back to back on one machine (seed 0, session 30's fast
 # settings, autotuning off): as is (since 85b42ff the fill lowers second); one eval program for
 # the gate's 256 episodes and the confirmation's 1024 (train.eval_batch=512 = num_envs); the

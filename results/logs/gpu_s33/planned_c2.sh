@@ -1,5 +1,4 @@
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-source .devcmd/common.sh
+LOGDIR=results/logs/gpu_s34 source scripts/device_common.sh
 # room_l3 from the published lesson-2 policy (session 30's c5 settings), its warm start with and
 # without the saved entropy temperature (init_from_alpha, new in session 32)
 export XLA_FLAGS=--xla_gpu_autotune_level=0
