@@ -1,6 +1,6 @@
 # Sourced by a GPU call script (bash, on the device machine, from the repo root):
 #   LOGDIR=results/logs/gpu_sNN source scripts/device_common.sh
-#   step NAME LIMIT_S CMD...   # one measurement: its log in $LOGDIR/NAME.log, its tail printed,
+#   step NAME LIMIT_S CMD...   # one measurement: its log in LOGDIR/NAME.log, its tail printed,
 #                              # and every results/ file written since the call began packed
 #                              # into $OUT/results.tar.gz after each step (a later cut loses only
 #                              # the step it cut)
@@ -13,17 +13,18 @@ if [[ ! $RELAY_MJX_COMMIT =~ ^[0-9a-f]{40}$ ]]; then
        "RELAY_MJX_COMMIT to a full sha); got '${RELAY_MJX_COMMIT}'" >&2
   exit 2
 fi
-LOGDIR=${LOGDIR:?set LOGDIR to the folder of this session, e.g. results/logs/gpu_s34}
-mkdir -p "$LOGDIR"
+# (kept under another name: an assignment before `source` lasts only while it runs)
+call_logdir=${LOGDIR:?set LOGDIR to the folder of this session, e.g. results/logs/gpu_s34}
+mkdir -p "$call_logdir"
 stamp=/tmp/stamp_$$; touch "$stamp"; sleep 1
 pack() { find results -newer "$stamp" -type f | tar czf "$OUT/results.tar.gz" -T -; }
 step() {
   local name=$1 lim=$2; shift 2
   echo "=== $name ($(date +%T)) $*"
   local s=$(date +%s)
-  timeout -s INT "$lim" "$@" > "$LOGDIR/$name.log" 2>&1
+  timeout -s INT "$lim" "$@" > "$call_logdir/$name.log" 2>&1
   echo "=== $name rc=$? after $(( $(date +%s) - s )) s"
-  grep -v -e '^Module ' -e 'Failed to import' "$LOGDIR/$name.log" | tail -n 8
+  grep -v -e '^Module ' -e 'Failed to import' "$call_logdir/$name.log" | tail -n 8
   pack
 }
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
