@@ -125,7 +125,7 @@ def _saved(fig, png_path: str | None):
 def plot_scaling(rows, budget_s: float, title: str, png_path: str | None = None):
   """Time to a confirmed success against the number of parallel envs: ``rows`` are
   ``(num_envs, median seconds or None, seeds reached, seeds run, how its unreached points
-  ended[, the unreached seeds' median last wall time without a confirmed success])``. A
+  ended, the unreached seeds' median last wall time without a confirmed success or None)``. A
   setting no seed reached is an x at that time (its time to success is at least that), or at
   ``budget_s`` (the training budget) where it is unknown, labelled with how its runs ended.
   ``title`` is wrapped to the figure's width. Returns the figure (saved to ``png_path`` if
@@ -139,15 +139,15 @@ def plot_scaling(rows, budget_s: float, title: str, png_path: str | None = None)
     ax.plot(*zip(*hit), "-o", label="median time to success (seeds that reached it)")
 
   def missed_at(r):
-    return r[5] if len(r) > 5 and r[5] is not None else budget_s
+    return r[5] if r[5] is not None else budget_s
   miss = [r for r in rows if r[1] is None]
   if miss:
-    known = all(len(r) > 5 and r[5] is not None for r in miss)
+    known = all(r[5] is not None for r in miss)
     ax.plot([r[0] for r in miss], [missed_at(r) for r in miss], "x", ms=9, color="C3",
             label="not reached: at least this long" if known
             else f"not reached (drawn at the {budget_s:.0f} s training budget where unknown)")
   for r in rows:
-    n, t, reached, run, ended = r[:5]
+    n, t, reached, run, ended, _ = r
     note = f"{reached}/{run} seeds" + ("" if t is not None else f" ({ended})")
     ax.annotate(note, (n, t if t is not None else missed_at(r)), fontsize=7,
                 xytext=(4, 4), textcoords="offset points")
