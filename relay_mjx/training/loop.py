@@ -742,7 +742,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     delete its complete checkpoint to rewrite the same one)."""
     nonlocal last_save
     t_save = time.time()
-    step = int(ts.env_steps) * 10 + lesson_idx
+    step = _ckpt_step(ts, lesson_idx)
     w = None if in_line else writer
     if saved.get("step") != step:
       _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov,
@@ -999,11 +999,17 @@ def _payload(ts, env_state, buffer_state, cfg):
   return p
 
 
+def _ckpt_step(ts, lesson_idx: int) -> int:
+  """A checkpoint's step number: its env step and lesson (one lesson's end and the next's start
+  share an env step)."""
+  return int(ts.env_steps) * 10 + lesson_idx
+
+
 def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times, writer=None):
   """Checkpoints the current step; ``times``: (run wall time, train time, lesson wall time).
   With ``writer`` (`ckpt.Writer`) the state is copied to the host here and written in the
   background. -> the checkpoint's folder."""
-  step = int(ts.env_steps) * 10 + lesson_idx
+  step = _ckpt_step(ts, lesson_idx)
   meta = dict(env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps), lesson_idx=lesson_idx,
               wall_time_s=times[0], train_time_s=times[1], lesson_wall_s=times[2],
               devices=buffer_state.data.shape[0], commit=prov["commit"], name=cfg.name)
