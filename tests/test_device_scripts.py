@@ -1,7 +1,7 @@
 """The GPU-call helpers under scripts/: `device_common.sh` takes the commit the result files name
 from .devcmd/COMMIT (or RELAY_MJX_COMMIT) and refuses anything but a full sha; its `step` logs
 one command and packs the results/ files written since the call began; `device_prep.sh` refuses
-a tree with uncommitted code."""
+a tree with uncommitted code (`provenance.git_commit`'s "+dirty")."""
 
 from __future__ import annotations
 
@@ -64,6 +64,10 @@ def test_a_call_without_a_full_commit_stops_before_running_anything(tmp_path):
 def test_prep_writes_the_head_commit_and_refuses_uncommitted_code(tmp_path):
   repo = tmp_path / "repo"
   shutil.copytree(REPO / "scripts", repo / "scripts")
+  # the package too: the prep asks its provenance (imported from the working directory) for the
+  # commit, as every result file does
+  shutil.copytree(REPO / "relay_mjx", repo / "relay_mjx",
+                  ignore=shutil.ignore_patterns("__pycache__"))
   (repo / "results").mkdir()
   git = lambda *a: subprocess.run(["git", *a], cwd=repo, check=True, capture_output=True,
                                   text=True).stdout.strip()
