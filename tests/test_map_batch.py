@@ -210,7 +210,7 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
     built.append({l.chars.tobytes() for l in out[0].layouts})
     return out
 
-  def steps(self, ts, env_state, buffer_state, n, *_):  # acting / SGD: the env steps counted
+  def steps(self, ts, env_state, buffer_state, n, *_):  # acting and SGD: env steps counted
     m = dict(episodes=0.0, episode_return_sum=0.0, episode_success_sum=0.0,
              episode_length_sum=0.0)
     return ts.replace(env_steps=ts.env_steps + n * 4), env_state, buffer_state, m
@@ -221,8 +221,7 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   agents = []
   real_sac = loop.SAC
   monkeypatch.setattr(loop, "SAC", lambda *a, **k: agents.append(real_sac(*a, **k)) or agents[-1])
-  monkeypatch.setattr(SAC, "train_steps", steps)
-  monkeypatch.setattr(SAC, "collect", steps)
+  monkeypatch.setattr(SAC, "train_steps", steps)  # (the replay fill is its first steps)
   never = lambda env, agent, ts, key, episodes, sample=False, batch=0: dict(
       success=0.0, success_ci95=[0.0, 0.0], episodes=episodes, length=1.0, nonfinite=0,
       **{"return": 0.0})
@@ -230,7 +229,7 @@ def test_training_moves_on_to_fresh_maps(tmp_path, monkeypatch):
   final = loop.train(cfg, str(tmp_path / "run"))
   assert final["maps_trained_on"] == ["gen:0-1", "gen:2-3"]
   assert len(built) == 2 and not built[0] & built[1]  # the second batch: other maps
-  assert final["env_steps"] == 40  # a prefill of 8, then calls of 16 up to 32
+  assert final["env_steps"] == 32  # calls of 16 (4 steps of 4 envs) up to 32
   # the second batch was built in the background while the first trained (MapPrefetch), and
   # no batch past the last one the run reaches
   # the fresh maps fit the first batch's (padded) arrays: the learner, and so its compiled

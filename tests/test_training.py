@@ -200,8 +200,8 @@ def test_env_step_traced_at_most_twice(pm_run):
 
 
 def test_precompiled_programs_are_the_ones_the_first_calls_run():
-  """`loop.precompile` compiles the state's init, a lesson's replay fill, train step and both
-  evaluation sizes ahead of them, lowered on the state's shapes alone (`SAC.abstract_state`,
+  """`loop.precompile` compiles the state's init, a lesson's train step (which fills the
+  replay too) and both evaluation sizes ahead of them, lowered on the state's shapes alone (`SAC.abstract_state`,
   as a fresh run does); the init and the first calls then compile nothing (a lowering that
   differs from the call's in a shape, a sharding or a weak type would compile a second program
   at the call)."""
@@ -212,12 +212,12 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
                                                   final_eval_episodes=16)))
   key = jax.random.PRNGKey(5)
   state = agent.abstract_state(key)
-  done = loop.precompile(loop._startup_jobs(cfg, eval_env, agent, *state, PM_PREFILL, False,
-                                            False) + agent.lower_init(key))
-  # the longest compiles lower first (`_startup_jobs`): the train step, the fill, the evals
-  assert done["programs_asked"] == ["train", "fill", "eval_16", "eval_8", "init_state",
-                                    "init_envs"]
-  assert done["programs"] >= 6 and done["backend_compile_s"] > 0, done
+  done = loop.precompile(loop._startup_jobs(cfg, eval_env, agent, *state, True, False)
+                         + agent.lower_init(key))
+  # the longest compiles lower first (`_startup_jobs`): the train step, then the evals; the
+  # replay fill has no program of its own
+  assert done["programs_asked"] == ["train", "eval_16", "eval_8", "init_state", "init_envs"]
+  assert done["programs"] >= 5 and done["backend_compile_s"] > 0, done
   # each program's lowering ends in the order asked, and its compile after it, within the wall
   line = done["programs_timeline"]
   assert list(line) == done["programs_asked"], line
@@ -228,8 +228,8 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
   with CompileTimes() as ct:
     ts, es, bs = agent.init(key)
     assert loop._shapes((ts, es, bs)) == loop._shapes(state)
-    ts, es, bs, _ = agent.collect(ts, es, bs, PM_PREFILL, False)
-    ts, es, bs, _ = agent.train_steps(ts, es, bs, PM_CALL)
+    ts, es, bs, m = agent.train_steps(ts, es, bs, PM_CALL)  # fills, then learns
+    assert int(m["sgd_iterations"]) == PM_CALL - PM_PREFILL
     for n in (8, 16):
       ev = loop._evaluate(eval_env, agent, ts, jax.random.PRNGKey(n), n)
       assert ev["episodes"] == n
@@ -241,7 +241,7 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
   # once; each eval's results are those of its single batch (an episode draws from its key)
   cfg.train.eval_batch = int(pm_config().num_envs)
   cfg.train.final_eval_episodes = 40  # two batches and a padded third
-  jobs = loop._startup_jobs(cfg, eval_env, agent, ts, es, bs, 0, False, False)
+  jobs = loop._startup_jobs(cfg, eval_env, agent, ts, es, bs, True, False)
   assert [n for n, _ in jobs] == ["train", "eval_batch_16"]
   loop.precompile(jobs[1:])
   with CompileTimes() as ct:
@@ -534,7 +534,6 @@ def test_training_goes_on_while_checkpoints_are_written(tmp_path, monkeypatch):
              episode_length_sum=0.0)
     return ts.replace(env_steps=ts.env_steps + n * 8), env_state, buffer_state, m
   monkeypatch.setattr(SAC, "train_steps", steps)
-  monkeypatch.setattr(SAC, "collect", steps)
 
   def fake(*a, **k):
     went_on()
@@ -564,11 +563,11 @@ def test_training_goes_on_while_checkpoints_are_written(tmp_path, monkeypatch):
   t0 = time.time()
   final = loop.train(cfg, str(tmp_path / "run"))
   wall = time.time() - t0
-  # evals (each with a checkpoint and the policy) after the calls ending at 48, 88, 128, 168
+  # evals (each with a checkpoint and the policy) after the calls ending at 40, 80, 120, 160
   root = str(tmp_path / "run" / "checkpoints")
-  assert ckpt.complete_steps(root) == [480, 880, 1280, 1680]
+  assert ckpt.complete_steps(root) == [400, 800, 1200, 1600]
   meta = json.loads((tmp_path / "run" / "policy" / ckpt.MARKER).read_text())
-  assert meta["env_steps"] == 168
+  assert meta["env_steps"] == 160
   # 8 background writes, each with the run going on meanwhile, then the final policy
   assert writes == [True] * 8 + ["main"], writes
   assert final["checkpoint_s"] <= final["wall_time_s"] <= wall, (final["checkpoint_s"], wall)
@@ -588,20 +587,19 @@ def test_a_stop_after_a_failed_background_write_still_checkpoints_its_step(tmp_p
 
   def steps(self, ts, env_state, buffer_state, n, *_):
     calls.append(n)
-    if len(calls) == 4:  # the fill, then the calls ending at 48, 88 and (here) 128
+    if len(calls) == 3:  # the calls ending at 40, 80 and (here) 120
       os.kill(os.getpid(), signal.SIGINT)
     m = dict(episodes=0.0, episode_return_sum=0.0, episode_success_sum=0.0,
              episode_length_sum=0.0)
     return ts.replace(env_steps=ts.env_steps + n * 8), env_state, buffer_state, m
   monkeypatch.setattr(SAC, "train_steps", steps)
-  monkeypatch.setattr(SAC, "collect", steps)
   monkeypatch.setattr(loop, "_evaluate", lambda *a, **k: dict(
       success=0.0, success_ci95=[0.0, 0.0], episodes=8, length=1.0, nonfinite=0,
       **{"return": 0.0}))
   real_policy, failed = ckpt.save_policy, []
 
   def full_disk_in_the_background(path, params, meta):  # the last write before the stop
-    if threading.current_thread() is not threading.main_thread() and meta["env_steps"] == 128:
+    if threading.current_thread() is not threading.main_thread() and meta["env_steps"] == 120:
       failed.append(meta["env_steps"])
       raise OSError("No space left on device")
     return real_policy(path, params, meta)
@@ -609,12 +607,12 @@ def test_a_stop_after_a_failed_background_write_still_checkpoints_its_step(tmp_p
   with pytest.raises(loop.Interrupted) as e:
     loop.train(cfg, str(tmp_path / "run"))
   root = str(tmp_path / "run" / "checkpoints")
-  assert failed == [128]  # the policy of the eval at step 128 failed in the background
-  assert e.value.env_steps == 128 and e.value.checkpoint == ckpt.step_dir(root, 1280)
-  assert ckpt.complete_steps(root)[-1] == 1280
-  assert ckpt.read_meta(root, 1280)["env_steps"] == 128
+  assert failed == [120]  # the policy of the eval at step 120 failed in the background
+  assert e.value.env_steps == 120 and e.value.checkpoint == ckpt.step_dir(root, 1200)
+  assert ckpt.complete_steps(root)[-1] == 1200
+  assert ckpt.read_meta(root, 1200)["env_steps"] == 120
   meta = json.loads((tmp_path / "run" / "policy" / ckpt.MARKER).read_text())
-  assert meta["env_steps"] == 128  # written again, in line
+  assert meta["env_steps"] == 120  # written again, in line
   err = capfd.readouterr().err
   policy = tmp_path / "run" / "policy"
   assert f"writing the policy {policy} failed (OSError: No space left on device)" in err, err
@@ -844,7 +842,8 @@ def test_a_warm_start_takes_the_saved_alpha_only_with_init_from_alpha(tmp_path):
 
 
 class _AtFill(Exception):
-  """Raised by a stand-in `SAC.collect`: the run is stopped at its replay fill."""
+  """Raised by a stand-in `SAC.train_steps`: the run is stopped at its first train call, whose
+  first steps fill the replay."""
 
 
 @pytest.mark.parametrize("with_alpha", [False, True])
@@ -852,8 +851,8 @@ def test_a_warm_started_run_fills_its_replay_with_the_saved_networks(runs, monke
                                                                        with_alpha):
   """``init_from`` through `loop.train` end to end: the state the first replay fill acts with
   holds the saved run's policy, Q, target Q and normalizer, and its ``log_alpha`` is the saved
-  one only with ``init_from_alpha``. The fill is replaced by a stand-in that records its state
-  and stops the run (nothing is compiled)."""
+  one only with ``init_from_alpha``. The first train call (the fill is its first steps) is
+  replaced by a stand-in that records its state and stops the run (nothing is compiled)."""
   run = runs["dirs"]["one"]
   cfg = C.load("room_l1")
   cfg.unlock()
@@ -861,14 +860,15 @@ def test_a_warm_started_run_fills_its_replay_with_the_saved_networks(runs, monke
   C.apply_overrides(cfg, TINY + [f"init_from={run}", f"init_from_alpha={with_alpha}"])
   seen = {}
 
-  def at_fill(self, ts, env_state, buffer_state, n, explore):
-    seen.update(ts=ts, agent=self, explore=explore)
+  def at_fill(self, ts, env_state, buffer_state, n, fill_uniform):
+    seen.update(ts=ts, agent=self, fill_uniform=fill_uniform)
     raise _AtFill
-  monkeypatch.setattr(SAC, "collect", at_fill)
+  monkeypatch.setattr(SAC, "train_steps", at_fill)
   with pytest.raises(_AtFill):
     loop.train(cfg, str(tmp_path / "warm"))
   ts, agent = seen["ts"], seen["agent"]
-  assert seen["explore"] is True  # a warm start fills with its policy, not uniform actions
+  assert int(ts.env_steps) == 0  # nothing acted before: the call fills the replay
+  assert seen["fill_uniform"] is False  # a warm start fills with its policy, not uniform actions
   saved, _ = loop.load_policy_dir(str(run), agent)
   assert_bitwise_equal(ts.policy_params, saved["policy_params"], "policy")
   assert_bitwise_equal(ts.q_params, saved["q_params"], "q")
@@ -946,12 +946,13 @@ def test_a_lesson_out_of_time_says_what_a_resume_can_do(tmp_path):
 # train.py / evaluate end to end (subprocesses)
 
 NUM_ENVS = 8
-MIN_REPLAY = 16  # prefill: 2 steps of 8 envs = 16 env steps
+MIN_REPLAY = 16  # the replay fill: the first 2 train steps (of 8 envs) act and do not learn
+FILL_STEPS = MIN_REPLAY // NUM_ENVS
 PER_CALL = 5 * NUM_ENVS  # steps_per_call * num_envs = 40 env steps per jitted call
-# env steps after the prefill and each call: 16, 56, 96, 136, 176. Evals (and checkpoints) at
-# the first call reaching a multiple of 80: 96 (after 2 calls) and 176 (after 4).
-K_STEPS = MIN_REPLAY + 2 * PER_CALL  # 96
-END_STEPS = K_STEPS + 2 * PER_CALL  # 176
+# env steps after each call: 40, 80, 120, 160 (the fill is inside the first call). Evals (and
+# checkpoints) at the first call reaching a multiple of 80: 80 (after 2 calls) and 160 (after 4).
+K_STEPS = 2 * PER_CALL  # 80
+END_STEPS = K_STEPS + 2 * PER_CALL  # 160
 # the step counts below follow from these three smoke sizes
 assert {f"sac.num_envs={NUM_ENVS}", f"sac.min_replay_size={MIN_REPLAY}",
         "train.steps_per_call=5"} <= set(C.SMOKE), C.SMOKE
@@ -1172,7 +1173,7 @@ def test_sigint_checkpoints_the_current_step_and_resume_goes_on_from_it(runs):
   assert p.returncode == 128 + signal.SIGINT, (p.returncode, p.stderr[-3000:])
   assert "Traceback" not in p.stderr, p.stderr[-3000:]
   assert "continue with: python train.py" in p.stderr and "--resume" in p.stderr, p.stderr
-  assert at >= K_STEPS and (at - MIN_REPLAY) % PER_CALL == 0, at  # after a completed call
+  assert at >= K_STEPS and at % PER_CALL == 0, at  # after a completed call
   assert st["ckpts_after_sigint"][-1] == at * 10, st["ckpts_after_sigint"]
   # --resume (training to another num_timesteps: an allowed change) goes on from it
   r, ev = st["resumed"], st["eval"]
@@ -1259,7 +1260,8 @@ def test_train_py_end_to_end_outputs(runs):
   assert 0.0 <= lo <= ev["success"] <= hi <= 1.0
   assert ev["episodes"] == 8
   assert ev["env_steps"] == END_STEPS
-  assert ev["grad_steps"] == 4 * 5 * 2  # 4 calls of 5 train steps, 2 SGD steps each
+  # 4 calls of 5 train steps, 2 SGD steps each, but for the fill's
+  assert ev["grad_steps"] == (4 * 5 - FILL_STEPS) * 2
   assert ev["wall_time_s"] > 0 and ev["seeds"] == [3]
   assert ev["device"] and ev["commit"]
   assert "train.py --config room_l1" in ev["command"] and "--seed 3" in ev["command"]
@@ -1272,16 +1274,15 @@ def test_train_py_end_to_end_outputs(runs):
   assert set(parts) == {"backend_s", "envs_s", "init_s", "state_s", "logs_s"}, parts
   assert all(v >= 0 for v in parts.values()) and parts["envs_s"] > 0, parts
   assert abs(sum(parts.values()) - st["build_s"]) < 0.05, (parts, st["build_s"])
-  assert set(st) == {"build_s", "precompile_s", "replay_fill_s", "first_train_call_s",
-                     "first_eval_s"}
+  assert set(st) == {"build_s", "precompile_s", "first_train_call_s", "first_eval_s"}
   assert all(v > 0 for v in st.values()) and sum(st.values()) < ev["wall_time_s"]
   assert st["first_train_call_s"] == ev["compile_s"]
   # and what each phase compiled: the precompile (ONE_RUN) compiled, or loaded from the shared
-  # cache, the train step, the fill and the init, and in the background (LATER) the one eval
-  # size, lowered after them; the first calls compiled nothing
-  assert set(compiled) == {"build", "precompile", "precompile_later", "replay_fill",
-                           "first_train_call", "first_eval"}, compiled
-  assert compiled["precompile"]["programs_asked"] == ["train", "fill", "init_state",
+  # cache, the train step (which fills the replay too) and the init, and in the background
+  # (LATER) the one eval size, lowered after them; the first calls compiled nothing
+  assert set(compiled) == {"build", "precompile", "precompile_later", "first_train_call",
+                           "first_eval"}, compiled
+  assert compiled["precompile"]["programs_asked"] == ["train", "init_state",
                                                       "init_envs"], compiled
   assert compiled["precompile"]["programs"] >= 3 and compiled["build"]["programs"] >= 1
   later = compiled["precompile_later"]
@@ -1289,8 +1290,7 @@ def test_train_py_end_to_end_outputs(runs):
   assert later["programs_timeline"]["eval_8"]["lowered_s"] >= max(
       t["lowered_s"] for t in compiled["precompile"]["programs_timeline"].values()), compiled
   assert 0 <= later["waited_s"] <= st["first_eval_s"], (later, st)  # the first eval waited
-  assert all(compiled[k]["programs"] == 0 for k in ("replay_fill", "first_train_call",
-                                                     "first_eval")), compiled
+  assert all(compiled[k]["programs"] == 0 for k in ("first_train_call", "first_eval")), compiled
   # the wall time outside the train calls, split: evaluations and saves (2 evals, the final one)
   assert ev["eval_s"] >= st["first_eval_s"] > 0 and ev["checkpoint_s"] > 0
   assert ev["train_time_s"] + ev["eval_s"] + ev["checkpoint_s"] < ev["wall_time_s"]
@@ -1337,12 +1337,11 @@ def test_the_eval_gate_skips_evals_until_training_episodes_succeed(tmp_path, mon
   schedule = iter([(0, 4), (1, 4), (0, 0), (3, 4), (1, 4), (1, 4), (2, 4), (0, 4)])
 
   def steps(self, ts, env_state, buffer_state, n, *_):
-    s, e = next(schedule) if n == cfg.train.steps_per_call else (0, 0)  # a fill: no episodes
+    s, e = next(schedule)
     m = dict(episodes=float(e), episode_return_sum=0.0, episode_success_sum=float(s),
              episode_length_sum=0.0)
     return ts.replace(env_steps=ts.env_steps + n * 8), env_state, buffer_state, m
   monkeypatch.setattr(SAC, "train_steps", steps)
-  monkeypatch.setattr(SAC, "collect", steps)
   calls = []
 
   def fake(env, agent, ts, key, episodes, sample=False, batch=0):
@@ -1351,17 +1350,17 @@ def test_the_eval_gate_skips_evals_until_training_episodes_succeed(tmp_path, mon
                 nonfinite=0, **{"return": 0.0})
   monkeypatch.setattr(loop, "_evaluate", fake)
   loop.train(cfg, str(tmp_path / "run"))
-  # the fill is 8 steps: calls end at 48, 88, ...; 0.25, no episodes and 0.25 fall short of
-  # 0.5; 0.75 passes (step 168); 0.25, 0.25 do not; 0.5 passes (288); the last call (328, at
-  # num_timesteps) evaluates though 0.0; then the final eval
-  assert calls == [168, 288, 328, 328], calls
+  # calls end at 40, 80, ...; 0.25, 0.25 and no episodes fall short of 0.5; 0.75 passes
+  # (step 160); 0.25, 0.25 do not; 0.5 passes (280); the last call (320, at num_timesteps)
+  # evaluates though 0.0; then the final eval
+  assert calls == [160, 280, 320, 320], calls
   rows = read_csv(tmp_path / "run" / "metrics.csv")
-  assert [int(r["env_steps"]) for r in rows] == [168, 288, 328]
+  assert [int(r["env_steps"]) for r in rows] == [160, 280, 320]
   # each row's training-episode success: the window the gate read (the last: 0 of 4)
   assert [float(r["train_success"]) for r in rows] == [0.75, 0.5, 0.0]
   # train.csv: every call, skipped evals or not, with its own episodes (blank: none ended)
   rows = read_csv(tmp_path / "run" / "train.csv")
-  assert [int(r["env_steps"]) for r in rows] == list(range(48, 329, 40))
+  assert [int(r["env_steps"]) for r in rows] == list(range(40, 321, 40))
   assert [int(r["episodes"]) for r in rows] == [4, 4, 0, 4, 4, 4, 4, 4]
   assert [r["episode_success"] for r in rows] == ["0.0", "0.25", "", "0.75", "0.25", "0.25",
                                                   "0.5", "0.0"]
@@ -1470,13 +1469,13 @@ def test_resume_without_replay_refills_and_keeps_counting(runs):
   assert int(saved["ts"]["env_steps"]) == K_STEPS
   ev = json.loads((wd / "eval.json").read_text())
   assert ev["resumed_from_step"] == K_STEPS
-  # the step count goes on from the checkpoint (never back to 0): + a refill of min_replay_size
-  # transitions with the restored policy, + two calls of training to the next eval
-  refill_end = K_STEPS + MIN_REPLAY
-  assert ev["env_steps"] == refill_end + 2 * PER_CALL > K_STEPS
-  assert ev["grad_steps"] == first["grad_steps"] + 2 * 5 * 2
+  # the step count goes on from the checkpoint (never back to 0): two calls to the next eval,
+  # whose first train steps refill min_replay_size transitions with the restored policy (and
+  # do not learn)
+  assert ev["env_steps"] == K_STEPS + 2 * PER_CALL
+  assert ev["grad_steps"] == first["grad_steps"] + (2 * 5 - FILL_STEPS) * 2
   rows = read_csv(wd / "metrics.csv")
-  assert [int(r["env_steps"]) for r in rows] == [K_STEPS, refill_end + 2 * PER_CALL]
+  assert [int(r["env_steps"]) for r in rows] == [K_STEPS, K_STEPS + 2 * PER_CALL]
   assert [int(r["grad_steps"]) for r in rows] == [first["grad_steps"], ev["grad_steps"]]
   end = load_ckpt(wd, ev["env_steps"])
   assert int(end["ts"]["grad_steps"]) == ev["grad_steps"]
@@ -1570,6 +1569,41 @@ def test_sampled_evaluation_draws_per_episode_and_step_keys():
   mean = evaluate_policy(env, lambda o: 0.5 * o[:, 2:] / jnp.maximum(
       jnp.linalg.norm(o[:, 2:], axis=-1, keepdims=True), 1e-6), key, 12, episode_length=horizon)
   assert not np.allclose(mean["return"], one["return"])
+
+
+def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
+  """The replay fill is the train program's (`SAC.train_step`): from a fresh state, while a
+  ring holds fewer rows than ``min_replay_size`` asks, a train step acts and inserts, but its
+  SGD updates and losses are dropped; the steps after it learn. With ``fill_uniform`` the
+  fill's actions are uniform random, the same whatever the policy; without, the policy's."""
+  _, agent = pm_agent()
+  assert agent.fill_rows == PM_PREFILL * 16
+  ts0, es0, bs0 = jax.device_get(agent.init(jax.random.PRNGKey(0)))
+  same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a),
+                                                               jax.tree.leaves(b)))
+
+  def run(ts, n, fill_uniform=True):
+    ts, es, bs, m = agent.train_steps(*jax.tree.map(jnp.asarray, (ts, es0, bs0)), n,
+                                      fill_uniform)
+    return jax.device_get((ts, bs, m))
+  ts, bs, m = run(ts0, PM_PREFILL)  # exactly the fill
+  assert int(ts.env_steps) == PM_PREFILL * 16
+  assert np.asarray(bs.sample_position).tolist() == [agent.fill_rows]  # one device's ring
+  assert int(ts.grad_steps) == 0 and float(m["sgd_iterations"]) == 0
+  for k in ("policy_params", "q_params", "target_q_params", "log_alpha", "q_optimizer_state"):
+    assert same(getattr(ts, k), getattr(ts0, k)), k
+  assert not same(ts.normalizer_params, ts0.normalizer_params)  # acting updates the statistics
+  assert float(m["critic_loss"]) == 0.0  # no step learned: no loss
+  ts, bs, m = run(ts0, PM_PREFILL + 3)  # the fill, then three steps that learn
+  assert int(ts.grad_steps) == 3 * 4 and float(m["sgd_iterations"]) == 3
+  assert not same(ts.policy_params, ts0.policy_params) and float(m["critic_loss"]) > 0
+  # the fill's transitions: with uniform actions they do not depend on the policy, with the
+  # policy's samples they do
+  other = ts0.replace(policy_params=jax.tree.map(lambda x: x + 0.5, ts0.policy_params))
+  filled = lambda ts, uniform: run(ts, PM_PREFILL, uniform)[1].data[:, :agent.fill_rows]
+  assert np.array_equal(filled(ts0, True), filled(other, True))
+  assert not np.array_equal(filled(ts0, False), filled(other, False))
+  assert not np.array_equal(filled(ts0, True), filled(ts0, False))
 
 
 def test_critic_warmup_holds_the_policy_and_alpha_while_the_critics_learn():

@@ -26,7 +26,10 @@ Departures from Brax's SAC, all deliberate:
   per train step beside the replay sample. So an SGD step is a pure function of its batch, and
   the data-parallel step is exactly the single-device step on the same batch.
 - ONE jitted `train_step` does everything per iteration: step all envs with the current policy,
-  insert, and run ``grad_updates_per_step`` SGD steps. `train_steps` scans it.
+  insert, and run ``grad_updates_per_step`` SGD steps. `train_steps` scans it. The replay fill
+  is the same program: while a device's ring holds fewer rows than ``min_replay_size`` asks
+  (`fill_rows`), an iteration acts (uniform random actions for a fresh run) and its SGD
+  updates are discarded, so no second program of the whole env step is compiled for it.
 
 Data parallelism (``jax.sharding``, no ``pmap``): the learner runs under ``jax.shard_map`` over a
 one-axis `Mesh` (axis ``'data'``) of ``devices`` devices (all by default; one device runs the
@@ -262,6 +265,11 @@ class SAC:
     self.replay = RingReplay(max_replay_size=int(c.max_replay_size) // n,
                              dummy_data_sample=self._dummy_transition,
                              sample_batch_size=int(c.batch_size * c.grad_updates_per_step) // n)
+    # the replay fill: whole acting steps of every env up to min_replay_size (at least one),
+    # as rows of each device's ring
+    # (capped at the ring's capacity, which a full ring reaches)
+    self.fill_rows = min(max(1, -(-int(c.min_replay_size) // int(c.num_envs)))
+                         * (int(c.num_envs) // n), int(c.max_replay_size) // n)
     self.replicated = NamedSharding(self.mesh, P())
     # On one device a split is a replication, and jit hands its outputs back as P(): placing
     # inputs as P('data') there would compile train_steps a second time for the same program.
@@ -401,13 +409,20 @@ class SAC:
     return self._acting_policy(params, False)(obs, key)[0]
 
   # ---- acting (runs per device, inside shard_map) ----
-  def _act(self, ts: TrainingState, env_state, buffer_state, key, explore: bool = True):
+  def _act(self, ts: TrainingState, env_state, buffer_state, key, explore=True):
+    """One step of this device's envs, inserted into its ring. ``explore``: True, actions
+    sampled from the policy; False, uniform random actions (a fill before the policy is worth
+    anything); a traced bool picks between the two per step."""
     key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))  # each device its own actions
-    if explore:
-      policy = self._acting_policy(self.policy_params(ts), deterministic=False)
-    else:  # uniform random actions (prefill before the policy is worth anything)
-      policy = lambda obs, k: (jax.random.uniform(k, (obs.shape[0], self.action_size),
-                                                  minval=-1.0, maxval=1.0), {})
+    sampled = self._acting_policy(self.policy_params(ts), deterministic=False)
+    uniform = lambda obs, k: (jax.random.uniform(k, (obs.shape[0], self.action_size),
+                                                 minval=-1.0, maxval=1.0), {})
+    if isinstance(explore, bool):
+      policy = sampled if explore else uniform
+    else:
+      def policy(obs, k):
+        (a, extras), (u, _) = sampled(obs, k), uniform(obs, k)
+        return jnp.where(explore, a, u), extras
     env_state, tr = acting.actor_step(self.env, env_state, policy, key,
                                       extra_fields=("truncation", "terminal_obs"))
     trunc = tr.extras["state_extras"]["truncation"]
@@ -548,12 +563,22 @@ class SAC:
     this is the same step: the mean of equal shards' mean gradients is the mean gradient."""
     return self._sharded(self._sgd_step, (P(), P(AXIS)), (P(), P()))(ts, batch)
 
-  def train_step(self, ts: TrainingState, env_state, buffer_state):
+  def train_step(self, ts: TrainingState, env_state, buffer_state, fill_uniform: bool = True):
     """One iteration on this device (inside shard_map): act in its envs, insert, then
-    ``grad_updates_per_step`` SGD steps on batches drawn from its own ring."""
+    ``grad_updates_per_step`` SGD steps on batches drawn from its own ring.
+
+    While the ring holds fewer than `fill_rows` rows (before this step's insert) the iteration
+    is a replay fill: it acts (uniform random actions if ``fill_uniform``, else the policy's
+    samples: a warm-started run, or a resumed one refilling a replay it did not save), and the
+    SGD steps' updates and losses are discarded (``sgd_iterations`` counts those kept). The
+    loss metrics are summed; `_reduce_metrics` divides by the count."""
     key, k_act, k_noise = jax.random.split(ts.key, 3)
     ts = ts.replace(key=key)
-    ts, env_state, buffer_state, ep = self._act(ts, env_state, buffer_state, k_act)
+    filling = buffer_state.sample_position < self.fill_rows
+    ts, env_state, buffer_state, ep = self._act(
+        ts, env_state, buffer_state, k_act, explore=jnp.logical_not(filling) if fill_uniform
+        else True)
+    acted = ts
     buffer_state, tr = self.replay.sample(buffer_state)
     g = self.config.grad_updates_per_step
     tr = jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), tr)
@@ -566,8 +591,11 @@ class SAC:
           jax.random.fold_in(k_noise, 0xA1), jax.lax.axis_index(AXIS)), n, self.window)
       batches = (tr, noise, jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), win))
     ts, m = jax.lax.scan(self._sgd_step, ts, batches)
-    metrics = {k: jnp.mean(v) for k, v in m.items()}
-    metrics.update(ep)
+    # a fill step keeps the state it acted to (the SGD ran on a part-filled ring: dropped)
+    ts = jax.tree.map(lambda a, b: jnp.where(filling, a, b), acted, ts)
+    learned = jnp.logical_not(filling).astype(jnp.float32)
+    metrics = {k: jnp.mean(v) * learned for k, v in m.items()}
+    metrics.update(ep, sgd_iterations=learned)
     return ts, env_state, buffer_state, metrics
 
   def _windows(self, buffer_state, key, n: int, k: int):
@@ -607,27 +635,28 @@ class SAC:
   # The env's data (`Env.params`: a batch of maps' arrays) is an argument of the jitted
   # functions, not a constant of their programs: a run moving on to fresh maps of the same
   # sizes (`relay_mjx.envs.push.PushEnv.load`) keeps every compiled step.
-  def train_steps(self, ts, env_state, buffer_state, n: int):
-    """``n`` train steps in one jitted scan; metrics are summed (episode counts) or averaged."""
-    return self._train_steps(self.env.params, ts, env_state, buffer_state, n)
+  def train_steps(self, ts, env_state, buffer_state, n: int, fill_uniform: bool = True):
+    """``n`` train steps in one jitted scan; metrics are summed (episode counts) or averaged
+    (the losses over the steps that learned). Steps while the replay is short of `fill_rows`
+    fill it (`train_step`; ``fill_uniform``: with uniform random actions)."""
+    return self._train_steps(self.env.params, ts, env_state, buffer_state, n, fill_uniform)
 
-  @functools.partial(jax.jit, static_argnums=(0, 5), donate_argnums=(3, 4))
-  def _train_steps(self, env_params, ts, env_state, buffer_state, n: int):
-    return self._scan_on_mesh(self.train_step, env_params, ts, env_state, buffer_state, n)
+  @functools.partial(jax.jit, static_argnums=(0, 5, 6), donate_argnums=(3, 4))
+  def _train_steps(self, env_params, ts, env_state, buffer_state, n: int,
+                   fill_uniform: bool = True):
+    step = functools.partial(self.train_step, fill_uniform=fill_uniform)
+    return self._scan_on_mesh(step, env_params, ts, env_state, buffer_state, n)
 
-  # Traced and lowered, not compiled: the programs `train_steps` and `collect` run on these
-  # states (`jax.stages.Lowered`). Compiling one (``.compile()``, in any thread) fills the
-  # in-memory caches the calls look in, so the calls then compile nothing.
-  def lower_train_steps(self, ts, env_state, buffer_state, n: int):
+  # Traced and lowered, not compiled: the program `train_steps` runs on these states
+  # (`jax.stages.Lowered`). Compiling it (``.compile()``, in any thread) fills the in-memory
+  # caches the calls look in, so the calls then compile nothing.
+  def lower_train_steps(self, ts, env_state, buffer_state, n: int, fill_uniform: bool = True):
     return type(self)._train_steps.lower(self, self.env.params, ts, env_state, buffer_state,
-                                         int(n))
-
-  def lower_collect(self, ts, env_state, buffer_state, n: int, explore: bool):
-    return type(self)._collect.lower(self, self.env.params, ts, env_state, buffer_state, int(n),
-                                     bool(explore))
+                                         int(n), bool(fill_uniform))
 
   def collect(self, ts, env_state, buffer_state, n: int, explore: bool):
-    """``n`` acting steps without learning (prefill / refill of the replay buffer)."""
+    """``n`` acting steps without learning (a replay fill of its own: the training loop's is
+    `train_steps`'s first steps; benchmarks and tests fill with this)."""
     return self._collect(self.env.params, ts, env_state, buffer_state, n, explore)
 
   @functools.partial(jax.jit, static_argnums=(0, 5, 6), donate_argnums=(3, 4))
@@ -694,6 +723,16 @@ def _episode_metrics(env_state) -> dict[str, jax.Array]:
 
 
 def _reduce_metrics(m: dict[str, jax.Array]) -> dict[str, jax.Array]:
+  """A scan's per-step metrics -> one call's: episode counts summed, the env's reward terms
+  averaged over the steps, the SGD losses (each step's, times whether it learned: `train_step`)
+  averaged over the steps that learned (0 where none did; ``sgd_iterations`` says so)."""
   summed = ("episodes", "episode_return_sum", "episode_length_sum", "episode_success_sum",
-            "nonfinite")
-  return {k: (jnp.sum(v) if k in summed else jnp.mean(v)) for k, v in m.items()}
+            "nonfinite", "sgd_iterations")
+  out = {k: (jnp.sum(v) if k in summed else jnp.mean(v)) for k, v in m.items()
+         if k in summed or k.startswith("reward/")}
+  if "sgd_iterations" in m:
+    kept = jnp.maximum(out["sgd_iterations"], 1.0)
+    out.update({k: jnp.sum(v) / kept for k, v in m.items() if k not in out})
+  else:
+    out.update({k: jnp.mean(v) for k, v in m.items() if k not in out})
+  return out

@@ -317,6 +317,10 @@ def validate(cfg: ml_collections.ConfigDict, num_devices: int | None = None) -> 
   if cfg.sac.max_replay_size < cfg.sac.num_envs:
     raise ConfigError(f"sac.max_replay_size={cfg.sac.max_replay_size} must be at least "
                       f"sac.num_envs={cfg.sac.num_envs} (one step of every env)")
+  if cfg.sac.min_replay_size > cfg.sac.max_replay_size:
+    raise ConfigError(f"sac.min_replay_size={cfg.sac.min_replay_size} must be at most "
+                      f"sac.max_replay_size={cfg.sac.max_replay_size} (the replay fill "
+                      "would never end)")
   lessons = tuple(cfg.curriculum.lessons) or (cfg.env.lesson,)  # as the training loop reads it
   budgets = tuple(cfg.curriculum.budget_s)
   if budgets and len(budgets) != len(lessons):

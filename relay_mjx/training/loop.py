@@ -492,17 +492,18 @@ class _Later:
     return self._record
 
 
-def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explore: bool,
+def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_uniform: bool,
                   sampled: bool) -> Jobs:
-  """What a lesson's first calls compile, in the order they lower: the train step, the replay
-  fill (``fill`` acting steps; 0: none) and the evaluations of ``final_eval_episodes`` and
-  ``eval_episodes`` (named ``eval_...``). `precompile` lowers them one at a time on one thread
-  and starts each compile as soon as its program is lowered, so the wall time is the latest
-  (lowering end + compile) of any: the longest compiles lower first. On a GPU those are the
-  train step's and the fill's (each one whole env step; an H200's programs_timeline in
-  results/time_to_success_room_l1_gpu_s33_scaling.json: 28-30 s and 25-26 s), then the
-  evals' (17-21 s). The fill used to lower last, after 4-5 s of lowering for each eval, and
-  was the last to compile there."""
+  """What a lesson's first calls compile, in the order they lower: the train step (which also
+  fills the replay: `SAC.train_step`; ``fill_uniform``: with uniform random actions) and the
+  evaluations of ``final_eval_episodes`` and ``eval_episodes`` (named ``eval_...``).
+  `precompile` lowers them one at a time on one thread and starts each compile as soon as its
+  program is lowered, so the wall time is the latest (lowering end + compile) of any: the
+  longest compiles lower first. On a GPU that is the train step's (a whole env step and the
+  SGD steps; an H200's programs_timeline in
+  results/time_to_success_room_l1_gpu_s33_scaling.json: 28-30 s), then the evals' (17-21 s).
+  The fill had a program of its own until the train step took it over: another whole env
+  step, 25-26 s of compile there, and on a 2-core CPU 14 s of the precompile's 37 s."""
   n_call = int(cfg.train.steps_per_call)
   states = (ts, env_state, buffer_state)
 
@@ -510,9 +511,7 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explo
     return lambda: lower_evaluate(env, key=jax.random.PRNGKey(0), episodes=episodes,
                                   batch=batch or None, also=also,
                                   **_eval_args(agent, ts, sampled))
-  jobs = [("train", lambda: agent.lower_train_steps(*states, n_call))]
-  if fill:
-    jobs.append(("fill", lambda: agent.lower_collect(*states, fill, explore)))
+  jobs = [("train", lambda: agent.lower_train_steps(*states, n_call, fill_uniform))]
   batch = eval_batch_of(cfg)
   sizes = {int(cfg.train.eval_episodes), int(cfg.train.final_eval_episodes)}
   if batch:  # both sizes run batches of one shape: one program
@@ -520,11 +519,6 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill: int, explo
   for n in ([] if batch else sorted(sizes, reverse=True)):  # the larger batch compiles longer
     jobs.append((f"eval_{n}", evals(n, 0)))
   return jobs
-
-
-def _fill_calls(cfg) -> int:
-  """Acting steps of all envs that fill the replay to ``sac.min_replay_size``."""
-  return max(1, -(-int(cfg.sac.min_replay_size) // cfg.sac.num_envs))
 
 
 def _precompile_fresh(cfg, env, agent, key, lesson, sampled) -> dict[str, Any]:
@@ -536,7 +530,7 @@ def _precompile_fresh(cfg, env, agent, key, lesson, sampled) -> dict[str, Any]:
   eval, lower and compile in the background while training starts (`precompile`'s ``later``).
   -> {"pc": what `precompile` did, "state": the shapes lowered on}."""
   state = agent.abstract_state(key)
-  jobs = _startup_jobs(cfg, env, agent, *state, _fill_calls(cfg), bool(cfg.init_from), sampled)
+  jobs = _startup_jobs(cfg, env, agent, *state, not cfg.init_from, sampled)
   later = []
   if cfg.train.get("precompile_evals_later", False):
     later = [j for j in jobs if j[0].startswith("eval")]
@@ -760,14 +754,16 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     t_lesson, lesson_wall0 = time.time() - lesson_wall0, 0.0
     n_call = int(cfg.train.steps_per_call)
     per_call = n_call * cfg.sac.num_envs
-    fill = _fill_calls(cfg) if need_fill else 0
-    explore = restored_from is not None or bool(cfg.init_from)
+    # the train step fills the replay while it is short (`SAC.train_step`): with uniform
+    # random actions for a fresh run (a resumed one's saved replay may still be part-filled),
+    # with the policy's for a warm start, or a resume that did not save its replay
+    fill_uniform = not (cfg.init_from or (restored_from is not None and need_fill))
     if cfg.train.get("precompile", True) and lesson not in precompiled:
       # the early precompile's background ends first (the state's shapes changed after it):
       # two precompiles do not compile at once
       wait_later()
       # every program of the lesson's first calls compiles now, side by side (`precompile`)
-      jobs = _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill, explore, sampled)
+      jobs = _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_uniform, sampled)
       print(f"[compile] lesson {lesson}: compiling {', '.join(n for n, _ in jobs)} side by side "
             "(train.precompile) ...", flush=True)
       pc = precompiled[lesson] = precompile(jobs)
@@ -777,15 +773,6 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
       startup.setdefault("precompile_s", pc["wall_s"])
       startup["compile"].setdefault("precompile", pc)
       _say_compiled(lesson, pc)
-    if need_fill:
-      t_fill = time.time()
-      with compile_cache.CompileTimes() as ct:
-        ts, env_state, buffer_state, _ = agent.collect(ts, env_state, buffer_state, fill,
-                                                       explore)
-        jax.block_until_ready(ts)
-      startup.setdefault("replay_fill_s", time.time() - t_fill)
-      startup["compile"].setdefault("replay_fill", ct.totals())
-    need_fill = False
     next_eval = (int(ts.env_steps) // cfg.train.eval_every + 1) * cfg.train.eval_every
     gate = float(cfg.train.get("eval_gate", 0.0))
     since_eval = np.zeros(2)  # training episodes ended since the last eval due: [successes, all]
@@ -812,7 +799,8 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
         raise Interrupted(stop.signum, int(ts.env_steps), lesson, path)
       t0 = time.time()
       with (compile_cache.CompileTimes() if compile_s is None else contextlib.nullcontext()) as ct:
-        ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call)
+        ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call,
+                                                           fill_uniform)
         m = jax.device_get(m)
       dt = time.time() - t0
       now = map_block_at(cfg, int(ts.env_steps))
@@ -836,6 +824,9 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
       steps = int(ts.env_steps)
       eps = max(float(m["episodes"]), 1.0)
       train_m = {k: float(v) for k, v in m.items() if not k.endswith("_sum")}
+      if not train_m.pop("sgd_iterations", 1):  # a call that only filled the replay: no losses
+        train_m = {k: v for k, v in train_m.items()
+                   if k in ("episodes", "nonfinite") or k.startswith("reward/")}
       train_m.update(sps=per_call / dt, episode_return=float(m["episode_return_sum"]) / eps,
                      episode_success=float(m["episode_success_sum"]) / eps,
                      episode_length=float(m["episode_length_sum"]) / eps)
