@@ -1574,8 +1574,9 @@ def test_sampled_evaluation_draws_per_episode_and_step_keys():
 def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
   """The replay fill is the train program's (`SAC.train_step`): from a fresh state, while a
   ring holds fewer rows than ``min_replay_size`` asks, a train step acts and inserts, but its
-  SGD updates and losses are dropped; the steps after it learn. With ``fill_uniform`` the
-  fill's actions are uniform random, the same whatever the policy; without, the policy's."""
+  SGD updates and losses are dropped; the steps after it learn, exactly as after a fill of
+  its own (`SAC.collect`). With ``fill_uniform`` the fill's actions are uniform random, the
+  same whatever the policy; without, the policy's."""
   _, agent = pm_agent()
   assert agent.fill_rows == PM_PREFILL * 16
   ts0, es0, bs0 = jax.device_get(agent.init(jax.random.PRNGKey(0)))
@@ -1597,6 +1598,13 @@ def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
   ts, bs, m = run(ts0, PM_PREFILL + 3)  # the fill, then three steps that learn
   assert int(ts.grad_steps) == 3 * 4 and float(m["sgd_iterations"]) == 3
   assert not same(ts.policy_params, ts0.policy_params) and float(m["critic_loss"]) > 0
+  # the same run as a fill of its own (`collect`, as the loop did) then train steps, bit for bit
+  ts, es, bs, _ = agent.collect(*jax.tree.map(jnp.asarray, (ts0, es0, bs0)), PM_PREFILL, False)
+  ts, es, bs, _ = agent.train_steps(ts, es, bs, 3)
+  ts1, es1, bs1, _ = agent.train_steps(*jax.tree.map(jnp.asarray, (ts0, es0, bs0)),
+                                       PM_PREFILL + 3)
+  for what, x, y in (("ts", ts, ts1), ("env", es, es1), ("replay", bs, bs1)):
+    assert same(jax.device_get(x), jax.device_get(y)), what
   # the fill's transitions: with uniform actions they do not depend on the policy, with the
   # policy's samples they do
   other = ts0.replace(policy_params=jax.tree.map(lambda x: x + 0.5, ts0.policy_params))

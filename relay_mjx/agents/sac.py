@@ -570,16 +570,21 @@ class SAC:
     While the ring holds fewer than `fill_rows` rows (before this step's insert) the iteration
     is a replay fill: it acts (uniform random actions if ``fill_uniform``, else the policy's
     samples: a warm-started run, or a resumed one refilling a replay it did not save), and the
-    SGD steps' updates and losses are discarded (``sgd_iterations`` counts those kept). The
-    loss metrics are summed; `_reduce_metrics` divides by the count."""
-    key, k_act, k_noise = jax.random.split(ts.key, 3)
-    ts = ts.replace(key=key)
+    SGD steps' updates and losses are discarded (``sgd_iterations`` counts those kept). A fill
+    step draws its keys as `collect` does and leaves the replay's sampling key alone, so
+    ``train_steps(F + n)`` from a fresh state is ``collect(F)`` then ``train_steps(n)``, bit
+    for bit (tests/test_training.py). The loss metrics are summed; `_reduce_metrics` divides
+    by the count."""
     filling = buffer_state.sample_position < self.fill_rows
+    key, k_act, k_noise = jax.random.split(ts.key, 3)
+    fill_key, k_fill = jax.random.split(ts.key)  # `collect`'s
+    ts = ts.replace(key=jnp.where(filling, fill_key, key))
     ts, env_state, buffer_state, ep = self._act(
-        ts, env_state, buffer_state, k_act, explore=jnp.logical_not(filling) if fill_uniform
-        else True)
-    acted = ts
+        ts, env_state, buffer_state, jnp.where(filling, k_fill, k_act),
+        explore=jnp.logical_not(filling) if fill_uniform else True)
+    acted, sample_key = ts, buffer_state.key
     buffer_state, tr = self.replay.sample(buffer_state)
+    buffer_state = buffer_state.replace(key=jnp.where(filling, sample_key, buffer_state.key))
     g = self.config.grad_updates_per_step
     tr = jax.tree.map(lambda x: x.reshape((g, -1) + x.shape[1:]), tr)
     noise = jax.random.normal(jax.random.fold_in(k_noise, jax.lax.axis_index(AXIS)),
