@@ -1,7 +1,8 @@
 LOGDIR=results/logs/gpu_s34 source scripts/device_common.sh
 # room_l1's cold start-up, back to back on one machine (seed 0, session 30's fast settings,
-# autotuning off): as is (since 85b42ff the fill lowers second, and checkpoints are written in
-# the background); with two compile-time XLA flags (no Triton GEMM fusions, no expensive LLVM
+# autotuning off): as is (since 3950fbb the replay fill is the train program's first steps,
+# with no program of its own; checkpoints are written in the background since 7a3cb00); with
+# two compile-time XLA flags (no Triton GEMM fusions, no expensive LLVM
 # passes); those flags with one eval program for the gate's 256 episodes and the
 # confirmation's 1024 (train.eval_batch=512 = num_envs)
 F="--set sac.learning_rate=0.001 --set sac.alpha_learning_rate=0.001 --set sac.hidden_sizes=(64,64) --set sac.min_replay_size=2048"
