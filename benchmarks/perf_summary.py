@@ -153,6 +153,37 @@ def _last_seen_s(point: dict) -> float | None:
   return max(times) if times else None
 
 
+def _confirmed_in_curve_s(point: dict, target: float | None) -> float | None:
+  """Wall time of the first confirmation at ``target`` in a point's eval curve: the time to
+  success of a point cut after its confirmation (its process stopped before it wrote its
+  eval.json), else None."""
+  for env_steps, wall, success, confirm, *_ in point.get("curve") or []:
+    if confirm and target is not None and success >= target:
+      return wall
+  return None
+
+
+def _seed_row(point: dict, target: float | None, path: str) -> dict:
+  """One cold point's seed and how it ended: reached (its time to success), confirmed then cut
+  (the confirmation's wall time), or not reached (the last wall time it was seen at)."""
+  t = point.get("time_to_success_s")
+  row = dict(seed=point["seed"], file=f"results/{os.path.basename(path)}")
+  if t is not None:
+    return dict(row, time_to_success_s=t, ended="reached")
+  cut = _confirmed_in_curve_s(point, target)
+  if cut is not None:
+    return dict(row, time_to_success_s=cut, ended="confirmed, then cut")
+  return dict(row, time_to_success_s=None, ended=point.get("stopped_by") or "cut or failed",
+              seen_s=_last_seen_s(point), process_wall_s=point.get("process_wall_s"))
+
+
+def _settings_key(r: dict, point: dict) -> tuple:
+  """What makes two sweep points the same settings on the same card, seeds apart."""
+  over = sorted([*r["overrides"], *(f"{k}={v}" for k, v in point["setting"].items())])
+  return (r["config"], r.get("learner", "ours"), tuple(over), r.get("xla_flags"),
+          r.get("device"))
+
+
 def _sweeps(out: dict) -> None:
   """The learner-tuning sweeps (benchmarks/time_to_success.py) on a GPU: per config, its best
   setting and the time to success of every setting; and per timed config the fastest point of
@@ -166,6 +197,9 @@ def _sweeps(out: dict) -> None:
   # and reached)
   misses, unbounded = {}, set()
   fastest_warm = {}  # config -> our fastest point that started with the compile cache filled
+  # the cold points at the config's target of each settings on each card, over every sweep file
+  # (a file often holds one seed): how each seed ended
+  seeds: dict[tuple, list[dict]] = {}
   for path in sorted(glob.glob(os.path.join(RES, "time_to_success_*_gpu*.json"))):
     r, _ = _load(os.path.basename(path))
     learner = r.get("learner", "ours")
@@ -194,6 +228,8 @@ def _sweeps(out: dict) -> None:
     for p in r["points"]:
       t = p.get("time_to_success_s")
       key, warm = (r["config"], learner), bool(p.get("cache_entries_before"))
+      if not warm and p.get("target_success", target) == target:
+        seeds.setdefault(_settings_key(r, p), []).append(_seed_row(p, target, path))
       if t is None and p.get("target_success", target) == target:
         # unreached: a run that ended by its budget or its step count did not reach the target
         # in its wall time; one that failed or was cut bounds nothing
@@ -211,7 +247,7 @@ def _sweeps(out: dict) -> None:
           value=t, overrides=[*r["overrides"], *(f"{k}={v}" for k, v in p["setting"].items())],
           seed=p["seed"], success=p.get("success"), env_steps=p.get("env_steps_to_success"),
           startup_s=startup_s(p), cache_entries_before=p.get("cache_entries_before", 0),
-          **_src(r, path))
+          settings_key=_settings_key(r, p), **_src(r, path))
       if p.get("cache_entries_before"):  # a warm start: a run after another on this machine
         if learner == "ours" and (r["config"] not in fastest_warm
                                   or t < fastest_warm[r["config"]]["value"]):
@@ -220,6 +256,16 @@ def _sweeps(out: dict) -> None:
       key = (r["config"], learner)
       if key not in fastest or t < fastest[key]["value"]:
         fastest[key] = point
+  for f in fastest.values():  # every cold seed of the fastest point's settings, on its card
+    rows = sorted(seeds.get(f.pop("settings_key"), []), key=lambda x: x["seed"])
+    times = sorted(x["time_to_success_s"] if x["time_to_success_s"] is not None
+                   else float("inf") for x in rows)  # an unreached seed: slower than any
+    mid = times[(len(times) - 1) // 2] if times else None  # the lower median
+    f.update(seeds_run=len(rows), seeds_reached=sum(x["time_to_success_s"] is not None
+                                                    for x in rows), seeds_of_settings=rows,
+             median_over_seeds_s=None if mid in (None, float("inf")) else mid)
+  for f in fastest_warm.values():
+    f.pop("settings_key")
   for (name, learner), f in fastest.items():
     if f"{name}_time_to_success_s" in TARGETS and learner == "ours":
       out[f"{name}_time_to_success_s_fastest_sweep_point"] = f

@@ -78,6 +78,15 @@ def _sampled(r: dict) -> str:
   return " (sampled actions)" if r.get("actions") == "sampled" else ""
 
 
+def _seed_said(x: dict) -> str:
+  """One seed of a fastest point's settings (`perf_summary._seed_row`), in a few words."""
+  if x.get("time_to_success_s") is not None:
+    return f"{x['seed']}: {x['time_to_success_s']:.1f} s" + (
+        " (confirmed, then cut)" if x.get("ended") != "reached" else "")
+  seen = x.get("seen_s") or x.get("process_wall_s")
+  return f"{x['seed']}: not reached" + (f" in {seen:.0f} s" if seen else "")
+
+
 def table() -> str:
   res = os.path.join(REPO, "results")
   again: list[tuple[str, str | None]] = []
@@ -150,6 +159,12 @@ def table() -> str:
         f = {**f, **{k: f["brax_unreached"].get(k) for k in ("device", "commit", "file")}}
       if f.get("impl"):
         shown += f" (MJX-{'Warp' if f['impl'] == 'warp' else 'JAX'})"
+      if f.get("seeds_run", 0) > 1:  # a fastest point: how every seed of its settings ended
+        shown += (f" (seed {f['seed']}; {f['seeds_reached']} of {f['seeds_run']} seeds of "
+                  "these settings reached it: " + ", ".join(
+                      _seed_said(x) for x in f["seeds_of_settings"])
+                  + (f"; median over them {f['median_over_seeds_s']:.1f} s"
+                     if f.get("median_over_seeds_s") is not None else "") + ")")
       met = "-" if f.get("met") is None else ("yes" if f["met"] else "no")
       if f.get("met") is None and f.get("met_on_device") is not None:  # on another card
         met = f"{'yes' if f['met_on_device'] else 'no'} on {f.get('device')} (target: H100)"

@@ -288,6 +288,56 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   assert (ratio["value"], ratio["brax_overrides"]) == (1.2, ["sac.num_envs=512"])
 
 
+def test_the_fastest_point_says_how_every_seed_of_its_settings_ended(tmp_path, monkeypatch):
+  """perf_summary: the fastest point carries every cold seed of the same settings on the same
+  card, over all sweep files (one seed a file, often): reached, confirmed and then cut (its
+  eval curve's confirmation), or not reached; with their median, an unreached seed counted as
+  slower than any. Other settings, another card or a warm start do not join. The README's
+  row says it."""
+  ps = _perf_summary()
+  res = tmp_path / "sweeps"
+  res.mkdir()
+  base = dict(config="room_l1", overrides=["sac.learning_rate=0.001"], budget_s=80.0,
+              best=None, device="H100", commit="c" * 40, command="tts")
+
+  def write(name, point, **over):
+    r = dict(base, seeds=[point["seed"]], points=[dict(setting={}, **point)],
+             settings=[dict(setting={}, seeds_run=1, seeds_reached=0,
+                            median_time_to_success_s=None)], **over)
+    (res / f"time_to_success_room_l1_gpu_{name}.json").write_text(json.dumps(r))
+  write("s0", dict(seed=0, time_to_success_s=50.0, success=0.95, env_steps_to_success=9))
+  write("s1", dict(seed=1, error="interrupted", process_wall_s=92.0,  # cut after confirming
+                   curve=[[100, 60.0, 0.95, 0, 0.9], [100, 70.0, 0.93, 1, None]]))
+  write("s2", dict(seed=2, stopped_by="wall_time", wall_time_s=100.0, success=0.2,
+                   curve=[[100, 60.0, 0.95, 0, 0.9], [100, 65.0, 0.85, 1, None]]))  # failed
+  write("s3", dict(seed=3, time_to_success_s=30.0, cache_entries_before=4))  # warm
+  write("other", dict(seed=4, time_to_success_s=55.0), overrides=["sac.learning_rate=0.002"])
+  write("card", dict(seed=5, time_to_success_s=40.0), device="H200")
+  monkeypatch.setattr(ps, "RES", str(res))
+  out = {}
+  ps._sweeps(out)
+  fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
+  assert (fig["value"], fig["device"]) == (40.0, "H200")  # the fastest cold point of any card
+  assert fig["seeds_run"] == 1 and fig["median_over_seeds_s"] == 40.0
+  (res / "time_to_success_room_l1_gpu_card.json").unlink()
+  out = {}
+  ps._sweeps(out)
+  fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
+  assert fig["value"] == 50.0 and fig["seed"] == 0
+  assert (fig["seeds_run"], fig["seeds_reached"]) == (3, 2)
+  said = [(x["seed"], x["time_to_success_s"], x["ended"]) for x in fig["seeds_of_settings"]]
+  assert said == [(0, 50.0, "reached"), (1, 70.0, "confirmed, then cut"),
+                  (2, None, "wall_time")], said
+  assert fig["median_over_seeds_s"] == 70.0
+  ps._mark_targets(out)
+  readme = _repo(tmp_path, {"perf.json": dict(figures=out)})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  assert ("| room_l1_time_to_success_s_fastest_sweep_point | 50.00 (seed 0; 2 of 3 seeds of "
+          "these settings reached it: 0: 50.0 s, 1: 70.0 s (confirmed, then cut), 2: not "
+          "reached in 100 s; median over them 70.0 s) | <= 60 |") in readme.read_text()
+
+
 def test_a_time_target_met_on_another_card_than_an_h100_is_not_called_met():
   ps = _perf_summary()
   out = dict(room_l1_time_to_success_s_fastest_sweep_point=dict(value=50.0, device="NVIDIA H200"),
