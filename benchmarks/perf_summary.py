@@ -192,6 +192,7 @@ def _sweeps(out: dict) -> None:
   compile cache and stopped at the config's own target count there and in the Brax ratio:
   the targets count compiles, and a lower target is another task."""
   fastest = {}  # (config, learner) -> its fastest point
+  on_card = {}  # (config, learner, device) -> its fastest point on that card (the Brax ratio's)
   # (config, learner) -> its cold points that ran out of budget or steps unreached (each bounds
   # its time from below); and those with a point that bounds nothing (failed or cut, or warm
   # and reached)
@@ -256,6 +257,9 @@ def _sweeps(out: dict) -> None:
       key = (r["config"], learner)
       if key not in fastest or t < fastest[key]["value"]:
         fastest[key] = point
+      card = (*key, r.get("device"))
+      if card not in on_card or t < on_card[card]["value"]:
+        on_card[card] = point
   for f in fastest.values():  # every cold seed of the fastest point's settings, on its card
     rows = sorted(seeds.get(f.pop("settings_key"), []), key=lambda x: x["seed"])
     times = sorted(x["time_to_success_s"] if x["time_to_success_s"] is not None
@@ -275,11 +279,16 @@ def _sweeps(out: dict) -> None:
     if f"{name}_time_to_success_s" in TARGETS:
       out[f"{name}_time_to_success_s_fastest_warm_point"] = f
   # the issue's other ratio: Brax's stock SAC at its best settings against ours at ours, each
-  # the fastest confirmed point of its sweeps (``time_to_success.py --learner brax``)
+  # the fastest confirmed point of its sweeps (``time_to_success.py --learner brax``) on one
+  # card: ours on the card of Brax's point (or bound), as the cards here differ in speed
   for name in sorted({n for n, _ in fastest}):
-    ours, brax = fastest.get((name, "ours")), fastest.get((name, "brax"))
+    brax = fastest.get((name, "brax"))
+    ours = on_card.get((name, "ours", brax["device"])) if brax else fastest.get((name, "ours"))
     key = f"{name}_time_to_success_ratio_brax_over_ours"
-    if ours and brax:
+    if brax and not ours:
+      out[key] = dict(value=None, why=f"no point of ours reached the target on Brax's card "
+                      f"({brax['device']})")
+    elif ours and brax:
       out[key] = dict(value=round(brax["value"] / ours["value"], 2), ours_s=ours["value"],
                       brax_s=brax["value"], ours_file=ours["file"], brax_file=brax["file"],
                       brax_overrides=brax["overrides"], device=brax["device"],
@@ -296,10 +305,15 @@ def _sweeps(out: dict) -> None:
       cold = misses.get((name, "brax"))
       if cold and (name, "brax") not in unbounded:
         miss = min(cold, key=lambda m: m["wall_time_s"])
-        out[key].update(at_least=round(miss["wall_time_s"] / ours["value"], 2),
-                        ours_s=ours["value"], ours_file=ours["file"], brax_unreached=miss,
-                        ours_xla_flags=ours.get("xla_flags"),
-                        brax_xla_flags=miss.get("xla_flags"))
+        mine = on_card.get((name, "ours", miss["device"]))
+        if mine is None:
+          out[key].update(why=out[key]["why"] + f"; no point of ours reached it on Brax's card "
+                          f"({miss['device']}) to bound the ratio")
+        else:
+          out[key].update(at_least=round(miss["wall_time_s"] / mine["value"], 2),
+                          ours_s=mine["value"], ours_file=mine["file"], brax_unreached=miss,
+                          ours_xla_flags=mine.get("xla_flags"),
+                          brax_xla_flags=miss.get("xla_flags"))
 
 
 def _mark_targets(out: dict) -> None:

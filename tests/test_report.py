@@ -272,6 +272,14 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   ratio = out["room_l1_time_to_success_ratio_brax_over_ours"]
   assert ratio["value"] is None and ratio["at_least"] == 3.0, ratio  # 150 s over our 50 s
   assert ratio["brax_unreached"]["wall_time_s"] == 150.0
+  # ours faster on another card: the fastest point, but the bound is ours on Brax's card
+  other = dict(sweep([], [("2048", 25.0)], [1.0]), device="H200")
+  (res / "time_to_success_room_l1_gpu_h200.json").write_text(json.dumps(other))
+  out = {}
+  ps._sweeps(out)
+  assert out["room_l1_time_to_success_s_fastest_sweep_point"]["value"] == 25.0
+  assert out["room_l1_time_to_success_ratio_brax_over_ours"]["at_least"] == 3.0
+  (res / "time_to_success_room_l1_gpu_h200.json").unlink()
   # a point that failed bounds nothing: no bound at all
   miss["points"].append(dict(p0, wall_time_s=300.0, stopped_by=None, error="exited 1"))
   (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(miss))
