@@ -424,3 +424,36 @@ def test_episode_ends_summary_describes_the_failed_episodes():
   assert r["closest_dist_median"] == pytest.approx(1.5)
   assert r["contact_share_last_steps_median"] == pytest.approx(0.5)
   assert r["start_dist_median"] == pytest.approx(3.0)
+
+
+def test_the_eval_gate_replay_takes_off_the_evals_a_higher_gate_skips():
+  """benchmarks/eval_gate_replay.py: under a higher gate the evals whose training window fell
+  short are skipped (with a failed confirmation after one), their time taken off the recorded
+  time to success; where the eval that reached the target would be skipped, or the record
+  cannot tell, no time is made up. An eval past the budget always runs."""
+  egr = _load("eval_gate_replay")
+  # [env_steps, wall, success, confirm, train_success]: evals at 100..400; 200 reached the
+  # target but failed its confirmation; 400 reached and confirmed it at 50 s
+  curve = [[100, 12.0, 0.1, 0, 0.55], [200, 22.0, 0.92, 0, 0.65], [200, 24.0, 0.7, 1, None],
+           [300, 34.0, 0.5, 0, 0.95], [400, 45.0, 0.95, 0, 0.85], [400, 50.0, 0.93, 1, None]]
+  trained = [[100, 10.0], [200, 20.0], [300, 32.5], [400, 43.0]]  # each call's end
+  point = dict(setting={}, seed=0, time_to_success_s=50.0, curve=curve,
+               train_curve=[[e, w, None, None, None] for e, w in trained])
+  same = egr.replay(point, 0.5, 0.5, 100.0)
+  assert same == dict(time_to_success_s=50.0, saved_s=0.0, evals_skipped=0)
+  # 0.6 skips the eval at 100 (2 s); 0.7 also the one at 200 and its confirmation (2 + 2 s)
+  assert egr.replay(point, 0.6, 0.5, 100.0)["time_to_success_s"] == 48.0
+  assert egr.replay(point, 0.7, 0.5, 100.0) == dict(time_to_success_s=44.0, saved_s=6.0,
+                                                     evals_skipped=2)
+  # 0.9 would skip the eval that reached the target (training at 0.85): not known
+  assert egr.replay(point, 0.9, 0.5, 100.0)["time_to_success_s"] is None
+  # ... unless it came after the budget: the lesson's last eval runs whatever the gate
+  late = egr.replay(point, 0.9, 0.5, 40.0)  # evals at 45 s and after run regardless
+  assert late == dict(time_to_success_s=44.0, saved_s=6.0, evals_skipped=2), late
+  # below the gate it ran with, or without the training success of an ungated run: nothing
+  assert egr.replay(point, 0.4, 0.5, 100.0)["time_to_success_s"] is None
+  old = dict(point, curve=[[*r[:4], None] for r in curve])
+  assert egr.replay(old, 0.6, 0.0, 100.0)["time_to_success_s"] is None
+  # a skipped eval without its train row (a thinned train curve): not made up
+  thin = dict(point, train_curve=point["train_curve"][1:])
+  assert egr.replay(thin, 0.6, 0.5, 100.0)["time_to_success_s"] is None
