@@ -1614,6 +1614,26 @@ def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
   assert not np.array_equal(filled(ts0, True), filled(ts0, False))
 
 
+def test_a_train_call_that_only_filled_the_replay_logs_no_losses(tmp_path, monkeypatch):
+  """Through `loop.train`: a fill longer than a train call (6 steps of 8 envs here, calls of
+  5) leaves the first call's row in train.csv without losses (nothing learned), and the next
+  call's row has them; every env step counts. Evaluations are faked."""
+  cfg = C.load("room_l1")
+  cfg.unlock()
+  C.apply_overrides(cfg, [*C.SMOKE, "train.progress_bar=False", "sac.min_replay_size=48",
+                          "train.eval_every=80", "train.num_timesteps=80",
+                          "train.stop_at_target=False"])
+  monkeypatch.setattr(loop, "_evaluate", lambda *a, **k: dict(
+      success=0.0, success_ci95=[0.0, 0.0], episodes=8, length=1.0, nonfinite=0,
+      **{"return": 0.0}))
+  final = loop.train(cfg, str(tmp_path / "run"))
+  rows = read_csv(tmp_path / "run" / "train.csv")
+  assert [int(r["env_steps"]) for r in rows] == [40, 80]
+  assert rows[0]["critic_loss"] == "" and rows[0]["actor_loss"] == "", rows[0]
+  assert float(rows[1]["critic_loss"]) > 0 and rows[1]["alpha"] != "", rows[1]
+  assert final["grad_steps"] == (10 - 6) * 2  # 2 SGD steps in each of the 4 that learned
+
+
 def test_critic_warmup_holds_the_policy_and_alpha_while_the_critics_learn():
   c = pm_config()
   c.critic_warmup_steps = 3 * c.grad_updates_per_step  # the first 3 train steps
