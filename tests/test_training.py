@@ -229,7 +229,7 @@ def test_precompiled_programs_are_the_ones_the_first_calls_run():
     ts, es, bs = agent.init(key)
     assert loop._shapes((ts, es, bs)) == loop._shapes(state)
     ts, es, bs, m = agent.train_steps(ts, es, bs, PM_CALL)  # fills, then learns
-    assert int(m["sgd_iterations"]) == PM_CALL - PM_PREFILL
+    assert int(m["learned_steps"]) == PM_CALL - PM_PREFILL
     for n in (8, 16):
       ev = loop._evaluate(eval_env, agent, ts, jax.random.PRNGKey(n), n)
       assert ev["episodes"] == n
@@ -1590,13 +1590,13 @@ def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
   ts, bs, m = run(ts0, PM_PREFILL)  # exactly the fill
   assert int(ts.env_steps) == PM_PREFILL * 16
   assert np.asarray(bs.sample_position).tolist() == [agent.fill_rows]  # one device's ring
-  assert int(ts.grad_steps) == 0 and float(m["sgd_iterations"]) == 0
+  assert int(ts.grad_steps) == 0 and float(m["learned_steps"]) == 0
   for k in ("policy_params", "q_params", "target_q_params", "log_alpha", "q_optimizer_state"):
     assert same(getattr(ts, k), getattr(ts0, k)), k
   assert not same(ts.normalizer_params, ts0.normalizer_params)  # acting updates the statistics
   assert float(m["critic_loss"]) == 0.0  # no step learned: no loss
   ts, bs, m = run(ts0, PM_PREFILL + 3)  # the fill, then three steps that learn
-  assert int(ts.grad_steps) == 3 * 4 and float(m["sgd_iterations"]) == 3
+  assert int(ts.grad_steps) == 3 * 4 and float(m["learned_steps"]) == 3
   assert not same(ts.policy_params, ts0.policy_params) and float(m["critic_loss"]) > 0
   # the same run as a fill of its own (`collect`, as the loop did) then train steps, bit for bit
   ts, es, bs, _ = agent.collect(*jax.tree.map(jnp.asarray, (ts0, es0, bs0)), PM_PREFILL, False)

@@ -266,8 +266,7 @@ class SAC:
                              dummy_data_sample=self._dummy_transition,
                              sample_batch_size=int(c.batch_size * c.grad_updates_per_step) // n)
     # the replay fill: whole acting steps of every env up to min_replay_size (at least one),
-    # as rows of each device's ring
-    # (capped at the ring's capacity, which a full ring reaches)
+    # as rows of each device's ring, capped at the ring's capacity (which a full ring reaches)
     self.fill_rows = min(max(1, -(-int(c.min_replay_size) // int(c.num_envs)))
                          * (int(c.num_envs) // n), int(c.max_replay_size) // n)
     self.replicated = NamedSharding(self.mesh, P())
@@ -570,11 +569,11 @@ class SAC:
     While the ring holds fewer than `fill_rows` rows (before this step's insert) the iteration
     is a replay fill: it acts (uniform random actions if ``fill_uniform``, else the policy's
     samples: a warm-started run, or a resumed one refilling a replay it did not save), and the
-    SGD steps' updates and losses are discarded (``sgd_iterations`` counts those kept). A fill
-    step draws its keys as `collect` does and leaves the replay's sampling key alone, so
-    ``train_steps(F + n)`` from a fresh state is ``collect(F)`` then ``train_steps(n)``, bit
-    for bit (tests/test_training.py). The loss metrics are summed; `_reduce_metrics` divides
-    by the count."""
+    SGD steps' updates and losses are discarded (the metric ``learned_steps`` is 1 for a step
+    that learned, else 0). A fill step draws its keys as `collect` does and leaves the
+    replay's sampling key alone, so ``train_steps(F + n)`` from a fresh state is
+    ``collect(F)`` then ``train_steps(n)``, bit for bit (tests/test_training.py). A fill
+    step's losses are 0; `_reduce_metrics` averages them over the steps that learned."""
     filling = buffer_state.sample_position < self.fill_rows
     key, k_act, k_noise = jax.random.split(ts.key, 3)
     fill_key, k_fill = jax.random.split(ts.key)  # `collect`'s
@@ -600,7 +599,7 @@ class SAC:
     ts = jax.tree.map(lambda a, b: jnp.where(filling, a, b), acted, ts)
     learned = jnp.logical_not(filling).astype(jnp.float32)
     metrics = {k: jnp.mean(v) * learned for k, v in m.items()}
-    metrics.update(ep, sgd_iterations=learned)
+    metrics.update(ep, learned_steps=learned)
     return ts, env_state, buffer_state, metrics
 
   def _windows(self, buffer_state, key, n: int, k: int):
@@ -730,13 +729,13 @@ def _episode_metrics(env_state) -> dict[str, jax.Array]:
 def _reduce_metrics(m: dict[str, jax.Array]) -> dict[str, jax.Array]:
   """A scan's per-step metrics -> one call's: episode counts summed, the env's reward terms
   averaged over the steps, the SGD losses (each step's, times whether it learned: `train_step`)
-  averaged over the steps that learned (0 where none did; ``sgd_iterations`` says so)."""
+  averaged over the steps that learned (0 where none did; ``learned_steps`` says so)."""
   summed = ("episodes", "episode_return_sum", "episode_length_sum", "episode_success_sum",
-            "nonfinite", "sgd_iterations")
+            "nonfinite", "learned_steps")
   out = {k: (jnp.sum(v) if k in summed else jnp.mean(v)) for k, v in m.items()
          if k in summed or k.startswith("reward/")}
-  if "sgd_iterations" in m:
-    kept = jnp.maximum(out["sgd_iterations"], 1.0)
+  if "learned_steps" in m:
+    kept = jnp.maximum(out["learned_steps"], 1.0)
     out.update({k: jnp.sum(v) / kept for k, v in m.items() if k not in out})
   else:
     out.update({k: jnp.mean(v) for k, v in m.items() if k not in out})

@@ -824,7 +824,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
       steps = int(ts.env_steps)
       eps = max(float(m["episodes"]), 1.0)
       train_m = {k: float(v) for k, v in m.items() if not k.endswith("_sum")}
-      if not train_m.pop("sgd_iterations", 1):  # a call that only filled the replay: no losses
+      if not train_m.pop("learned_steps", 1):  # a call that only filled the replay: no losses
         train_m = {k: v for k, v in train_m.items()
                    if k in ("episodes", "nonfinite") or k.startswith("reward/")}
       train_m.update(sps=per_call / dt, episode_return=float(m["episode_return_sum"]) / eps,
