@@ -83,8 +83,11 @@ def _seed_said(x: dict) -> str:
   if x.get("time_to_success_s") is not None:
     return f"{x['seed']}: {x['time_to_success_s']:.1f} s" + (
         " (confirmed, then cut)" if x.get("ended") != "reached" else "")
-  seen = x.get("seen_s") or x.get("process_wall_s")
-  return f"{x['seed']}: not reached" + (f" in {seen:.0f} s" if seen else "")
+  if x.get("seen_s"):  # on the time to success's clock (from the run's start)
+    return f"{x['seed']}: not reached in {x['seen_s']:.0f} s"
+  if x.get("process_wall_s"):  # a cut run without an eval: its process's wall time
+    return f"{x['seed']}: not reached in its {x['process_wall_s']:.0f} s process (cut)"
+  return f"{x['seed']}: not reached"
 
 
 def table() -> str:
