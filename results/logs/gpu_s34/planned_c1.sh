@@ -1,8 +1,8 @@
 LOGDIR=results/logs/gpu_s35 source scripts/device_common.sh
-# For the next session (one call, steps of at most 535 s; each step's limit is its budget plus
-# ~25 s a seed for imports, the final eval and the writes: c5's 95 s limit on an 80 s budget
-# cut two runs): seed robustness of the fast room_l1 settings at half the learning rate (seed 1 fails at 1e-3 on an H200 and an H100), with the evals compiled in
-# the background; then the evals-later and the as-is points of session 34 once more (seed 0),
+# For the next session (one call; its step limits add up to 535 s, each a budget plus ~25 s a
+# seed for imports, the final eval and the writes: c5's 95 s limit on an 80 s budget cut two
+# runs): seed robustness of the fast room_l1 settings at half the learning rate (seed 1 fails
+# at 1e-3 on an H200 and an H100), with the evals compiled in the background; then the evals-later and the as-is points of session 34 once more (seed 0),
 # on the same machine, for their spread.
 F5="--set sac.learning_rate=0.0005 --set sac.alpha_learning_rate=0.0005 --set sac.hidden_sizes=(64,64) --set sac.min_replay_size=2048"
 F="--set sac.learning_rate=0.001 --set sac.alpha_learning_rate=0.001 --set sac.hidden_sizes=(64,64) --set sac.min_replay_size=2048"
