@@ -996,21 +996,27 @@ def _ckpt_step(ts, lesson_idx: int) -> int:
   return int(ts.env_steps) * 10 + lesson_idx
 
 
+def _write(writer, what: str, write: Callable[[Any], Any], payload) -> None:
+  """``write(payload)`` now, or with ``writer`` (`ckpt.Writer`) in the background from a host
+  copy of ``payload``, taken once the writer has room (at most ``writer.max_pending`` copies
+  wait); ``what`` names the write in its error."""
+  if writer is None:
+    write(payload)
+    return
+  writer.room()
+  writer.submit(what, write, ckpt.host_copy(payload))
+
+
 def _save(ckpt_dir, ts, env_state, buffer_state, cfg, lesson_idx, prov, times, writer=None):
-  """Checkpoints the current step; ``times``: (run wall time, train time, lesson wall time).
-  With ``writer`` (`ckpt.Writer`) the state is copied to the host here and written in the
-  background. -> the checkpoint's folder."""
+  """Checkpoints the current step (in the background with ``writer``: `_write`); ``times``:
+  (run wall time, train time, lesson wall time)."""
   step = _ckpt_step(ts, lesson_idx)
   meta = dict(env_steps=int(ts.env_steps), grad_steps=int(ts.grad_steps), lesson_idx=lesson_idx,
               wall_time_s=times[0], train_time_s=times[1], lesson_wall_s=times[2],
               devices=buffer_state.data.shape[0], commit=prov["commit"], name=cfg.name)
-  payload = _payload(ts, env_state, buffer_state, cfg)
-  if writer is None:
-    return ckpt.save(ckpt_dir, step, payload, meta, cfg.checkpoint.keep)
-  writer.room()  # before the host copy: at most writer.max_pending copies wait
-  writer.submit(f"checkpoint {ckpt.step_dir(ckpt_dir, step)}", ckpt.save, ckpt_dir, step,
-                ckpt.host_copy(payload), meta, cfg.checkpoint.keep)
-  return ckpt.step_dir(ckpt_dir, step)
+  _write(writer, f"checkpoint {ckpt.step_dir(ckpt_dir, step)}",
+         lambda p: ckpt.save(ckpt_dir, step, p, meta, cfg.checkpoint.keep),
+         _payload(ts, env_state, buffer_state, cfg))
 
 
 def _save_policy(workdir, ts, cfg, lesson, prov, env=None, writer=None):
@@ -1021,12 +1027,8 @@ def _save_policy(workdir, ts, cfg, lesson, prov, env=None, writer=None):
     meta.update(obs_size=int(env.observation_size), action_size=int(env.action_size),
                 obs_layout={k: [s.start, s.stop] for k, s in env.obs_layout.items()})
   path = os.path.join(workdir, "policy")
-  if writer is None:
-    ckpt.save_policy(path, policy_payload(ts), meta)
-  else:
-    writer.room()
-    writer.submit(f"the policy {path}", ckpt.save_policy, path,
-                  ckpt.host_copy(policy_payload(ts)), meta)
+  _write(writer, f"the policy {path}", lambda p: ckpt.save_policy(path, p, meta),
+         policy_payload(ts))
 
 
 def _fmt_s(s: float) -> str:
