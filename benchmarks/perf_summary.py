@@ -177,11 +177,15 @@ def _seed_row(point: dict, target: float | None, path: str) -> dict:
               seen_s=_last_seen_s(point), process_wall_s=point.get("process_wall_s"))
 
 
+def _overrides(r: dict, point: dict) -> list[str]:
+  """A sweep point's overrides: its sweep's, then its own setting's."""
+  return [*r["overrides"], *(f"{k}={v}" for k, v in point["setting"].items())]
+
+
 def _settings_key(r: dict, point: dict) -> tuple:
   """What makes two sweep points the same settings on the same card, seeds apart."""
-  over = sorted([*r["overrides"], *(f"{k}={v}" for k, v in point["setting"].items())])
-  return (r["config"], r.get("learner", "ours"), tuple(over), r.get("xla_flags"),
-          r.get("device"))
+  return (r["config"], r.get("learner", "ours"), tuple(sorted(_overrides(r, point))),
+          r.get("xla_flags"), r.get("device"))
 
 
 def _sweeps(out: dict) -> None:
@@ -192,6 +196,7 @@ def _sweeps(out: dict) -> None:
   compile cache and stopped at the config's own target count there and in the Brax ratio:
   the targets count compiles, and a lower target is another task."""
   fastest = {}  # (config, learner) -> its fastest point
+  fastest_settings = {}  # (config, learner) -> its fastest point's `_settings_key`
   on_card = {}  # (config, learner, device) -> its fastest point on that card (the Brax ratio's)
   # (config, learner) -> its cold points that ran out of budget or steps unreached (each bounds
   # its time from below); and those with a point that bounds nothing (failed or cut, or warm
@@ -229,9 +234,10 @@ def _sweeps(out: dict) -> None:
     for p in r["points"]:
       t = p.get("time_to_success_s")
       key, warm = (r["config"], learner), bool(p.get("cache_entries_before"))
-      if not warm and p.get("target_success", target) == target:
+      at_target = p.get("target_success", target) == target
+      if not warm and at_target:
         seeds.setdefault(_settings_key(r, p), []).append(_seed_row(p, target, path))
-      if t is None and p.get("target_success", target) == target:
+      if t is None and at_target:
         # unreached: a run that ended by its budget or its step count did not reach the target
         # in its wall time; one that failed or was cut bounds nothing
         if p.get("stopped_by") not in ("wall_time", "num_timesteps") or p.get("error"):
@@ -242,13 +248,12 @@ def _sweeps(out: dict) -> None:
               env_steps=p.get("env_steps"), seed=p["seed"], **_src(r, path)))
       elif t is not None and warm:
         unbounded.add(key)
-      if t is None or p.get("target_success", target) != target:
+      if t is None or not at_target:
         continue  # not reached, or another target
       point = dict(
-          value=t, overrides=[*r["overrides"], *(f"{k}={v}" for k, v in p["setting"].items())],
-          seed=p["seed"], success=p.get("success"), env_steps=p.get("env_steps_to_success"),
-          startup_s=startup_s(p), cache_entries_before=p.get("cache_entries_before", 0),
-          settings_key=_settings_key(r, p), **_src(r, path))
+          value=t, overrides=_overrides(r, p), seed=p["seed"], success=p.get("success"),
+          env_steps=p.get("env_steps_to_success"), startup_s=startup_s(p),
+          cache_entries_before=p.get("cache_entries_before", 0), **_src(r, path))
       if p.get("cache_entries_before"):  # a warm start: a run after another on this machine
         if learner == "ours" and (r["config"] not in fastest_warm
                                   or t < fastest_warm[r["config"]]["value"]):
@@ -256,20 +261,18 @@ def _sweeps(out: dict) -> None:
         continue
       key = (r["config"], learner)
       if key not in fastest or t < fastest[key]["value"]:
-        fastest[key] = point
+        fastest[key], fastest_settings[key] = point, _settings_key(r, p)
       card = (*key, r.get("device"))
       if card not in on_card or t < on_card[card]["value"]:
         on_card[card] = point
-  for f in fastest.values():  # every cold seed of the fastest point's settings, on its card
-    rows = sorted(seeds.get(f.pop("settings_key"), []), key=lambda x: x["seed"])
+  for key, f in fastest.items():  # every cold seed of the fastest point's settings, on its card
+    rows = sorted(seeds.get(fastest_settings[key], []), key=lambda x: x["seed"])
     times = sorted(x["time_to_success_s"] if x["time_to_success_s"] is not None
                    else float("inf") for x in rows)  # an unreached seed: slower than any
     mid = times[(len(times) - 1) // 2] if times else None  # the lower median
     f.update(seeds_run=len(rows), seeds_reached=sum(x["time_to_success_s"] is not None
                                                     for x in rows), seeds_of_settings=rows,
              median_over_seeds_s=None if mid in (None, float("inf")) else mid)
-  for f in fastest_warm.values():
-    f.pop("settings_key")
   for (name, learner), f in fastest.items():
     if f"{name}_time_to_success_s" in TARGETS and learner == "ours":
       out[f"{name}_time_to_success_s_fastest_sweep_point"] = f
