@@ -168,8 +168,10 @@ def _seed_row(point: dict, target: float | None, path: str) -> dict:
   (the confirmation's wall time), or not reached (the last wall time it was seen at)."""
   t = point.get("time_to_success_s")
   row = dict(seed=point["seed"], file=f"results/{os.path.basename(path)}")
-  if t is not None:
-    return dict(row, time_to_success_s=t, ended="reached")
+  if t is not None:  # (time_to_success.py marks a point it saw cut after its confirmation)
+    return dict(row, time_to_success_s=t,
+                ended="confirmed, then cut" if point.get("stopped_by") == "target, then cut"
+                else "reached")
   cut = _confirmed_in_curve_s(point, target)
   if cut is not None:
     return dict(row, time_to_success_s=cut, ended="confirmed, then cut")

@@ -112,8 +112,7 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       # Ctrl-C, or a `timeout -s INT` around the sweep: the training process (which may have
       # had the signal too) checkpoints and ends; its evaluations so far are kept
       _end(proc)
-      raise Cut(dict(error="interrupted: the sweep was stopped during this point",
-                     process_wall_s=round(time.time() - t, 1), **_curves(wd)))
+      raise Cut(cut_point(_curves(wd), _target(wd), round(time.time() - t, 1)))
     wall = time.time() - t
     if proc.returncode != 0:
       tail = (stderr or stdout).strip().splitlines()[-3:]
@@ -145,8 +144,34 @@ class Cut(Exception):
   """The sweep was interrupted during a point: ``point`` holds what its process left."""
 
   def __init__(self, point: dict[str, Any]):
-    super().__init__(point["error"])
+    super().__init__(point.get("error") or point.get("stopped_by"))
     self.point = point
+
+
+CUT_AFTER_TARGET = "target, then cut"  # a cut point's stopped_by where its curve holds the target
+
+
+def cut_point(curves: dict[str, list], target: float | None, wall_s: float) -> dict[str, Any]:
+  """What a point cut short leaves: its curves and process wall time. If its eval curve holds a
+  confirmed success at ``target`` (the process was cut after it, while it wrote its results),
+  the point reached the target then, and counts as finished (--resume keeps it); else it is an
+  error, which --resume runs again."""
+  point = dict(process_wall_s=wall_s, **curves)
+  for env_steps, wall, success, confirm, *_ in curves.get("curve") or []:
+    if confirm and target is not None and success >= target:
+      return dict(point, time_to_success_s=wall, env_steps_to_success=env_steps,
+                  success=success, stopped_by=CUT_AFTER_TARGET, target_success=target)
+  return dict(point, error="interrupted: the sweep was stopped during this point")
+
+
+def _target(wd: str) -> float | None:
+  """The run's ``train.target_success``, from the config.json it wrote as it started (None if
+  it had not)."""
+  try:
+    with open(os.path.join(wd, "config.json"), encoding="utf-8") as f:
+      return float(json.load(f)["train"]["target_success"])
+  except (OSError, ValueError, KeyError, TypeError):
+    return None
 
 
 def _end(proc: subprocess.Popen, grace_s: float = 60.0) -> None:
@@ -258,6 +283,10 @@ def sweep(config: str, settings: list[dict[str, str]], fixed: list[str], seeds: 
       except Cut as cut:  # the file keeps the points so far and this one's evaluations
         points.append(dict(setting=setting, seed=seed, **cut.point))
         write()
+        if "error" not in cut.point:
+          raise SystemExit(f"[tts] interrupted during {pid} after its confirmed success at "
+                           f"{cut.point['time_to_success_s']} s: {len(points)} finished point(s) "
+                           f"are in {out}; --resume runs the rest") from None
         raise SystemExit(f"[tts] interrupted during {pid}: {len(points) - 1} finished point(s) "
                          f"and this one's {len(cut.point['curve'])} evaluation(s) are in {out}; "
                          "--resume runs it again") from None

@@ -305,6 +305,44 @@ def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
   assert [p["seed"] for p in tts.earlier_points(cut_out, "room_l1", [], 120.0, "abc")] == [0]
 
 
+def test_a_point_cut_after_its_confirmation_counts_as_reached_and_is_kept(tmp_path):
+  """A sweep point whose process was cut while it wrote its results, after a confirmed success
+  at the run's target (the target read from the config.json the run wrote): it reached the
+  target at the confirmation's wall time, and --resume keeps it. A confirmation below the
+  target, or an unknown target, leaves an error that --resume runs again."""
+  tts = _load("time_to_success")
+  wd = tmp_path / "run"
+  wd.mkdir()
+  assert tts._target(str(wd)) is None  # no config.json yet
+  (wd / "config.json").write_text(json.dumps({"train": {"target_success": 0.9}}))
+  assert tts._target(str(wd)) == 0.9
+  curve = [[100, 20.0, 0.93, 0, 0.6], [100, 21.5, 0.88, 1, None],
+           [200, 30.0, 0.95, 0, 0.8], [200, 31.8, 0.91, 1, None], [300, 40.0, 0.97, 0, 0.9]]
+  below = tts.cut_point(dict(curve=curve[:2], train_curve=[]), 0.9, 33.0)
+  assert "error" in below and "time_to_success_s" not in below
+  assert "error" in tts.cut_point(dict(curve=curve, train_curve=[]), None, 33.0)
+  p = tts.cut_point(dict(curve=curve, train_curve=[]), 0.9, 45.0)
+  assert "error" not in p and p["time_to_success_s"] == 31.8 and p["env_steps_to_success"] == 200
+  assert p["stopped_by"] == tts.CUT_AFTER_TARGET and p["process_wall_s"] == 45.0
+
+  def runner(config, setting, fixed, seed, budget, cache_dir=None, learner="ours"):
+    if seed == 1:
+      raise tts.Cut(p)
+    return dict(time_to_success_s=50.0, success=0.95, process_wall_s=budget)
+  out = str(tmp_path / "tts.json")
+  prov = dict(commit="abc", device="cpu", command="x")
+  with pytest.raises(SystemExit, match="seed=1 after its confirmed success at 31.8 s: 2 finished"):
+    tts.sweep("room_l1", [{}], [], [0, 1, 2], 120.0, out, prov, [], runner=runner,
+              say=lambda *_: None)
+  kept = tts.earlier_points(out, "room_l1", [], 120.0, "abc")
+  assert [q["seed"] for q in kept] == [0, 1]
+  r = tts.sweep("room_l1", [{}], [], [0, 1, 2], 120.0, out, prov, kept,
+                runner=lambda *a, **k: dict(time_to_success_s=60.0, success=0.95,
+                                            process_wall_s=70.0),
+                say=lambda *_: None)
+  assert r["settings"][0]["seeds_reached"] == 3 and r["best"]["median_time_to_success_s"] == 50.0
+
+
 def test_relay_sweep_pools_per_folder_reports_a_broken_map_and_resumes(tmp_path, monkeypatch):
   """benchmarks/relay_sweep.py's bookkeeping, with the relay rollout replaced by canned outcomes
   (the rollout itself is tests/test_relay.py's): rows per map and variant, pooled per folder, a

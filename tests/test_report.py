@@ -320,6 +320,8 @@ def test_the_fastest_point_says_how_every_seed_of_its_settings_ended(tmp_path, m
                    curve=[[100, 60.0, 0.95, 0, 0.9], [100, 65.0, 0.85, 1, None]]))  # failed
   write("s3", dict(seed=3, time_to_success_s=30.0, cache_entries_before=4))  # warm
   write("s6", dict(seed=6, error="interrupted", process_wall_s=91.0))  # cut before any eval
+  write("s7", dict(seed=7, time_to_success_s=80.0, stopped_by="target, then cut",  # the
+                   process_wall_s=95.0))  # harness saw it cut after its confirmation
   write("other", dict(seed=4, time_to_success_s=55.0), overrides=["sac.learning_rate=0.002"])
   write("card", dict(seed=5, time_to_success_s=40.0), device="H200")
   monkeypatch.setattr(ps, "RES", str(res))
@@ -333,19 +335,20 @@ def test_the_fastest_point_says_how_every_seed_of_its_settings_ended(tmp_path, m
   ps._sweeps(out)
   fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
   assert fig["value"] == 50.0 and fig["seed"] == 0
-  assert (fig["seeds_run"], fig["seeds_reached"]) == (4, 2)
+  assert (fig["seeds_run"], fig["seeds_reached"]) == (5, 3)
   said = [(x["seed"], x["time_to_success_s"], x["ended"]) for x in fig["seeds_of_settings"]]
   assert said == [(0, 50.0, "reached"), (1, 70.0, "confirmed, then cut"),
-                  (2, None, "wall_time"), (6, None, "cut or failed")], said
-  assert fig["median_over_seeds_s"] == 70.0  # the lower median of 50, 70 and two unreached
+                  (2, None, "wall_time"), (6, None, "cut or failed"),
+                  (7, 80.0, "confirmed, then cut")], said
+  assert fig["median_over_seeds_s"] == 80.0  # the median of 50, 70, 80 and two unreached
   ps._mark_targets(out)
   readme = _repo(tmp_path, {"perf.json": dict(figures=out)})
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
-  assert ("| room_l1_time_to_success_s_fastest_sweep_point | 50.00 (seed 0; 2 of 4 seeds of "
+  assert ("| room_l1_time_to_success_s_fastest_sweep_point | 50.00 (seed 0; 3 of 5 seeds of "
           "these settings reached it: 0: 50.0 s, 1: 70.0 s (confirmed, then cut), 2: not "
-          "reached in 100 s, 6: not reached in its 91 s process (cut); median over them "
-          "70.0 s) | <= 60 |") in readme.read_text()
+          "reached in 100 s, 6: not reached in its 91 s process (cut), 7: 80.0 s (confirmed, "
+          "then cut); median over them 80.0 s) | <= 60 |") in readme.read_text()
 
 
 def test_a_time_target_met_on_another_card_than_an_h100_is_not_called_met():
