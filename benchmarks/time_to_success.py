@@ -24,7 +24,8 @@ from just before its envs are built, compiles included, to its first eval of
 
 The file is rewritten after every point. ``--resume`` keeps the points an earlier run of the same
 config, overrides, budget and commit wrote to ``--out`` and runs the rest (a call cut short goes
-on where it stopped). ``--plot`` draws time to success against the first ``--sweep`` key beside
+on where it stopped; a point cut after its confirmed success at the target counts as reached,
+at the confirmation's time, and is kept). ``--plot`` draws time to success against the first ``--sweep`` key beside
 the file (``.png``).
 """
 
