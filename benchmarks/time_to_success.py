@@ -370,7 +370,9 @@ def main(argv=None) -> dict[str, Any]:
                       "(e.g. sac.num_envs and sac.batch_size grown together)")
   p.add_argument("--seeds", default="0")
   p.add_argument("--budget-s", type=float, default=240.0,
-                 help="train.max_wall_time_s of each point")
+                 help="train.max_wall_time_s of each point (it starts after the run's "
+                      "build and precompile: a point's process runs for its start-up, the "
+                      "budget and a final eval)")
   p.add_argument("--learner", choices=("ours", "brax"), default="ours",
                  help="ours: train.py; brax: Brax's stock SAC on the same env and settings "
                       "(benchmarks/brax_sac_run.py)")

@@ -38,7 +38,9 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
       init_from_alpha=False,
       train=ml_collections.ConfigDict(dict(
           num_timesteps=20_000_000,  # env transitions (all envs together)
-          max_wall_time_s=540.0,  # stop (and checkpoint) after this much wall time
+          # stop (and checkpoint) after this much wall time, counted from the first lesson's
+          # start: after the build and a fresh run's precompile (start-up is then not budget)
+          max_wall_time_s=540.0,
           steps_per_call=50,  # train steps per jitted call (one progress update each)
           # compile a lesson's train step, replay fill and evaluations side by side before the
           # first call (loop.precompile), instead of one by one at each first call
