@@ -116,9 +116,9 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       raise Cut(cut_point(_curves(wd), _target(wd), round(time.time() - t, 1)))
     wall = time.time() - t
     if proc.returncode != 0:
-      tail = (stderr or stdout).strip().splitlines()[-3:]
-      return dict(error=f"{os.path.basename(script)} exited {proc.returncode}: " + " | ".join(tail),
-                  process_wall_s=round(wall, 1),
+      tail = log_tail(stderr or stdout)
+      return dict(error=f"{os.path.basename(script)} exited {proc.returncode}: "
+                  + " | ".join(tail[-3:]), log_tail=tail, process_wall_s=round(wall, 1),
                   train_curve=train_curve(os.path.join(wd, "train.csv")))
     with open(os.path.join(wd, "eval.json"), encoding="utf-8") as f:
       ev = json.load(f)
@@ -139,6 +139,17 @@ def run_point(config: str, setting: dict[str, str], fixed: list[str], seed: int,
       env_steps=ev["env_steps"], stopped_by=ev.get("stopped_by"),
       cache_entries_before=entries_before,
       target_success=ev["config"]["train"]["target_success"], **curves)
+
+
+# lines of a failed point's output that say nothing about the failure (import notices)
+LOG_NOISE = ("Module ", "Failed to import")
+LOG_TAIL_LINES = 40
+
+
+def log_tail(text: str, n: int = LOG_TAIL_LINES) -> list[str]:
+  """The last ``n`` lines of a failed point's output, without `LOG_NOISE` lines: enough of the
+  traceback to say where it failed (the error's own last lines often do not)."""
+  return [ln for ln in (text or "").strip().splitlines() if not ln.startswith(LOG_NOISE)][-n:]
 
 
 class Cut(Exception):

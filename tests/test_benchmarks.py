@@ -305,6 +305,20 @@ def test_time_to_success_sweep_grid_resume_and_best(tmp_path):
   assert [p["seed"] for p in tts.earlier_points(cut_out, "room_l1", [], 120.0, "abc")] == [0]
 
 
+def test_a_failed_points_log_tail_keeps_the_traceback_without_import_notices():
+  tts = _load("time_to_success")
+  out = "\n".join(["Module jax.x was imported", "Traceback (most recent call last):",
+                   *[f'  File "loop.py", line {i}, in _train' for i in range(50)],
+                   "Failed to import warp", "jax.errors.JaxRuntimeError: INTERNAL: boom"])
+  tail = tts.log_tail(out)
+  assert len(tail) == tts.LOG_TAIL_LINES and tail[-1].endswith("INTERNAL: boom")
+  assert not any(ln.startswith(tts.LOG_NOISE) for ln in tail)
+  assert tts.log_tail(out, 3) == ['  File "loop.py", line 48, in _train',
+                                  '  File "loop.py", line 49, in _train',
+                                  "jax.errors.JaxRuntimeError: INTERNAL: boom"]
+  assert tts.log_tail("") == [] and tts.log_tail(None) == []
+
+
 def test_a_point_cut_after_its_confirmation_counts_as_reached_and_is_kept(tmp_path):
   """A sweep point whose process was cut while it wrote its results, after a confirmed success
   at the run's target (the target read from the config.json the run wrote): it reached the
