@@ -1,14 +1,16 @@
 """What each reward term adds up to in an episode, for the heuristic pusher and trained policies on
 the same starts: whether the reward ranks the policies as their success does.
 
-    python benchmarks/reward_terms.py [--kind room] [--maps gen:0-15] [--policies room_l3,...]
-        [--episodes 64] [--set env.KEY=VALUE ...] [--out results/reward_terms_<kind>_<device>.json]
+    python benchmarks/reward_terms.py [--kind room] [--maps gen:0-15 | --map room] [--lesson N]
+        [--policies room_l3,runs/NAME,...] [--episodes 64] [--set env.KEY=VALUE ...]
+        [--out results/reward_terms_<kind>_<device>.json]
 
 Every policy acts with its mean action (``--sample``: its sampled action, a noisy pusher's noise
 included, with a key per episode and step), in the env it was trained in (its
 observation frame, residual, scene), from the same ``--episodes`` starts of the kind's last
-lesson on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``; training seeds by
-default: a diagnosis of the reward must not look at held-out maps), each episode to its first
+lesson (``--lesson``: another) on ``--maps`` (every relay leg of each map, ``env.relay_legs=True``;
+training seeds by default: a diagnosis of the reward must not look at held-out maps), or on one
+shipped ``--map`` with its own task, each episode to its first
 ``done`` or ``env.episode_length`` steps. Per policy the file holds the success rate, the
 mean episode length and return, and each term's mean sum per episode, scaled as the reward
 scales it (``env.reward.scales``; a `--set env.reward.scales.KEY=V` changes them for every
@@ -66,8 +68,13 @@ def main(argv=None) -> dict:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--kind", default="room", choices=("room", "corridor"))
   p.add_argument("--maps", default="gen:0-15")
+  p.add_argument("--map", default=None,
+                 help="one shipped map (maps/NAME.txt) with its own task, instead of --maps")
+  p.add_argument("--lesson", type=int, default=None,
+                 help="the lesson whose starts the episodes use (default: the kind's last)")
   p.add_argument("--policies", default="room_l3,room_l3_gen",
-                 help="names under results/policies (or heuristic_walls), beside the heuristic")
+                 help="names under results/policies, run directories (e.g. runs/NAME) or "
+                      "heuristic_walls, beside the heuristic")
   p.add_argument("--episodes", type=int, default=64)
   p.add_argument("--seed", type=int, default=1)
   p.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.KEY=VALUE")
@@ -80,10 +87,17 @@ def main(argv=None) -> dict:
             "out; diagnose the reward on training seeds")
   prov = provenance.provenance(" ".join(["python benchmarks/reward_terms.py"]
                                         + (argv if argv is not None else sys.argv[1:])))
-  lesson = max(LESSONS[a.kind])
+  if a.map and "heldout" in a.map:
+    p.error(f"--map {a.map}: a held-out map; diagnose the reward on training maps")
+  lesson = max(LESSONS[a.kind]) if a.lesson is None else a.lesson
+  if lesson not in LESSONS[a.kind]:
+    p.error(f"--lesson {lesson}: {a.kind} lessons are {sorted(LESSONS[a.kind])}")
   cfg = default_config(a.kind, lesson)
   with cfg.unlocked():
-    cfg.maps, cfg.relay_legs = a.maps, True
+    if a.map:
+      cfg.map = a.map
+    else:
+      cfg.maps, cfg.relay_legs = a.maps, True
   try:
     env_cfg = apply_overrides(_wrap(cfg), a.overrides).env
   except ConfigError as e:
@@ -94,7 +108,8 @@ def main(argv=None) -> dict:
   rows = {}
   for name in ["heuristic", *[n for n in names if n != "heuristic"]]:
     t = time.time()
-    run = f"{name}:{a.kind}" if name in PUSHERS else os.path.join(pol_dir, name)
+    run = (f"{name}:{a.kind}" if name in PUSHERS
+           else name if os.path.isdir(name) else os.path.join(pol_dir, name))
     pol = load_any(run)
     if pol.env_kind != a.kind:
       p.error(f"{name}: a {pol.env_kind} policy, not a {a.kind} one")
@@ -108,7 +123,8 @@ def main(argv=None) -> dict:
           + ", ".join(f"{k} {v:+.2f}" for k, v in r["terms"].items()), flush=True)
   out = a.out or os.path.join(REPO, "results", f"reward_terms_{a.kind}_"
                               f"{'cpu' if jax.devices()[0].platform == 'cpu' else 'gpu'}.json")
-  payload = dict(name=f"reward_terms_{a.kind}", kind=a.kind, lesson=lesson, maps=a.maps,
+  payload = dict(name=f"reward_terms_{a.kind}", kind=a.kind, lesson=lesson,
+                 maps=a.map or a.maps,
                  episodes=a.episodes, seed=a.seed, overrides=list(a.overrides),
                  actions="sampled" if a.sample else "mean",
                  scales=env.config.reward.scales.to_dict(), policies=rows,

@@ -444,6 +444,15 @@ def test_reward_terms_add_up_to_the_return_and_refuse_held_out_maps(tmp_path, ca
   # the terms, scaled as the reward scales them, are the whole return
   assert abs(sum(h["terms"].values()) - h["return"]) < 1e-4, h
   assert h["terms"]["reach"] != 0.0  # the robots moved towards their push points
+  with pytest.raises(SystemExit):
+    bench.main(["--map", "room", "--lesson", "4"])
+  assert "room lessons are [1, 2, 3]" in capsys.readouterr().err
+  # one shipped map's own task at lesson 1, a policy given as a run directory
+  pol = os.path.join(ROOT, "results", "policies", "room_l1")
+  r = bench.main(["--map", "room", "--lesson", "1", "--policies", pol, "--episodes", "4",
+                  "--set", "env.episode_length=6", "--out", str(out)])
+  assert (r["lesson"], r["maps"]) == (1, "room") and set(r["policies"]) == {"heuristic", pol}
+  assert abs(sum(r["policies"][pol]["terms"].values()) - r["policies"][pol]["return"]) < 1e-4
 
 
 def test_reward_terms_runs_each_policy_in_its_own_frame_on_the_shared_task():
