@@ -270,7 +270,7 @@ def _reward_terms_table(res: str) -> str:
     terms = list(r["scales"])
     changed = " ".join(f"`{o}`" for o in r.get("overrides", [])) or "-"
     for pol, row in r["policies"].items():
-      rows.append(f"| {r['kind']} | {r['maps']} | {changed} | {pol} | "
+      rows.append(f"| {r['kind']} | {r.get('lesson', '-')} | {r['maps']} | {changed} | {pol} | "
                   f"{r.get('actions', 'mean')} | {row['success']:.3f} | "
                   f"{row['return']:+.2f} | "
                   + " | ".join(f"{row['terms'][t]:+.2f}" for t in terms)
@@ -279,11 +279,11 @@ def _reward_terms_table(res: str) -> str:
     return ""
   return ("What the reward pays for (`benchmarks/reward_terms.py`: every reward term's sum per "
           "episode, as scaled, mean over the same starts; the policies act with their mean "
-          "action, or their sampled one where actions say so; training maps, every relay "
-          "leg):\n\n"
-          f"| skill | maps | reward changed | policy | actions | success rate | return | "
+          "action, or their sampled one where actions say so; training maps: every relay "
+          "leg of a batch of maps, or one map's own task):\n\n"
+          f"| skill | lesson | maps | reward changed | policy | actions | success rate | return | "
           + " | ".join(f"{t} term" for t in terms) + " | episodes | device | commit | file |\n|"
-          + "---|" * (11 + len(terms)) + "\n" + "\n".join(rows) + "\n\n"
+          + "---|" * (12 + len(terms)) + "\n" + "\n".join(rows) + "\n\n"
           + _reproduce_list(again))
 
 

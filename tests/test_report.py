@@ -412,18 +412,18 @@ def test_the_reward_terms_table_shows_each_term_beside_success(tmp_path, monkeyp
   row = lambda s, ret, col: dict(success=s, **{"return": ret},
                                  terms=dict(collision=col, success=ret - col))
   readme = _repo(tmp_path, {"reward_terms_room_cpu.json": dict(
-      name="reward_terms_room", kind="room", maps="gen:0-15", episodes=64, overrides=[],
+      name="reward_terms_room", kind="room", lesson=3, maps="gen:0-15", episodes=64, overrides=[],
       scales=dict(collision=-0.5, success=10.0), device="cpu", commit="a" * 40,
       command="python benchmarks/reward_terms.py",
       policies=dict(heuristic=row(0.672, -5.97, -29.18), room_l3=row(0.281, 6.74, -0.96)))})
   monkeypatch.setattr(report, "REPO", str(tmp_path))
   assert report.main() == 0
   text = readme.read_text()
-  assert ("| skill | maps | reward changed | policy | actions | success rate | return | "
+  assert ("| skill | lesson | maps | reward changed | policy | actions | success rate | return | "
           "collision term | success term | episodes | device | commit | file |\n|"
-          + "---|" * 13) in text
-  assert ("| room | gen:0-15 | - | heuristic | mean | 0.672 | -5.97 | -29.18 | +23.21 | 64 | cpu | "
-          "aaaaaaaaaa | `results/reward_terms_room_cpu.json` |") in text
+          + "---|" * 14) in text
+  assert ("| room | 3 | gen:0-15 | - | heuristic | mean | 0.672 | -5.97 | -29.18 | +23.21 | 64 | "
+          "cpu | aaaaaaaaaa | `results/reward_terms_room_cpu.json` |") in text
   assert "- `results/reward_terms_room_cpu.json`: `python benchmarks/reward_terms.py`" in text
 
 
