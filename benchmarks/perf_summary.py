@@ -16,6 +16,9 @@ import sys
 
 from relay_mjx import provenance
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import time_to_success as tts  # noqa: E402  (the sweep files' writer: their eval curves' rows)
+
 RES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "results")
 
 
@@ -156,11 +159,9 @@ def _last_seen_s(point: dict) -> float | None:
 def _confirmed_in_curve_s(point: dict, target: float | None) -> float | None:
   """Wall time of the first confirmation at ``target`` in a point's eval curve: the time to
   success of a point cut after its confirmation (its process stopped before it wrote its
-  eval.json), else None."""
-  for env_steps, wall, success, confirm, *_ in point.get("curve") or []:
-    if confirm and target is not None and success >= target:
-      return wall
-  return None
+  eval.json; files older than time_to_success.py's own marking of such points), else None."""
+  row = tts.first_confirmation(point.get("curve"), target)
+  return None if row is None else row[1]
 
 
 def _seed_row(point: dict, target: float | None, path: str) -> dict:
@@ -170,7 +171,7 @@ def _seed_row(point: dict, target: float | None, path: str) -> dict:
   row = dict(seed=point["seed"], file=f"results/{os.path.basename(path)}")
   if t is not None:  # (time_to_success.py marks a point it saw cut after its confirmation)
     return dict(row, time_to_success_s=t,
-                ended="confirmed, then cut" if point.get("stopped_by") == "target, then cut"
+                ended="confirmed, then cut" if point.get("stopped_by") == tts.CUT_AFTER_TARGET
                 else "reached")
   cut = _confirmed_in_curve_s(point, target)
   if cut is not None:

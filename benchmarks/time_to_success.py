@@ -25,8 +25,8 @@ from just before its envs are built, compiles included, to its first eval of
 The file is rewritten after every point. ``--resume`` keeps the points an earlier run of the same
 config, overrides, budget and commit wrote to ``--out`` and runs the rest (a call cut short goes
 on where it stopped; a point cut after its confirmed success at the target counts as reached,
-at the confirmation's time, and is kept). ``--plot`` draws time to success against the first ``--sweep`` key beside
-the file (``.png``).
+at the confirmation's time, and is kept). ``--plot`` draws time to success against the first
+``--sweep`` key beside the file (``.png``).
 """
 
 from __future__ import annotations
@@ -163,17 +163,27 @@ class Cut(Exception):
 CUT_AFTER_TARGET = "target, then cut"  # a cut point's stopped_by where its curve holds the target
 
 
+def first_confirmation(curve: list[list] | None, target: float | None) -> list | None:
+  """The first row of an eval curve (`eval_curve`) that confirms a success at ``target``; None
+  if none does (or the target is unknown)."""
+  for row in curve or []:
+    if row[3] and target is not None and row[2] >= target:
+      return row
+  return None
+
+
 def cut_point(curves: dict[str, list], target: float | None, wall_s: float) -> dict[str, Any]:
   """What a point cut short leaves: its curves and process wall time. If its eval curve holds a
   confirmed success at ``target`` (the process was cut after it, while it wrote its results),
   the point reached the target then, and counts as finished (--resume keeps it); else it is an
   error, which --resume runs again."""
   point = dict(process_wall_s=wall_s, **curves)
-  for env_steps, wall, success, confirm, *_ in curves.get("curve") or []:
-    if confirm and target is not None and success >= target:
-      return dict(point, time_to_success_s=wall, env_steps_to_success=env_steps,
-                  success=success, stopped_by=CUT_AFTER_TARGET, target_success=target)
-  return dict(point, error="interrupted: the sweep was stopped during this point")
+  row = first_confirmation(curves.get("curve"), target)
+  if row is None:
+    return dict(point, error="interrupted: the sweep was stopped during this point")
+  env_steps, wall, success = row[:3]
+  return dict(point, time_to_success_s=wall, env_steps_to_success=env_steps, success=success,
+              stopped_by=CUT_AFTER_TARGET, target_success=target)
 
 
 def _target(wd: str) -> float | None:

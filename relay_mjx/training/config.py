@@ -42,8 +42,8 @@ def train_config(name: str, env_kind: str, lesson: int) -> ml_collections.Config
           # start: after the build and a fresh run's precompile (start-up is then not budget)
           max_wall_time_s=540.0,
           steps_per_call=50,  # train steps per jitted call (one progress update each)
-          # compile a lesson's train step, replay fill and evaluations side by side before the
-          # first call (loop.precompile), instead of one by one at each first call
+          # compile a lesson's train step (which also fills the replay) and evaluations side by
+          # side before the first call (loop.precompile), instead of one by one at each first call
           precompile=True,
           # with precompile: a fresh run's evaluation programs lower and compile in the
           # background while training starts (the first eval waits for them, if it must) instead
