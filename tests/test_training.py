@@ -201,10 +201,10 @@ def test_env_step_traced_at_most_twice(pm_run):
 
 def test_precompiled_programs_are_the_ones_the_first_calls_run():
   """`loop.precompile` compiles the state's init, a lesson's train step (which fills the
-  replay too) and both evaluation sizes ahead of them, lowered on the state's shapes alone (`SAC.abstract_state`,
-  as a fresh run does); the init and the first calls then compile nothing (a lowering that
-  differs from the call's in a shape, a sharding or a weak type would compile a second program
-  at the call)."""
+  replay too) and both evaluation sizes ahead of them, lowered on the state's shapes alone
+  (`SAC.abstract_state`, as a fresh run does); the init and the first calls then compile
+  nothing (a lowering that differs from the call's in a shape, a sharding or a weak type would
+  compile a second program at the call)."""
   from relay_mjx.compile_cache import CompileTimes
   _, agent = pm_agent()
   eval_env = PointMass()
