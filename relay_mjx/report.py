@@ -116,9 +116,11 @@ def table() -> str:
                    + f" | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | - | {r['episodes']} | - | - | "
                    f"{r['device']} | {_commit(r)} | `results/{name}` |")
     elif "success" in r:
-      again.append((r["name"], r.get("command"), _warm_start_note(res, r)))
+      # a file named other than its result (another seed or override of it): named by its file
+      title = r["name"] if name == f"{r['name']}.json" else os.path.splitext(name)[0]
+      again.append((title, r.get("command"), _warm_start_note(res, r)))
       lo, hi = r["success_ci95"]
-      lines.append(f"| {r['name']}{_sampled(r)} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
+      lines.append(f"| {title}{_sampled(r)} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                    f"{PAPER_BY_RESULT.get(r['name'], '-')} | {r['episodes']} | "
                    f"{r['env_steps']:,} | {r['wall_time_s']:.0f} s | {r['device']} | "
                    f"{_commit(r)} | `results/{name}` |")

@@ -31,7 +31,12 @@ def _repo(tmp_path, results):
 def test_table_copies_the_result_files(tmp_path, monkeypatch):
   readme = _repo(tmp_path, {
       "room_l9.json": dict(name="room_l9", success=0.8125, success_ci95=[0.7, 0.9], episodes=16,
-                           env_steps=12345, wall_time_s=42.0, device="cpu", commit="abc" * 5),
+                           env_steps=12345, wall_time_s=42.0, device="cpu", commit="abc" * 5,
+                           command="python train.py --config room_l9"),
+      "room_l9_seed1.json": dict(name="room_l9", success=0.25, success_ci95=[0.1, 0.4],
+                                 episodes=16, env_steps=99, wall_time_s=4.0, device="cpu",
+                                 commit="abc" * 5,
+                                 command="python train.py --config room_l9 --seed 1"),
       "room_l9_noisy.json": dict(name="room_l9_noisy", success=0.5, success_ci95=[0.4, 0.6],
                                  episodes=16, env_steps=1, wall_time_s=1.0, device="cpu",
                                  commit="abc" * 5, actions="sampled"),
@@ -43,6 +48,10 @@ def test_table_copies_the_result_files(tmp_path, monkeypatch):
   assert "| room_l9 | 0.812 (0.700-0.900) | - | 16 | 12,345 | 42 s | cpu |" in text
   assert "| room_l9_noisy (sampled actions) | 0.500 (0.400-0.600) |" in text  # train.eval_sample
   assert "| corridor | gpu | 64 | 1,234 | nan | nan |" in text  # no C MuJoCo rows: nan, no crash
+  # another file of the same result (a seed of it): its own row name and reproduce line
+  assert "| room_l9_seed1 | 0.250 (0.100-0.400) | - | 16 |" in text
+  assert "- room_l9: `python train.py --config room_l9`" in text
+  assert "- room_l9_seed1: `python train.py --config room_l9 --seed 1`" in text
   assert "old table" not in text and text.startswith("# title") and text.endswith("tail text\n")
 
 
