@@ -572,6 +572,33 @@ def test_heuristic_solves_room_lesson_1(room1):
   assert np.all(res["length"][res["success"] > 0] < env.config.episode_length)
 
 
+def test_contact_bonus_gated_on_progress_pays_only_moving_pushes(room1):
+  """``reward.contact_min_progress``: the contact term is paid only on steps of effective
+  contact whose progress exceeds the gate; unset, on every step of effective contact. The gate
+  changes the reward alone, never the dynamics or the observation."""
+  gate = 0.02  # m per step: near the heuristic's pushing speed, so that some pushes fall short
+  gated = relay_mjx.make_env("room", lesson=1, reward={"contact_min_progress": gate})
+  base = room1.env
+  policy = make_heuristic(gated)
+  step_g = jax.jit(jax.vmap(gated.step))
+  keys = jax.random.split(jax.random.PRNGKey(3), 8)
+  sg, sb = room1.reset(keys), room1.reset(keys)
+  paid, effective, progress, rewards = [], [], [], []
+  for _ in range(40):
+    a = policy(sg.obs)
+    sg, sb = step_g(sg, a), room1.step(sb, a)
+    np.testing.assert_array_equal(np.asarray(sg.obs), np.asarray(sb.obs))
+    paid.append(np.asarray(sg.metrics["reward/contact"]))
+    effective.append(np.asarray(sb.metrics["reward/contact"]))
+    progress.append(np.asarray(sb.metrics["reward/progress"]))
+    rewards.append(np.asarray(sb.reward - sg.reward))
+  paid, effective, progress = map(np.stack, (paid, effective, progress))
+  np.testing.assert_array_equal(paid, effective * (progress > gate))
+  assert paid.sum() > 0 and (effective - paid).sum() > 0  # both kinds of step occurred
+  scale = base.config.reward.scales.contact
+  np.testing.assert_allclose(np.stack(rewards), scale * (effective - paid), atol=1e-5)
+
+
 def test_make_env_rejects_unknown_options_by_name():
   import relay_mjx
   with pytest.raises(KeyError, match="'episode_lenght'; did you mean episode_length"):

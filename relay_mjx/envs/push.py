@@ -96,6 +96,12 @@ def base_config() -> ml_collections.ConfigDict:
               success=10.0,  # once, when the parcel reaches the goal
           )),
           progress_clip=0.2,  # |progress| per step is clipped (m): guards against field ramps
+          # None: the contact bonus is paid on every step in effective contact. A number (m):
+          # only on steps whose progress exceeds it, so that holding the parcel still (against
+          # a wall, say) earns nothing. At discount 0.99 an ungated bonus of 0.1 a step is
+          # worth 10 to a policy that never finishes, as much as the success bonus, and some
+          # seeds of room_l1 settle there (results/reward_terms_room_l1_cpu_profile_seeds.json)
+          contact_min_progress=None,
       )),
   ))
 
@@ -512,10 +518,15 @@ class PushEnv(Env):
     g = self.geometry(data, goal, m=m)
     success = self._success(g)
     clip = cfg.reward.progress_clip
+    progress = jnp.clip(state.info["prev_dist"] - g["dist"], -clip, clip)
+    paid_contact = g["effective"]
+    gate = cfg.reward.get("contact_min_progress")
+    if gate is not None:
+      paid_contact = paid_contact & (progress > gate)
     terms = dict(
-        progress=jnp.clip(state.info["prev_dist"] - g["dist"], -clip, clip),
+        progress=progress,
         reach=jnp.clip(state.info["prev_reach"] - g["reach"], -clip, clip),
-        contact=g["effective"].astype(jnp.float32),
+        contact=paid_contact.astype(jnp.float32),
         collision=g["collision"].astype(jnp.float32),
         smooth=jnp.sum(jnp.square(a - state.info["prev_action"])),
         success=success.astype(jnp.float32),

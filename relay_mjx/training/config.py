@@ -258,6 +258,9 @@ _CHECKS = {
                      "'' (off) or a heuristic pusher without noise: "
                      + ", ".join(repr(n) for n in PUSHERS if not is_noisy(n))),
     "env.residual_scale": (lambda v: v > 0, "> 0"),
+    "env.reward.contact_min_progress": (
+        lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and -0.2 < v < 0.2,
+        "None (off) or a number of metres per step in (-0.2, 0.2)"),
     "train.num_timesteps": (lambda v: v > 0, _POSITIVE),
     "train.max_wall_time_s": (lambda v: v > 0, "> 0 (seconds)"),
     "train.steps_per_call": (lambda v: v > 0, _POSITIVE),
