@@ -117,8 +117,13 @@ def _throughput(out: dict) -> None:
   if ratios:  # the best backend's ratio, each from a run that stepped C MuJoCo beside it
     v, p, r = max(ratios, key=lambda t: t[0])
     e = r["envs"]["corridor"]
+    c = e["c_best"]["all_threads"]
+    # both rates beside the ratio: C MuJoCo's rate follows the host's CPUs, which differ
+    # between machines of one card type, so a reader can tell a fast GPU from a slow host
     out["corridor_vs_mujoco_cpu_ratio"] = dict(
-        value=v, impl=r.get("impl", "jax"), c_threads=e["c_best"]["all_threads"]["threads"],
+        value=v, impl=r.get("impl", "jax"), c_threads=c["threads"],
+        c_physics_steps_per_s=c["physics_steps_per_s"], c_batch=c["batch"],
+        mjx_physics_steps_per_s=e["best"]["physics_steps_per_s"], mjx_batch=e["best"]["batch"],
         scene=r.get("settings", {}).get("scene", {}), **_src(r, p))
   else:
     out["corridor_vs_mujoco_cpu_ratio"] = dict(value=None, why="no GPU run stepped C MuJoCo")

@@ -164,6 +164,10 @@ def table() -> str:
         f = {**f, **{k: f["brax_unreached"].get(k) for k in ("device", "commit", "file")}}
       if f.get("impl"):
         shown += f" (MJX-{'Warp' if f['impl'] == 'warp' else 'JAX'})"
+      if f.get("c_physics_steps_per_s"):  # a ratio over C MuJoCo: the two rates it divides
+        shown += (f" ({f['mjx_physics_steps_per_s'] / 1e6:.2f}M at batch {f['mjx_batch']:,} over "
+                  f"C MuJoCo's {f['c_physics_steps_per_s'] / 1e6:.2f}M on {f['c_threads']} "
+                  "threads, physics steps/s)")
       if f.get("seeds_run", 0) > 1:  # a fastest point: how every seed of its settings ended
         shown += (f" (seed {f['seed']}; {f['seeds_reached']} of {f['seeds_run']} seeds of "
                   "these settings reached it: " + ", ".join(

@@ -197,8 +197,8 @@ def test_perf_figures_take_the_faster_backend_and_show_both(tmp_path, monkeypatc
 
   def run(impl, sps, ratio, date):
     rows = [dict(batch=512, physics_steps_per_s=sps / 4), dict(batch=4096, physics_steps_per_s=sps)]
-    env = dict(rows=rows, best=rows[-1], c_best=dict(all_threads=dict(threads=16)),
-               mjx_over_c_all_threads=ratio)
+    c = dict(threads=16, batch=512, physics_steps_per_s=sps / ratio)
+    env = dict(rows=rows, best=rows[-1], c_best=dict(all_threads=c), mjx_over_c_all_threads=ratio)
     return dict(impl=impl, date=date, device="H100", commit="c" * 40, command=f"bench {impl}",
                 envs=dict(room=env, corridor=env))
   res = tmp_path / "results"
@@ -213,6 +213,10 @@ def test_perf_figures_take_the_faster_backend_and_show_both(tmp_path, monkeypatc
   assert set(fig["by_backend"]) == {"jax", "warp"} and fig["by_backend"]["jax"]["best"] == 2e6
   assert out["corridor_vs_mujoco_cpu_ratio"]["value"] == 9.0
   assert out["corridor_vs_mujoco_cpu_ratio"]["impl"] == "warp"
+  # the two rates it divides stand beside it
+  assert out["corridor_vs_mujoco_cpu_ratio"]["c_physics_steps_per_s"] == 1e6
+  assert out["corridor_vs_mujoco_cpu_ratio"]["mjx_physics_steps_per_s"] == 9e6
+  out["corridor_vs_mujoco_cpu_ratio"]["target"] = ">= 10"  # perf_summary.main adds targets
   (res / "perf.json").write_text(json.dumps(dict(figures=out)))
   readme = tmp_path / "README.md"
   readme.write_text(f"# t\n\n{report.START}\n{report.END}\n")
@@ -223,6 +227,8 @@ def test_perf_figures_take_the_faster_backend_and_show_both(tmp_path, monkeypatc
       in text
   assert "| corridor | MJX-JAX | 0.50M | 2.00M |" in text
   assert "| corridor_physics_steps_per_s | 9,000,000 (MJX-Warp) |" in text
+  assert ("| corridor_vs_mujoco_cpu_ratio | 9.00 (MJX-Warp) (9.00M at batch 4,096 over C "
+          "MuJoCo's 1.00M on 16 threads, physics steps/s) | >= 10 |") in text
 
 
 def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_path, monkeypatch):

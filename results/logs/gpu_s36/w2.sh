@@ -7,7 +7,7 @@ GATE="--set train.eval_every=100000 --set train.eval_gate=0.5"
 LATER="--set train.precompile_evals_later=True"
 CG="--set env.reward.contact_min_progress=0.001"
 export XLA_FLAGS=--xla_gpu_autotune_level=0
-step tts_cgate_s3 135 python benchmarks/time_to_success.py --config room_l1 --budget-s 80 --resume \
+step tts_cgate_s3 160 python benchmarks/time_to_success.py --config room_l1 --budget-s 80 --resume \
   --out results/time_to_success_room_l1_gpu_s36_cgate_s3.json --seeds 3 $F $N $GATE $LATER $CG
-step tts_base_s3 135 python benchmarks/time_to_success.py --config room_l1 --budget-s 80 --resume \
+step tts_base_s3 160 python benchmarks/time_to_success.py --config room_l1 --budget-s 80 --resume \
   --out results/time_to_success_room_l1_gpu_s36_base_s3.json --seeds 3 $F $N $GATE $LATER
