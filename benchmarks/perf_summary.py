@@ -81,7 +81,8 @@ def _sac_scaling() -> list[dict]:
 
 def _throughput(out: dict) -> None:
   """``{room,corridor}_physics_steps_per_s``: the best batch of each backend's latest GPU sweep
-  (the figure is the faster backend's; ``by_backend`` holds both, per batch), and
+  (of the sweeps at its commit on its device, the fastest; the figure is the faster backend's;
+  ``by_backend`` holds both, per batch), and
   ``corridor_vs_mujoco_cpu_ratio`` from runs that stepped C MuJoCo on the same machine."""
   runs = []
   for path in glob.glob(os.path.join(RES, "env_throughput_gpu*.json")):
@@ -94,6 +95,13 @@ def _throughput(out: dict) -> None:
     for _, p, r in runs:
       if env in r["envs"] and r["envs"][env].get("best"):
         latest[r.get("impl", "jax")] = (p, r)
+    for impl, (p, r) in list(latest.items()):
+      # of the runs of the latest one's commit and device (one machine, the same code: sweeps
+      # over different batches, say), the one that measured the most
+      same = [(q, s) for _, q, s in runs if s.get("impl", "jax") == impl
+              and (s.get("commit"), s.get("device")) == (r.get("commit"), r.get("device"))
+              and s["envs"].get(env, {}).get("best")]
+      latest[impl] = max(same, key=lambda t: t[1]["envs"][env]["best"]["physics_steps_per_s"])
     key = f"{env}_physics_steps_per_s"
     if not latest:
       out[key] = dict(value=None, why="no GPU throughput run yet")

@@ -205,6 +205,8 @@ def test_perf_figures_take_the_faster_backend_and_show_both(tmp_path, monkeypatc
   res.mkdir()
   (res / "env_throughput_gpu.json").write_text(json.dumps(run("jax", 2e6, 2.0, "2026-01-01")))
   (res / "env_throughput_gpu_warp.json").write_text(json.dumps(run("warp", 9e6, 9.0, "2026-01-02")))
+  # a later, slower sweep of the same commit on the same device does not hide the faster one
+  (res / "env_throughput_gpu_warp_b.json").write_text(json.dumps(run("warp", 5e6, 5.0, "2026-01-03")))
   monkeypatch.setattr(ps, "RES", str(res))
   out = {}
   ps._throughput(out)
