@@ -9,7 +9,7 @@ badly typed value or one out of range is an error that names it. ``--seed`` sets
 ``seed``.
 
 With no accelerator (jax's platform is the CPU) the config is first sized for a CPU
-(``--profile auto``; relay_mjx.training.config.CPU_PROFILE lists what it sets); any ``--set``
+(``--profile auto``; relay_mjx.training.config.cpu_profile_items lists what it sets); any ``--set``
 wins over it, and ``--profile full`` trains the config as written.
 
 Ctrl-C (or SIGTERM) checkpoints the current step and stops; ``--resume`` goes on from the newest

@@ -4,9 +4,9 @@ MJX-Warp, from the same keys and the same actions.
     python benchmarks/backend_train_env.py [--config room_l1] [--envs 64] [--steps 300]
         [--episode-length 100] [--seed 0] [--out results/backend_train_env_<device>.json]
 
-`benchmarks/backend_agreement.py` compares trained policies' evaluations, which agree; runs that
-train on MJX-Warp have never reached a successful episode (`results/time_to_success_room_l1_gpu
-_warp.json`, `..._s36_warp_kwarm.json`). Training differs from evaluation in its env: the lesson's
+`benchmarks/backend_agreement.py` compares trained policies' evaluations, which agree; no run
+that trained on MJX-Warp has reached its target (`results/time_to_success_room_l1_gpu_warp.json`,
+`..._s36_warp_kwarm.json`). Training differs from evaluation in its env: the lesson's
 training env inside `relay_mjx.envs.wrappers.TrainingEnv` (truncation, auto-reset by selection
 between the stepped and a fresh state) and exploratory actions. This steps exactly that env
 (`relay_mjx.training.loop.build_envs` of ``--config``, with ``env.episode_length`` set to
@@ -18,8 +18,11 @@ backends, with two drivers:
   backend's own observation, closed loop.
 Per backend and driver: each reward term's mean per env step, the reward's mean, the episodes
 ended (``done``), their successes and truncations, the non-finite physics states; and, between
-the backends, the largest and the median observation difference at each of the first steps and
-after the first reset. Needs warp-lang (pip install -e '.[warp]'); MJX-Warp also runs on a CPU.
+the backends, the largest and the median observation difference at each of the first
+``--first`` steps and over the whole rollout, and the share of (step, env) pairs where both
+ended an episode or neither did. Under ``heuristic`` the two backends' states drift apart (the
+driver is closed loop and contact is chaotic), so its statistics, not its observations, are
+what should agree. Needs warp-lang (pip install -e '.[warp]'); MJX-Warp also runs on a CPU.
 """
 
 from __future__ import annotations
@@ -31,7 +34,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

@@ -1225,12 +1225,13 @@ def test_resume_falls_back_from_a_corrupt_checkpoint_in_a_few_lines(runs):
 
 
 def test_cpu_profile_without_an_accelerator_and_set_wins_over_it(runs):
-  from relay_mjx.training.config import CPU_PROFILE
   assert jax.default_backend() == "cpu"  # the suite runs on a CPU: train.py chose the profile
   saved = json.loads((runs["dirs"]["one"] / "config.json").read_text())
   explicit = {s.split("=")[0] for s in TINY + ONE_RUN + REPLAY}
   mine, kept = 0, 0
-  for item in CPU_PROFILE:
+  items = C.cpu_profile_items(saved["env_kind"])
+  assert saved["env_kind"] == "room" and len(items) > len(C.CPU_PROFILE)  # the room's own too
+  for item in items:
     key, text = item.split("=", 1)
     node = saved
     for k in key.split("."):

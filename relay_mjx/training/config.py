@@ -222,10 +222,31 @@ SMOKE = (
 )
 
 
+# What the CPU profile adds for one env kind, after `CPU_PROFILE`. The room skill's contact
+# bonus is paid only on steps that move the parcel: at the profile's settings, some seeds
+# otherwise push the parcel partway and then hold it in contact to the episode's end
+# (results/reward_terms_room_l1_cpu_profile_seeds.json). On a 2-core CPU, seeds 0-7 of room_l1
+# reached the target 5 times of 8 ungated (results/cpu_profile_room_l1_seed{1..7}.json, seed
+# 0 the profile's own run before the gate) and 8 times of 8 gated
+# (results/cpu_profile_room_l1_seed*_cgate.json). Under the fast GPU settings the gate moved
+# which seeds fail without curing them (README, "Training runs"), so it is not the configs'
+# default.
+CPU_PROFILE_BY_KIND = {
+    "room": ("env.reward.contact_min_progress=0.001",),
+}
+
+
+def cpu_profile_items(env_kind: str) -> tuple[str, ...]:
+  """The CPU profile's overrides for a config of ``env_kind``: `CPU_PROFILE`, then the kind's
+  own (`CPU_PROFILE_BY_KIND`)."""
+  return CPU_PROFILE + CPU_PROFILE_BY_KIND.get(env_kind, ())
+
+
 def apply_cpu_profile(cfg: ml_collections.ConfigDict) -> list[str]:
-  """Applies `CPU_PROFILE` to ``cfg`` (in place); -> the overrides applied. A warm start
-  (``init_from``) keeps the network sizes of the policy it starts from."""
-  items = [o for o in CPU_PROFILE
+  """Applies the CPU profile (`cpu_profile_items` of the config's env kind) to ``cfg`` (in
+  place); -> the overrides applied. A warm start (``init_from``) keeps the network sizes of the
+  policy it starts from."""
+  items = [o for o in cpu_profile_items(cfg.env_kind)
            if not (cfg.get("init_from") and o.startswith("sac.hidden_sizes="))]
   apply_overrides(cfg, items)
   return items

@@ -1197,7 +1197,7 @@ def _check_resume_config(cfg_path: str, cfg) -> None:
   if diff:
     shown = "; ".join(f"{k}: saved {saved.get(k, '(none)')!r}, now {now.get(k, '(none)')!r}"
                       for k in diff[:5]) + ("; ..." if len(diff) > 5 else "")
-    profile = {item.split("=", 1)[0] for item in C.CPU_PROFILE}
+    profile = {item.split("=", 1)[0] for item in C.cpu_profile_items(cfg.env_kind)}
     hint = (" (the CPU profile sets some of these: resume with the run's --profile)"
             if profile & set(diff) else "")
     raise RunError(f"--resume: the config differs from {cfg_path} in {len(diff)} key(s): {shown}. "
