@@ -118,7 +118,7 @@ def table() -> str:
     elif "success" in r:
       # a file named other than its result (another seed or override of it): named by its file
       title = r["name"] if name == f"{r['name']}.json" else os.path.splitext(name)[0]
-      again.append((title, r.get("command"), _warm_start_note(res, r)))
+      again.append((title, r.get("command"), _warm_start_note(res, r), _profile_note(r)))
       lo, hi = r["success_ci95"]
       lines.append(f"| {title}{_sampled(r)} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                    f"{PAPER_BY_RESULT.get(r['name'], '-')} | {r['episodes']} | "
@@ -425,6 +425,35 @@ def _republished(res: str | None, name: str, when: str) -> str | None:
     return None
   published = str(_load(path).get("date") or "")
   return f"{name} was republished ({published[:10]})" if str(when) < published else None
+
+
+def _profile_note(r: dict) -> str | None:
+  """For a run of the CPU profile (its file lists the ``profile`` it applied and its whole
+  ``config``): the settings today's profile (`config.cpu_profile_items`) would change in it,
+  and the ``--set`` that keeps the run's own, so that its reproduce line still reproduces it."""
+  from relay_mjx.training import config as C
+  ran, cfg = r.get("profile"), r.get("config")
+  if not isinstance(ran, list) or not isinstance(cfg, dict):
+    return None
+  changed, undo = [], []
+  for item in C.cpu_profile_items(str(cfg.get("env_kind", ""))):
+    if item in ran:
+      continue
+    key, text = item.split("=", 1)
+    node = cfg
+    for k in key.split("."):
+      node = node.get(k) if isinstance(node, dict) else None
+    want = C._parse_value(text)
+    if isinstance(node, list):
+      node = tuple(node)
+    if node == want:  # the run set it itself
+      continue
+    changed.append(item)
+    undo.append(f"--set {key}={node}")
+  if not changed:
+    return None
+  return (f"(ran before the CPU profile had `{'`, `'.join(changed)}`; add `{' '.join(undo)}` to "
+          "reproduce it)")
 
 
 def _warm_start_note(res: str, r: dict) -> str | None:

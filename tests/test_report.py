@@ -565,3 +565,21 @@ def test_the_scaling_plot_draws_the_widest_num_envs_sweep(tmp_path, monkeypatch)
       figures=dict(time_to_success_sweeps=sweeps), command="perf")))
   assert report.main() == 0
   assert report.SCALING_PNG not in readme.read_text()
+
+
+def test_a_cpu_profile_run_from_before_a_profile_change_says_how_to_reproduce_it():
+  """A CPU-profile result whose ``profile`` lacks a setting today's profile has: its reproduce
+  line names the setting and the --set that restores the run's own value; a run that set it
+  itself, or ran today's profile, gets no note."""
+  from relay_mjx.training import config as C
+  today = list(C.cpu_profile_items("room"))
+  gate = "env.reward.contact_min_progress"
+  old = dict(profile=list(C.CPU_PROFILE), config=dict(env_kind="room", env=dict(reward={})))
+  note = report._profile_note(old)
+  assert note == (f"(ran before the CPU profile had `{gate}=0.001`; add `--set {gate}=None` to "
+                  "reproduce it)")
+  C.apply_overrides(C.load("room_l1"), [note.split("`--set ")[1].split("`")[0]])  # it parses
+  own = dict(old, config=dict(env_kind="room", env=dict(reward={"contact_min_progress": 0.001})))
+  assert report._profile_note(own) is None
+  assert report._profile_note(dict(old, profile=today)) is None
+  assert report._profile_note(dict(config=old["config"])) is None  # not a CPU-profile run

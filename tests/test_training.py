@@ -735,7 +735,24 @@ BAD_VALUES = {
     "parallel.devices=3": "sac.num_envs",  # 512 envs do not split over 3 devices
     "sac.max_replay_size=256": "sac.max_replay_size",  # fewer rows than one step of 512 envs
     "curriculum.budget_s=(10.0,20.0)": "curriculum.budget_s",  # two budgets, one lesson
+    "env.reward.contact_min_progress=0.5": "env.reward.contact_min_progress",  # > progress_clip
+    "env.reward.contact_min_progress=abc": "env.reward.contact_min_progress",
 }
+
+
+def test_the_room_cpu_profile_gates_the_contact_bonus_and_a_set_turns_it_off_again():
+  """The room skill's CPU profile pays the contact bonus only on steps of progress; KEY=None
+  turns a `NULLABLE` setting off again (how a run before the gate is reproduced), and only
+  such a setting takes None."""
+  room, corridor = C.load("room_l1"), C.load("corridor_l2")
+  C.apply_cpu_profile(room), C.apply_cpu_profile(corridor)
+  assert room.env.reward.contact_min_progress == 0.001
+  assert corridor.env.reward.contact_min_progress is None  # the room's own, not every kind's
+  C.apply_overrides(room, ["env.reward.contact_min_progress=None"])
+  assert room.env.reward.contact_min_progress is None
+  C.validate(room, num_devices=1)
+  with pytest.raises(C.ConfigError, match="sac.learning_rate='None': expected a value of type"):
+    C.apply_overrides(room, ["sac.learning_rate=None"])
 
 
 @pytest.mark.parametrize("bad", list(BAD_VALUES))

@@ -135,8 +135,13 @@ def _parse_value(text: str):
     return text
 
 
+# settings whose default is None ("off") and that a --set may turn off again (KEY=None)
+NULLABLE = ("env.reward.contact_min_progress",)
+
+
 def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_collections.ConfigDict:
-  """Applies ``key=value`` strings; an unknown key or a badly typed value raises `ConfigError`."""
+  """Applies ``key=value`` strings; an unknown key or a badly typed value raises `ConfigError`.
+  A key of `NULLABLE` also takes ``None``."""
   keys = list(_all_keys(cfg))
   for item in overrides:
     if "=" not in item:
@@ -155,6 +160,9 @@ def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_
     if isinstance(old, ml_collections.ConfigDict):
       raise ConfigError(f"{key!r} is a group of settings; set one of its fields")
     value = _parse_value(text)
+    if value is None and key in NULLABLE:
+      node[leaf] = None
+      continue
     if isinstance(old, (tuple, list)) and isinstance(value, (int, float)):
       value = (value,)
     if isinstance(old, bool) != isinstance(value, bool) or (
