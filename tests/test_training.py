@@ -828,6 +828,23 @@ def test_resume_of_a_run_saved_before_an_option_existed(tmp_path):
     loop._check_resume_config(str(path), C.load("room_l1"))
 
 
+def test_a_cpu_run_from_before_the_contact_gate_is_told_how_to_resume(tmp_path):
+  """A CPU-profile run saved before the room profile gated the contact bonus: resumed under
+  today's profile the gate is a change, and the error says which --set resumes it as it was;
+  with that --set it resumes."""
+  import json
+  gate = "env.reward.contact_min_progress"
+  cfg = C.load("room_l1")
+  C.apply_cpu_profile(cfg)
+  old = json.loads(cfg.to_json_best_effort())
+  del old["env"]["reward"]["contact_min_progress"]  # the key did not exist yet
+  path = tmp_path / "config.json"
+  path.write_text(json.dumps(old))
+  with pytest.raises(loop.RunError, match=rf"predates {gate}: resume with --set {gate}=None"):
+    loop._check_resume_config(str(path), cfg)
+  loop._check_resume_config(str(path), C.apply_overrides(cfg, [f"{gate}=None"]))
+
+
 def test_a_warm_start_takes_the_saved_alpha_only_with_init_from_alpha(tmp_path):
   """``init_from`` loads policy, Q (target Q too) and normalizer; its entropy temperature comes
   from the saved policy only with ``init_from_alpha`` (off by default: ``sac.init_log_alpha``),

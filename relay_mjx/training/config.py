@@ -185,8 +185,9 @@ def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_
 
 # ---- the CPU profile --------------------------------------------------------------------------
 
-# What `train.py` applies with no accelerator (before any --set, so an explicit --set wins): a
-# learner sized for a 2-core CPU, where SGD, not the env, costs the time. Found by measurement
+# What `train.py` applies with no accelerator (before any --set, so an explicit --set wins),
+# with `CPU_PROFILE_BY_KIND`'s settings for the config's env kind after it: a learner sized for
+# a 2-core CPU, where SGD, not the env, costs the time. Found by measurement
 # (results/cpu_profile_room_l1.json, from benchmarks/cpu_profile.py).
 CPU_PROFILE = (
     "sac.num_envs=8",

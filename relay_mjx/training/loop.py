@@ -1200,6 +1200,11 @@ def _check_resume_config(cfg_path: str, cfg) -> None:
     profile = {item.split("=", 1)[0] for item in C.cpu_profile_items(cfg.env_kind)}
     hint = (" (the CPU profile sets some of these: resume with the run's --profile)"
             if profile & set(diff) else "")
+    # a setting the profile gained after the run was saved: the --set that restores the run's
+    off = [k for k in diff if k in C.NULLABLE and saved.get(k) is None and now.get(k) is not None]
+    if off:
+      hint += " (the run predates " + ", ".join(off) + ": resume with " + " ".join(
+          f"--set {k}=None" for k in off) + ")"
     raise RunError(f"--resume: the config differs from {cfg_path} in {len(diff)} key(s): {shown}. "
                    f"A resume may change only {', '.join(RESUMABLE)}; give the run's own --set "
                    f"values{hint}, or use a fresh --workdir")
