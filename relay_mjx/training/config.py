@@ -236,7 +236,8 @@ SMOKE = (
 # otherwise push the parcel partway and then hold it in contact to the episode's end
 # (results/reward_terms_room_l1_cpu_profile_seeds.json). On a 2-core CPU, seeds 0-7 of room_l1
 # reached the target 5 times of 8 ungated (results/cpu_profile_room_l1_seed{1..7}.json, seed
-# 0 the profile's own run before the gate) and 8 times of 8 gated
+# 0 the profile's own run before the gate: results/cpu_profile_room_l1.json at 6e32647) and
+# 8 times of 8 gated
 # (results/cpu_profile_room_l1_seed*_cgate.json). Under the fast GPU settings the gate moved
 # which seeds fail without curing them (README, "Training runs"), so it is not the configs'
 # default.
