@@ -42,12 +42,10 @@ from env_throughput import platform_name  # noqa: E402
 
 from relay_mjx import provenance  # noqa: E402
 
-TERMS = ("progress", "reach", "contact", "collision", "smooth", "success")
-
-
 def rollout(tenv, driver: str, keys: jax.Array, steps: int, seed: int) -> dict[str, np.ndarray]:
   """``steps`` steps of the training env ``tenv`` from ``reset(keys)`` -> per step (T, B) arrays
-  (``obs``: (T, B, obs_size))."""
+  (``obs``: (T, B, obs_size)), one per reward term of the env's ``reward.scales``."""
+  terms = tuple(tenv.unwrapped.config.reward.scales)
   from relay_mjx.agents.heuristic import make_heuristic
   heuristic = make_heuristic(tenv.unwrapped)
   act_keys = jax.random.split(jax.random.PRNGKey(seed + 1), steps)
@@ -61,7 +59,7 @@ def rollout(tenv, driver: str, keys: jax.Array, steps: int, seed: int) -> dict[s
     row = dict(obs=ns.info["terminal_obs"], reward=ns.reward, done=ns.done,
                truncation=ns.info["truncation"], solved=ns.metrics["success"],
                nonfinite=ns.metrics["nonfinite"],
-               **{t: ns.metrics[f"reward/{t}"] for t in TERMS})
+               **{t: ns.metrics[f"reward/{t}"] for t in terms})
     return ns, row
 
   run = jax.jit(lambda s: jax.lax.scan(body, s, act_keys)[1])
@@ -72,8 +70,8 @@ def rollout(tenv, driver: str, keys: jax.Array, steps: int, seed: int) -> dict[s
 def summary(tr: dict[str, np.ndarray], scales) -> dict:
   done = tr["done"] > 0
   return dict(
-      terms_per_step={t: float(tr[t].mean()) for t in TERMS},
-      paid_per_step={t: float(tr[t].mean() * scales[t]) for t in TERMS},
+      terms_per_step={t: float(tr[t].mean()) for t in scales},
+      paid_per_step={t: float(tr[t].mean() * scales[t]) for t in scales},
       reward_per_step=float(tr["reward"].mean()),
       episodes_ended=int(done.sum()), successes=int((tr["solved"] > 0).sum()),
       truncations=int((tr["truncation"] > 0).sum()), nonfinite=int((tr["nonfinite"] > 0).sum()))

@@ -440,9 +440,7 @@ def _profile_note(r: dict) -> str | None:
     if item in ran:
       continue
     key, text = item.split("=", 1)
-    node = cfg
-    for k in key.split("."):
-      node = node.get(k) if isinstance(node, dict) else None
+    node = C._get(cfg, key)
     want = C._parse_value(text)
     if isinstance(node, list):
       node = tuple(node)
