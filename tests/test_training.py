@@ -737,6 +737,7 @@ BAD_VALUES = {
     "curriculum.budget_s=(10.0,20.0)": "curriculum.budget_s",  # two budgets, one lesson
     "env.reward.contact_min_progress=0.5": "env.reward.contact_min_progress",  # > progress_clip
     "env.reward.contact_min_progress=abc": "env.reward.contact_min_progress",
+    "sac.fill_with=random": "sac.fill_with",
 }
 
 
@@ -894,15 +895,15 @@ def test_a_warm_started_run_fills_its_replay_with_the_saved_networks(runs, monke
   C.apply_overrides(cfg, TINY + [f"init_from={run}", f"init_from_alpha={with_alpha}"])
   seen = {}
 
-  def at_fill(self, ts, env_state, buffer_state, n, fill_uniform):
-    seen.update(ts=ts, agent=self, fill_uniform=fill_uniform)
+  def at_fill(self, ts, env_state, buffer_state, n, fill_prior):
+    seen.update(ts=ts, agent=self, fill_prior=fill_prior)
     raise _AtFill
   monkeypatch.setattr(SAC, "train_steps", at_fill)
   with pytest.raises(_AtFill):
     loop.train(cfg, str(tmp_path / "warm"))
   ts, agent = seen["ts"], seen["agent"]
   assert int(ts.env_steps) == 0  # nothing acted before: the call fills the replay
-  assert seen["fill_uniform"] is False  # a warm start fills with its policy, not uniform actions
+  assert seen["fill_prior"] is False  # a warm start fills with its policy, not uniform actions
   saved, _ = loop.load_policy_dir(str(run), agent)
   assert_bitwise_equal(ts.policy_params, saved["policy_params"], "policy")
   assert_bitwise_equal(ts.q_params, saved["q_params"], "q")
@@ -1610,17 +1611,17 @@ def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
   """The replay fill is the train program's (`SAC.train_step`): from a fresh state, while a
   ring holds fewer rows than ``min_replay_size`` asks, a train step acts and inserts, but its
   SGD updates and losses are dropped; the steps after it learn, exactly as after a fill of
-  its own (`SAC.collect`). With ``fill_uniform`` the fill's actions are uniform random, the
-  same whatever the policy; without, the policy's."""
+  its own (`SAC.collect`). With ``fill_prior`` the fill's actions are ``fill_with``'s (here
+  uniform random), the same whatever the policy; without, the policy's."""
   _, agent = pm_agent()
   assert agent.fill_rows == PM_PREFILL * 16
   ts0, es0, bs0 = jax.device_get(agent.init(jax.random.PRNGKey(0)))
   same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a),
                                                                jax.tree.leaves(b)))
 
-  def run(ts, n, fill_uniform=True):
+  def run(ts, n, fill_prior=True):
     ts, es, bs, m = agent.train_steps(*jax.tree.map(jnp.asarray, (ts, es0, bs0)), n,
-                                      fill_uniform)
+                                      fill_prior)
     return jax.device_get((ts, bs, m))
   ts, bs, m = run(ts0, PM_PREFILL)  # exactly the fill
   assert int(ts.env_steps) == PM_PREFILL * 16

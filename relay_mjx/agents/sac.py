@@ -28,8 +28,9 @@ Departures from Brax's SAC, all deliberate:
 - ONE jitted `train_step` does everything per iteration: step all envs with the current policy,
   insert, and run ``grad_updates_per_step`` SGD steps. `train_steps` scans it. The replay fill
   is the same program: while a device's ring holds fewer rows than ``min_replay_size`` asks
-  (`fill_rows`), an iteration acts (uniform random actions for a fresh run) and its SGD
-  updates are discarded, so no second program of the whole env step is compiled for it.
+  (`fill_rows`), an iteration acts (for a fresh run with ``fill_with``: uniform random actions,
+  or a heuristic pusher) and its SGD updates are discarded, so no second program of the whole
+  env step is compiled for it.
 
 Data parallelism (``jax.sharding``, no ``pmap``): the learner runs under ``jax.shard_map`` over a
 one-axis `Mesh` (axis ``'data'``) of ``devices`` devices (all by default; one device runs the
@@ -113,6 +114,13 @@ def default_config() -> ml_collections.ConfigDict:
       # tanh-squashed action in [-1, 1] has at most log 2 = 0.693 nats a dimension, the
       # uniform's; a higher target would drive alpha up for ever
       target_entropy=-0.5,
+      # what the replay fill of a fresh run acts with: "uniform" (uniform random actions), or
+      # a heuristic pusher of relay_mjx.agents.heuristic.PUSHERS ("heuristic", ...), whose
+      # episodes put successful pushes in the replay before the first SGD step (prior data,
+      # as in RLPD, Ball et al. 2023): the critics see the success bonus from the start
+      # instead of waiting for the policy to stumble on it. min_replay_size sets how much
+      # (a room_l1 episode of the heuristic is ~175 steps). A warm start fills with its policy
+      fill_with="uniform",
   ))
 
 
@@ -240,6 +248,7 @@ class SAC:
       raise ValueError(f"sac.max_replay_size={c.max_replay_size} must be a multiple of "
                        f"sac.num_envs={c.num_envs} for {aux.name}'s replay windows")
     self.action_size = env.action_size
+    self._fill_policy = self._make_fill_policy(str(c.get("fill_with", "uniform")))
     self.target_entropy = float(c.target_entropy) * self.action_size
     normalize = running_statistics.normalize if c.normalize_observations else (lambda x, y: x)
     self.networks = sac_networks.make_sac_networks(
@@ -273,6 +282,25 @@ class SAC:
     # On one device a split is a replication, and jit hands its outputs back as P(): placing
     # inputs as P('data') there would compile train_steps a second time for the same program.
     self.split = NamedSharding(self.mesh, P(AXIS)) if n > 1 else self.replicated
+
+  def _make_fill_policy(self, name: str) -> Callable:
+    """``fill_with``'s acting policy ``(obs, key) -> (action, extras)``."""
+    if name == "uniform":
+      return lambda obs, k: (jax.random.uniform(k, (obs.shape[0], self.action_size),
+                                                minval=-1.0, maxval=1.0), {})
+    from relay_mjx.agents.heuristic import PUSHERS, make_pusher
+    if name not in PUSHERS:
+      raise ValueError(f"sac.fill_with={name!r}: must be 'uniform' or a heuristic pusher: "
+                       + ", ".join(repr(n) for n in PUSHERS))
+    base = self.env.unwrapped
+    if not hasattr(base, "obs_layout") or base.config.get("residual", ""):
+      raise ValueError(f"sac.fill_with={name!r} drives the robot with a heuristic pusher, which "
+                       + ("an env with env.residual already adds to every action (its zero "
+                          "action is the heuristic's): leave sac.fill_with='uniform'"
+                          if hasattr(base, "obs_layout") else
+                          f"reads a pushing env's observation; {type(base).__name__} has none"))
+    pusher = make_pusher(name, base)
+    return lambda obs, k: (pusher.sample(obs, k), {})
 
   def _extras(self, done, truncation):
     """What the replay keeps beside a transition (truncation is always stored as 0: truncated
@@ -410,17 +438,17 @@ class SAC:
   # ---- acting (runs per device, inside shard_map) ----
   def _act(self, ts: TrainingState, env_state, buffer_state, key, explore=True):
     """One step of this device's envs, inserted into its ring. ``explore``: True, actions
-    sampled from the policy; False, uniform random actions (a fill before the policy is worth
-    anything); a traced bool picks between the two per step."""
+    sampled from the policy; False, the fill policy's (``fill_with``: uniform random actions
+    or a heuristic pusher, for a fill before the policy is worth anything); a traced bool
+    picks between the two per step."""
     key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))  # each device its own actions
     sampled = self._acting_policy(self.policy_params(ts), deterministic=False)
-    uniform = lambda obs, k: (jax.random.uniform(k, (obs.shape[0], self.action_size),
-                                                 minval=-1.0, maxval=1.0), {})
+    fill = self._fill_policy
     if isinstance(explore, bool):
-      policy = sampled if explore else uniform
+      policy = sampled if explore else fill
     else:
       def policy(obs, k):
-        (a, extras), (u, _) = sampled(obs, k), uniform(obs, k)
+        (a, extras), (u, _) = sampled(obs, k), fill(obs, k)
         return jnp.where(explore, a, u), extras
     env_state, tr = acting.actor_step(self.env, env_state, policy, key,
                                       extra_fields=("truncation", "terminal_obs"))
@@ -562,12 +590,12 @@ class SAC:
     this is the same step: the mean of equal shards' mean gradients is the mean gradient."""
     return self._sharded(self._sgd_step, (P(), P(AXIS)), (P(), P()))(ts, batch)
 
-  def train_step(self, ts: TrainingState, env_state, buffer_state, fill_uniform: bool = True):
+  def train_step(self, ts: TrainingState, env_state, buffer_state, fill_prior: bool = True):
     """One iteration on this device (inside shard_map): act in its envs, insert, then
     ``grad_updates_per_step`` SGD steps on batches drawn from its own ring.
 
     While the ring holds fewer than `fill_rows` rows (before this step's insert) the iteration
-    is a replay fill: it acts (uniform random actions if ``fill_uniform``, else the policy's
+    is a replay fill: it acts (with ``fill_with``'s policy if ``fill_prior``, else the policy's
     samples: a warm-started run, or a resumed one refilling a replay it did not save), and the
     SGD steps' updates and losses are discarded (the metric ``learned_steps`` is 1 for a step
     that learned, else 0). A fill step draws its keys as `collect` does and leaves the
@@ -580,7 +608,7 @@ class SAC:
     ts = ts.replace(key=jnp.where(filling, fill_key, key))
     ts, env_state, buffer_state, ep = self._act(
         ts, env_state, buffer_state, jnp.where(filling, k_fill, k_act),
-        explore=jnp.logical_not(filling) if fill_uniform else True)
+        explore=jnp.logical_not(filling) if fill_prior else True)
     acted, sample_key = ts, buffer_state.key
     buffer_state, tr = self.replay.sample(buffer_state)
     buffer_state = buffer_state.replace(key=jnp.where(filling, sample_key, buffer_state.key))
@@ -639,24 +667,24 @@ class SAC:
   # The env's data (`Env.params`: a batch of maps' arrays) is an argument of the jitted
   # functions, not a constant of their programs: a run moving on to fresh maps of the same
   # sizes (`relay_mjx.envs.push.PushEnv.load`) keeps every compiled step.
-  def train_steps(self, ts, env_state, buffer_state, n: int, fill_uniform: bool = True):
+  def train_steps(self, ts, env_state, buffer_state, n: int, fill_prior: bool = True):
     """``n`` train steps in one jitted scan; metrics are summed (episode counts) or averaged
     (the losses over the steps that learned). Steps while the replay is short of `fill_rows`
-    fill it (`train_step`; ``fill_uniform``: with uniform random actions)."""
-    return self._train_steps(self.env.params, ts, env_state, buffer_state, n, fill_uniform)
+    fill it (`train_step`; ``fill_prior``: with ``fill_with``'s policy, not the learner's)."""
+    return self._train_steps(self.env.params, ts, env_state, buffer_state, n, fill_prior)
 
   @functools.partial(jax.jit, static_argnums=(0, 5, 6), donate_argnums=(3, 4))
   def _train_steps(self, env_params, ts, env_state, buffer_state, n: int,
-                   fill_uniform: bool = True):
-    step = functools.partial(self.train_step, fill_uniform=fill_uniform)
+                   fill_prior: bool = True):
+    step = functools.partial(self.train_step, fill_prior=fill_prior)
     return self._scan_on_mesh(step, env_params, ts, env_state, buffer_state, n)
 
   # Traced and lowered, not compiled: the program `train_steps` runs on these states
   # (`jax.stages.Lowered`). Compiling it (``.compile()``, in any thread) fills the in-memory
   # caches the calls look in, so the calls then compile nothing.
-  def lower_train_steps(self, ts, env_state, buffer_state, n: int, fill_uniform: bool = True):
+  def lower_train_steps(self, ts, env_state, buffer_state, n: int, fill_prior: bool = True):
     return type(self)._train_steps.lower(self, self.env.params, ts, env_state, buffer_state,
-                                         int(n), bool(fill_uniform))
+                                         int(n), bool(fill_prior))
 
   def collect(self, ts, env_state, buffer_state, n: int, explore: bool):
     """``n`` acting steps without learning (a replay fill of its own: the training loop's is

@@ -284,6 +284,8 @@ _CHECKS = {
     "sac.discounting": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "sac.tau": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "sac.reward_scaling": (lambda v: v > 0, "> 0"),
+    "sac.fill_with": (lambda v: v == "uniform" or v in PUSHERS,
+                      "'uniform' or a heuristic pusher: " + ", ".join(repr(n) for n in PUSHERS)),
     "env.episode_length": (lambda v: v > 0, _POSITIVE),
     "env.residual": (lambda v: v == "" or (v in PUSHERS and not is_noisy(v)),
                      "'' (off) or a heuristic pusher without noise: "
@@ -346,6 +348,10 @@ def validate(cfg: ml_collections.ConfigDict, num_devices: int | None = None) -> 
       raise ConfigError(f"env.{e}") from None
     if scene.get("impl", "jax") == "warp" and (n or 1) > 1:
       raise ConfigError("env.scene.impl='warp' runs on one device: set parallel.devices=1")
+  if _get(cfg, "sac.fill_with") not in (None, "uniform") and _get(cfg, "env.residual"):
+    raise ConfigError(f"sac.fill_with={cfg.sac.fill_with!r} fills the replay with a heuristic "
+                      f"pusher's actions, but env.residual={cfg.env.residual!r} adds that "
+                      "pusher to every action already: set sac.fill_with=uniform")
   if cfg.get("init_from_alpha") and not cfg.get("init_from"):
     raise ConfigError("init_from_alpha=True starts from a saved policy's alpha, but init_from "
                       "is empty: set init_from=RUN (a run dir or results/policies/NAME), or "

@@ -492,10 +492,10 @@ class _Later:
     return self._record
 
 
-def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_uniform: bool,
+def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_prior: bool,
                   sampled: bool) -> Jobs:
   """What a lesson's first calls compile, in the order they lower: the train step (which also
-  fills the replay: `SAC.train_step`; ``fill_uniform``: with uniform random actions) and the
+  fills the replay: `SAC.train_step`; ``fill_prior``: with ``sac.fill_with``'s policy) and the
   evaluations of ``final_eval_episodes`` and ``eval_episodes`` (named ``eval_...``).
   `precompile` lowers them one at a time on one thread and starts each compile as soon as its
   program is lowered, so the wall time is the latest (lowering end + compile) of any: the
@@ -511,7 +511,7 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_uniform: bo
     return lambda: lower_evaluate(env, key=jax.random.PRNGKey(0), episodes=episodes,
                                   batch=batch or None, also=also,
                                   **_eval_args(agent, ts, sampled))
-  jobs = [("train", lambda: agent.lower_train_steps(*states, n_call, fill_uniform))]
+  jobs = [("train", lambda: agent.lower_train_steps(*states, n_call, fill_prior))]
   batch = eval_batch_of(cfg)
   sizes = {int(cfg.train.eval_episodes), int(cfg.train.final_eval_episodes)}
   if batch:  # both sizes run batches of one shape: one program
@@ -754,16 +754,17 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     t_lesson, lesson_wall0 = time.time() - lesson_wall0, 0.0
     n_call = int(cfg.train.steps_per_call)
     per_call = n_call * cfg.sac.num_envs
-    # the train step fills the replay while it is short (`SAC.train_step`): with uniform
-    # random actions for a fresh run (a resumed one's saved replay may still be part-filled),
+    # the train step fills the replay while it is short (`SAC.train_step`): with sac.fill_with
+    # (uniform random actions, or a heuristic pusher) for a fresh run (a resumed one's saved
+    # replay may still be part-filled),
     # with the policy's for a warm start, or a resume that did not save its replay
-    fill_uniform = not (cfg.init_from or (restored_from is not None and need_fill))
+    fill_prior = not (cfg.init_from or (restored_from is not None and need_fill))
     if cfg.train.get("precompile", True) and lesson not in precompiled:
       # the early precompile's background ends first (the state's shapes changed after it):
       # two precompiles do not compile at once
       wait_later()
       # every program of the lesson's first calls compiles now, side by side (`precompile`)
-      jobs = _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_uniform, sampled)
+      jobs = _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_prior, sampled)
       print(f"[compile] lesson {lesson}: compiling {', '.join(n for n, _ in jobs)} side by side "
             "(train.precompile) ...", flush=True)
       pc = precompiled[lesson] = precompile(jobs)
@@ -800,7 +801,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
       t0 = time.time()
       with (compile_cache.CompileTimes() if compile_s is None else contextlib.nullcontext()) as ct:
         ts, env_state, buffer_state, m = agent.train_steps(ts, env_state, buffer_state, n_call,
-                                                           fill_uniform)
+                                                           fill_prior)
         m = jax.device_get(m)
       dt = time.time() - t0
       now = map_block_at(cfg, int(ts.env_steps))
