@@ -881,18 +881,21 @@ class _AtFill(Exception):
   first steps fill the replay."""
 
 
-@pytest.mark.parametrize("with_alpha", [False, True])
+@pytest.mark.parametrize("with_alpha,fill_with", [(False, "uniform"), (True, "uniform"),
+                                                  (False, "heuristic")])
 def test_a_warm_started_run_fills_its_replay_with_the_saved_networks(runs, monkeypatch, tmp_path,
-                                                                       with_alpha):
+                                                                       with_alpha, fill_with):
   """``init_from`` through `loop.train` end to end: the state the first replay fill acts with
   holds the saved run's policy, Q, target Q and normalizer, and its ``log_alpha`` is the saved
-  one only with ``init_from_alpha``. The first train call (the fill is its first steps) is
-  replaced by a stand-in that records its state and stops the run (nothing is compiled)."""
+  one only with ``init_from_alpha``. The fill acts with that policy, unless ``sac.fill_with``
+  names a heuristic pusher. The first train call (the fill is its first steps) is replaced by
+  a stand-in that records its state and stops the run (nothing is compiled)."""
   run = runs["dirs"]["one"]
   cfg = C.load("room_l1")
   cfg.unlock()
   C.apply_cpu_profile(cfg)
-  C.apply_overrides(cfg, TINY + [f"init_from={run}", f"init_from_alpha={with_alpha}"])
+  C.apply_overrides(cfg, TINY + [f"init_from={run}", f"init_from_alpha={with_alpha}",
+                                 f"sac.fill_with={fill_with}"])
   seen = {}
 
   def at_fill(self, ts, env_state, buffer_state, n, fill_prior):
@@ -903,7 +906,8 @@ def test_a_warm_started_run_fills_its_replay_with_the_saved_networks(runs, monke
     loop.train(cfg, str(tmp_path / "warm"))
   ts, agent = seen["ts"], seen["agent"]
   assert int(ts.env_steps) == 0  # nothing acted before: the call fills the replay
-  assert seen["fill_prior"] is False  # a warm start fills with its policy, not uniform actions
+  # a warm start fills with its policy, not uniform actions; with a pusher named, the pusher's
+  assert seen["fill_prior"] is (fill_with != "uniform")
   saved, _ = loop.load_policy_dir(str(run), agent)
   assert_bitwise_equal(ts.policy_params, saved["policy_params"], "policy")
   assert_bitwise_equal(ts.q_params, saved["q_params"], "q")
@@ -1648,6 +1652,38 @@ def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
   assert np.array_equal(filled(ts0, True), filled(other, True))
   assert not np.array_equal(filled(ts0, False), filled(other, False))
   assert not np.array_equal(filled(ts0, True), filled(ts0, False))
+
+
+def test_a_heuristic_fill_puts_the_pushers_successful_episodes_in_the_replay():
+  """``sac.fill_with="heuristic"``: the fill's actions are the heuristic pusher's at the
+  stored observations, whatever the policy's parameters, and its episodes reach the goal
+  (room lesson 1: the success bonus is in the replay before the first SGD step). A pusher on
+  a toy env, or beside ``env.residual``, is refused by name."""
+  from relay_mjx import make_env
+  from relay_mjx.agents.heuristic import make_pusher
+  env = make_env("room", lesson=1)
+  c = sac.default_config()
+  c.update(num_envs=4, batch_size=16, grad_updates_per_step=1, min_replay_size=4 * 220,
+           max_replay_size=4 * 220, hidden_sizes=(16, 16), fill_with="heuristic")
+  agent = SAC(TrainingEnv(env, 250), c)
+  ts0, es0, bs0 = jax.device_get(agent.init(jax.random.PRNGKey(0)))
+  filled = lambda ts: jax.device_get(agent.collect(
+      *jax.tree.map(jnp.asarray, (ts, es0, bs0)), 220, False)[2]).data[0]
+  data = filled(ts0)
+  other = ts0.replace(policy_params=jax.tree.map(lambda x: x + 0.5, ts0.policy_params))
+  assert np.array_equal(data, filled(other))  # the pusher's, not the policy's
+  tr = agent.replay._unflatten_fn(jnp.asarray(data))
+  pusher = make_pusher("heuristic", env)
+  np.testing.assert_allclose(tr.action, pusher(tr.observation), atol=1e-5)
+  # success is the only term above 5 in a step (progress is clipped at 0.2 m: 2)
+  envs_reached = {int(i) % 4 for i in np.flatnonzero(np.asarray(tr.reward) > 5.0)}
+  assert len(envs_reached) >= 3, envs_reached  # the heuristic reaches 0.98 of lesson-1 starts
+  with pytest.raises(ValueError, match="PointMass has none"):
+    SAC(TrainingEnv(PointMass(), 50), c)
+  cfg = C.apply_overrides(C.load("room_l1"), ["sac.fill_with=heuristic",
+                                              "env.residual=heuristic"])
+  with pytest.raises(C.ConfigError, match="set sac.fill_with=uniform"):
+    C.validate(cfg, num_devices=1)
 
 
 def test_a_train_call_that_only_filled_the_replay_logs_no_losses(tmp_path, monkeypatch):

@@ -119,7 +119,8 @@ def default_config() -> ml_collections.ConfigDict:
       # episodes put successful pushes in the replay before the first SGD step (prior data,
       # as in RLPD, Ball et al. 2023): the critics see the success bonus from the start
       # instead of waiting for the policy to stumble on it. min_replay_size sets how much
-      # (a room_l1 episode of the heuristic is ~175 steps). A warm start fills with its policy
+      # (a room_l1 episode of the heuristic is ~175 steps). A warm start (init_from) fills
+      # with its policy under "uniform", with the pusher otherwise
       fill_with="uniform",
   ))
 

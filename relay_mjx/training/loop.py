@@ -756,9 +756,11 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     per_call = n_call * cfg.sac.num_envs
     # the train step fills the replay while it is short (`SAC.train_step`): with sac.fill_with
     # (uniform random actions, or a heuristic pusher) for a fresh run (a resumed one's saved
-    # replay may still be part-filled),
-    # with the policy's for a warm start, or a resume that did not save its replay
-    fill_prior = not (cfg.init_from or (restored_from is not None and need_fill))
+    # replay may still be part-filled), with the policy's for a warm start (unless
+    # sac.fill_with names a pusher) or a resume that did not save its replay
+    pusher_fill = cfg.sac.get("fill_with", "uniform") != "uniform"
+    fill_prior = not ((cfg.init_from and not pusher_fill)
+                      or (restored_from is not None and need_fill))
     if cfg.train.get("precompile", True) and lesson not in precompiled:
       # the early precompile's background ends first (the state's shapes changed after it):
       # two precompiles do not compile at once
