@@ -1654,6 +1654,26 @@ def test_the_first_train_steps_fill_the_replay_and_learn_nothing():
   assert not np.array_equal(filled(ts0, True), filled(ts0, False))
 
 
+def test_episodes_that_end_in_the_fill_are_not_counted_as_the_learners():
+  """A fill longer than an episode (60 steps, episodes of 50): `collect` counts every episode
+  that ended, the train steps' fill (the same acting, `train_step`) none, so that the fill
+  policy's episodes (a heuristic pusher's succeed) reach neither train.csv nor
+  ``train.eval_gate``. The steps after the fill count theirs."""
+  tenv = TrainingEnv(PointMass(), PM_EPISODE)
+  c = pm_config()
+  c.min_replay_size = 60 * c.num_envs
+  agent = SAC(tenv, c)
+  state = jax.device_get(agent.init(jax.random.PRNGKey(0)))
+  fresh = lambda: jax.tree.map(jnp.asarray, state)
+  m_collect = agent.collect(*fresh(), 60, False)[3]
+  assert int(m_collect["episodes"]) >= c.num_envs  # every env's first episode (or more)
+  m_fill = agent.train_steps(*fresh(), 60)[3]
+  assert float(m_fill["learned_steps"]) == 0 and int(m_fill["episodes"]) == 0
+  assert float(m_fill["episode_length_sum"]) == 0
+  m_after = agent.train_steps(*fresh(), 100)[3]  # the fill, then 40 steps that learn
+  assert int(m_after["episodes"]) > 0
+
+
 def test_a_heuristic_fill_puts_the_pushers_successful_episodes_in_the_replay():
   """``sac.fill_with="heuristic"``: the fill's actions are the heuristic pusher's at the
   stored observations, whatever the policy's parameters, and its episodes reach the goal

@@ -628,6 +628,11 @@ class SAC:
     ts = jax.tree.map(lambda a, b: jnp.where(filling, a, b), acted, ts)
     learned = jnp.logical_not(filling).astype(jnp.float32)
     metrics = {k: jnp.mean(v) * learned for k, v in m.items()}
+    # the episodes a fill step ends are the fill policy's (a heuristic pusher's succeed): not
+    # counted as the learner's training episodes (train.csv, train.eval_gate); non-finite
+    # states are counted whoever acted
+    ep = {k: v * learned.astype(v.dtype) if k.startswith("episode") else v
+          for k, v in ep.items()}
     metrics.update(ep, learned_steps=learned)
     return ts, env_state, buffer_state, metrics
 
