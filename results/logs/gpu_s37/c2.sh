@@ -14,6 +14,7 @@ HF="--set sac.fill_with=heuristic --set sac.min_replay_size=131072"
 export XLA_FLAGS=--xla_gpu_autotune_level=0
 step tts_hfill_g07 560 python benchmarks/time_to_success.py --config room_l1 --budget-s 80 --resume \
   --out results/time_to_success_room_l1_gpu_s37_hfill_g07.json --seeds 4,5,6,7 $F $S $GATE $LATER $HF
-step tts_l3_hfill 590 python benchmarks/time_to_success.py --config room_l3 --budget-s 100 --resume \
+# only with time for a whole point left in the call's 600 s (else the next call resumes it)
+[ $SECONDS -lt 400 ] && step tts_l3_hfill $((590 - SECONDS)) python benchmarks/time_to_success.py --config room_l3 --budget-s 100 --resume \
   --out results/time_to_success_room_l3_gpu_s37_hfill.json --seeds 0 $F $GATE $HF \
   --set init_from=results/policies/room_l2 --set init_from_alpha=True
