@@ -1,0 +1,6 @@
+LOGDIR=results/logs/gpu_s37 source scripts/device_common.sh
+# Session 37, call c3: the new config room_l1_fast as shipped (c2's room_l1 settings: the
+# heuristic fill, eval gate 0.7), nothing set, on fresh seeds 8-11.
+export XLA_FLAGS=--xla_gpu_autotune_level=0
+step tts_fast 585 python benchmarks/time_to_success.py --config room_l1_fast --budget-s 80 --resume \
+  --out results/time_to_success_room_l1_fast_gpu.json --seeds 8,9,10,11
