@@ -8,6 +8,7 @@ no run has measured yet is null with the reason, never a guess.
 
 from __future__ import annotations
 
+import functools
 import glob
 import json
 import os
@@ -151,6 +152,29 @@ def _default_target(config: str) -> float | None:
     return None
 
 
+@functools.lru_cache(maxsize=None)
+def _task(config: str) -> str:
+  """The timed config (a ``<name>_time_to_success_s`` of `TARGETS`) whose task ``config``
+  trains: the one with the same env config, affordance settings and target (room_l1_fast is
+  room_l1's SAC retuned; corridor_l2_noaff, without the Affordance Net, is not corridor_l2's
+  method), else ``config`` itself."""
+  from relay_mjx.training import config as C
+  try:
+    mine = C.load(config)
+  except C.ConfigError:
+    return config
+  for name in (k.removesuffix("_time_to_success_s") for k in TARGETS
+               if k.endswith("_time_to_success_s")):
+    if name == config:
+      return config
+    other = C.load(name)
+    if (other.env.to_dict() == mine.env.to_dict()
+        and other.affordance.to_dict() == mine.affordance.to_dict()
+        and other.train.target_success == mine.train.target_success):
+      return name
+  return config
+
+
 def startup_s(point: dict) -> float | None:
   """A sweep point's start-up: building, compiling (ahead or at each first call), the replay
   fill and the first eval and confirmation, as its eval.json's ``startup`` timed them."""
@@ -249,7 +273,7 @@ def _sweeps(out: dict) -> None:
     target = _default_target(r["config"])
     for p in r["points"]:
       t = p.get("time_to_success_s")
-      key, warm = (r["config"], learner), bool(p.get("cache_entries_before"))
+      key, warm = (_task(r["config"]), learner), bool(p.get("cache_entries_before"))
       at_target = p.get("target_success", target) == target
       if not warm and at_target:
         seeds.setdefault(_settings_key(r, p), []).append(_seed_row(p, target, path))
@@ -267,15 +291,15 @@ def _sweeps(out: dict) -> None:
       if t is None or not at_target:
         continue  # not reached, or another target
       point = dict(
-          value=t, overrides=_overrides(r, p), seed=p["seed"], success=p.get("success"),
+          value=t, config=r["config"], overrides=_overrides(r, p), seed=p["seed"],
+          success=p.get("success"),
           env_steps=p.get("env_steps_to_success"), startup_s=startup_s(p),
           cache_entries_before=p.get("cache_entries_before", 0), **_src(r, path))
       if p.get("cache_entries_before"):  # a warm start: a run after another on this machine
-        if learner == "ours" and (r["config"] not in fastest_warm
-                                  or t < fastest_warm[r["config"]]["value"]):
-          fastest_warm[r["config"]] = point
+        if learner == "ours" and (key[0] not in fastest_warm
+                                  or t < fastest_warm[key[0]]["value"]):
+          fastest_warm[key[0]] = point
         continue
-      key = (r["config"], learner)
       if key not in fastest or t < fastest[key]["value"]:
         fastest[key], fastest_settings[key] = point, _settings_key(r, p)
       card = (*key, r.get("device"))

@@ -368,6 +368,35 @@ def test_the_fastest_point_says_how_every_seed_of_its_settings_ended(tmp_path, m
           "then cut); median over them 80.0 s) | <= 60 |") in readme.read_text()
 
 
+def test_a_retuned_config_of_a_timed_task_counts_for_that_task(tmp_path, monkeypatch):
+  """perf_summary: a sweep of room_l1_fast (room_l1's env and target, another learner) gives
+  room_l1's fastest point, which names it; corridor_l2_noaff (the same env without the
+  Affordance Net: another method) gives corridor_l2 none."""
+  ps = _perf_summary()
+  res = tmp_path / "sweeps"
+  res.mkdir()
+  for config, t in (("room_l1_fast", 45.0), ("room_l1", 50.0), ("corridor_l2_noaff", 99.0)):
+    r = dict(config=config, overrides=[], budget_s=80.0, best=None, device="H100",
+             commit="c" * 40, command="tts", seeds=[0],
+             points=[dict(setting={}, seed=0, time_to_success_s=t, success=0.95)],
+             settings=[dict(setting={}, seeds_run=1, seeds_reached=1,
+                            median_time_to_success_s=t)])
+    (res / f"time_to_success_{config}_gpu.json").write_text(json.dumps(r))
+  monkeypatch.setattr(ps, "RES", str(res))
+  out = {}
+  ps._sweeps(out)
+  fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
+  assert (fig["value"], fig["config"]) == (45.0, "room_l1_fast")
+  assert fig["seeds_run"] == 1  # the settings are room_l1_fast's own, not room_l1's
+  assert "corridor_l2_time_to_success_s_fastest_sweep_point" not in out
+  ps._mark_targets(out)
+  readme = _repo(tmp_path, {"perf.json": dict(figures=out)})
+  monkeypatch.setattr(report, "REPO", str(tmp_path))
+  assert report.main() == 0
+  assert ("| room_l1_time_to_success_s_fastest_sweep_point | 45.00 (`--config room_l1_fast`) "
+          "| <= 60 | yes |") in readme.read_text()
+
+
 def test_a_time_target_met_on_another_card_than_an_h100_is_not_called_met():
   ps = _perf_summary()
   out = dict(room_l1_time_to_success_s_fastest_sweep_point=dict(value=50.0, device="NVIDIA H200"),
