@@ -175,6 +175,13 @@ def _task(config: str) -> str:
   return config
 
 
+def _rank(task: str, point: dict) -> tuple:
+  """Which of two confirmed points is a task's fastest: the faster, except that for a target
+  on one H100 (`ON_H100`) a point on an H100 comes before any on another card."""
+  other_card = f"{task}_time_to_success_s" in ON_H100 and "H100" not in str(point.get("device"))
+  return (other_card, point["value"])
+
+
 def startup_s(point: dict) -> float | None:
   """A sweep point's start-up: building, compiling (ahead or at each first call), the replay
   fill and the first eval and confirmation, as its eval.json's ``startup`` timed them."""
@@ -300,7 +307,7 @@ def _sweeps(out: dict) -> None:
                                   or t < fastest_warm[key[0]]["value"]):
           fastest_warm[key[0]] = point
         continue
-      if key not in fastest or t < fastest[key]["value"]:
+      if key not in fastest or _rank(key[0], point) < _rank(key[0], fastest[key]):
         fastest[key], fastest_settings[key] = point, _settings_key(r, p)
       card = (*key, r.get("device"))
       if card not in on_card or t < on_card[card]["value"]:

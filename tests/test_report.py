@@ -289,12 +289,13 @@ def test_sweeps_give_each_timed_config_its_fastest_point_with_its_settings(tmp_p
   ratio = out["room_l1_time_to_success_ratio_brax_over_ours"]
   assert ratio["value"] is None and ratio["at_least"] == 3.0, ratio  # 150 s over our 50 s
   assert ratio["brax_unreached"]["wall_time_s"] == 150.0
-  # ours faster on another card: the fastest point, but the bound is ours on Brax's card
+  # ours faster on another card: not the fastest point of a target on one H100 while an H100
+  # point exists, and the bound is ours on Brax's card
   other = dict(sweep([], [("2048", 25.0)], [1.0]), device="H200")
   (res / "time_to_success_room_l1_gpu_h200.json").write_text(json.dumps(other))
   out = {}
   ps._sweeps(out)
-  assert out["room_l1_time_to_success_s_fastest_sweep_point"]["value"] == 25.0
+  assert out["room_l1_time_to_success_s_fastest_sweep_point"]["value"] == 50.0
   assert out["room_l1_time_to_success_ratio_brax_over_ours"]["at_least"] == 3.0
   (res / "time_to_success_room_l1_gpu_h200.json").unlink()
   # a point that failed bounds nothing: no bound at all
@@ -345,8 +346,18 @@ def test_the_fastest_point_says_how_every_seed_of_its_settings_ended(tmp_path, m
   out = {}
   ps._sweeps(out)
   fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
-  assert (fig["value"], fig["device"]) == (40.0, "H200")  # the fastest cold point of any card
+  # the target is on one H100: its fastest cold point there, not the faster one on an H200
+  assert (fig["value"], fig["device"]) == (50.0, "H100")
+  for f in res.glob("*.json"):  # with no H100 point left, the fastest of another card's
+    if not f.name.endswith("_card.json"):
+      f.rename(f.with_suffix(".off"))
+  out = {}
+  ps._sweeps(out)
+  fig = out["room_l1_time_to_success_s_fastest_sweep_point"]
+  assert (fig["value"], fig["device"]) == (40.0, "H200")
   assert fig["seeds_run"] == 1 and fig["median_over_seeds_s"] == 40.0
+  for f in res.glob("*.off"):
+    f.rename(f.with_suffix(".json"))
   (res / "time_to_success_room_l1_gpu_card.json").unlink()
   out = {}
   ps._sweeps(out)
