@@ -134,6 +134,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
   if len(tuple(cfg.curriculum.lessons)) > 1 or loop.map_stream_every(cfg):
     raise SystemExit(f"error: {a.config} runs a curriculum or a stream of fresh maps; this "
                      "runs Brax's train on one lesson's env, so it would time another task")
+  if cfg.sac.get("fill_with", "uniform") != "uniform":
+    raise SystemExit(f"error: sac.fill_with={cfg.sac.fill_with!r}: Brax's train fills its "
+                     "replay with uniform random actions only; set sac.fill_with=uniform")
   # the persistent compile cache as train.py uses it (time_to_success points it at an empty
   # directory per point, or at one shared by --cache-dir)
   cache = compile_cache.enable()

@@ -170,6 +170,7 @@ def _task(config: str) -> str:
     other = C.load(name)
     if (other.env.to_dict() == mine.env.to_dict()
         and other.affordance.to_dict() == mine.affordance.to_dict()
+        and tuple(other.curriculum.lessons) == tuple(mine.curriculum.lessons)
         and other.train.target_success == mine.train.target_success):
       return name
   return config
@@ -227,6 +228,19 @@ def _seed_row(point: dict, target: float | None, path: str) -> dict:
 def _overrides(r: dict, point: dict) -> list[str]:
   """A sweep point's overrides: its sweep's, then its own setting's."""
   return [*r["overrides"], *(f"{k}={v}" for k, v in point["setting"].items())]
+
+
+def _fill_with(r: dict, point: dict) -> str:
+  """What a sweep point's replay fill acted with (`sac.fill_with`: its overrides', else its
+  config's; "uniform" for a config no longer shipped)."""
+  from relay_mjx.training import config as C
+  for o in reversed(_overrides(r, point)):
+    if o.startswith("sac.fill_with="):
+      return o.split("=", 1)[1]
+  try:
+    return str(C.load(r["config"]).sac.get("fill_with", "uniform"))
+  except C.ConfigError:
+    return "uniform"
 
 
 def _settings_key(r: dict, point: dict) -> tuple:
@@ -309,8 +323,11 @@ def _sweeps(out: dict) -> None:
         continue
       if key not in fastest or _rank(key[0], point) < _rank(key[0], fastest[key]):
         fastest[key], fastest_settings[key] = point, _settings_key(r, p)
+      # the Brax ratio compares learners on the same data: a fill with a heuristic pusher's
+      # episodes is prior data Brax's stock SAC does not get, so those points stay out of it
       card = (*key, r.get("device"))
-      if card not in on_card or t < on_card[card]["value"]:
+      if _fill_with(r, p) == "uniform" and (card not in on_card
+                                            or t < on_card[card]["value"]):
         on_card[card] = point
   for key, f in fastest.items():  # every cold seed of the fastest point's settings, on its card
     rows = sorted(seeds.get(fastest_settings[key], []), key=lambda x: x["seed"])
@@ -333,7 +350,9 @@ def _sweeps(out: dict) -> None:
   # card: ours on the card of Brax's point (or bound), as the cards here differ in speed
   for name in sorted({n for n, _ in fastest}):
     brax = fastest.get((name, "brax"))
-    ours = on_card.get((name, "ours", brax["device"])) if brax else fastest.get((name, "ours"))
+    ours = (on_card.get((name, "ours", brax["device"])) if brax else
+            min((v for (n, l, _), v in on_card.items() if (n, l) == (name, "ours")),
+                key=lambda v: v["value"], default=None))
     key = f"{name}_time_to_success_ratio_brax_over_ours"
     if brax and not ours:
       out[key] = dict(value=None, why=f"no point of ours reached the target on Brax's card "
@@ -341,12 +360,13 @@ def _sweeps(out: dict) -> None:
     elif ours and brax:
       out[key] = dict(value=round(brax["value"] / ours["value"], 2), ours_s=ours["value"],
                       brax_s=brax["value"], ours_file=ours["file"], brax_file=brax["file"],
+                      ours_config=ours["config"], ours_overrides=ours["overrides"],
                       brax_overrides=brax["overrides"], device=brax["device"],
                       ours_device=ours["device"])
     elif ours:
       out[key] = dict(value=None, why="no Brax sweep point reached the target "
                       "(time_to_success.py --learner brax)" if any(
-                          w["config"] == name and w["learner"] == "brax"
+                          _task(w["config"]) == name and w["learner"] == "brax"
                           for w in out["time_to_success_sweeps"])
                       else "no Brax sweep yet (time_to_success.py --learner brax)")
       # no Brax point reached it: Brax's fastest time is above the shortest wall time any of
@@ -362,6 +382,7 @@ def _sweeps(out: dict) -> None:
         else:
           out[key].update(at_least=round(miss["wall_time_s"] / mine["value"], 2),
                           ours_s=mine["value"], ours_file=mine["file"], brax_unreached=miss,
+                          ours_config=mine["config"], ours_overrides=mine["overrides"],
                           ours_xla_flags=mine.get("xla_flags"),
                           brax_xla_flags=miss.get("xla_flags"))
 

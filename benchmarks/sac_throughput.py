@@ -15,7 +15,8 @@ acting in every env, the replay insert and ``grad_updates_per_step`` SGD steps o
 ``batch_size``. By default both run the same number of train steps per dispatch (ours per
 jitted call, Brax per pmapped epoch): the config's ``train.steps_per_call``, as training does.
 
-- Ours: `SAC.init`, the replay prefill (`SAC.collect`, random actions,
+- Ours: `SAC.init`, the replay prefill (`SAC.collect`, ``sac.fill_with``'s actions: uniform
+  random in the config defaults it measures,
   ``ceil(min_replay_size / num_envs)`` steps, as Brax's), one first `SAC.train_steps` call
   (compile + run), ``--warmup`` untimed calls, then ``--calls`` timed calls of
   ``--steps-per-call`` train steps (``block_until_ready``), through the same jit path as the

@@ -5,8 +5,10 @@ one episode of the heuristic pusher per env (`sac.fill_with`: 131,072 transition
 envs, most of them ending at the goal) instead of uniform random actions, and evals every
 100,000 env steps that run only once the training episodes succeed 0.7 of the time
 (`train.eval_gate`). Measured with `benchmarks/time_to_success.py` (compiles included, an empty
-compile cache) on one H100: results/time_to_success_room_l1_fast_gpu*.json. The uniform fill
-at the same settings reached the target on half the seeds tried (README, "Training runs").
+compile cache): these settings as room_l1 overrides on one H100, seeds 4-7
+(results/time_to_success_room_l1_gpu_s37_hfill_g07.json), and this config on one H200, seeds
+8-13 (results/time_to_success_room_l1_fast_gpu.json). The uniform fill at the same settings
+reached the target on half the seeds tried (README, "Training runs").
 """
 
 from relay_mjx.training.config import train_config

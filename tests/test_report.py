@@ -382,7 +382,8 @@ def test_the_fastest_point_says_how_every_seed_of_its_settings_ended(tmp_path, m
 def test_a_retuned_config_of_a_timed_task_counts_for_that_task(tmp_path, monkeypatch):
   """perf_summary: a sweep of room_l1_fast (room_l1's env and target, another learner) gives
   room_l1's fastest point, which names it; corridor_l2_noaff (the same env without the
-  Affordance Net: another method) gives corridor_l2 none."""
+  Affordance Net: another method) gives corridor_l2 none, nor a curriculum its first lesson.
+  Brax's ratio leaves out our points whose fill was a pusher's (prior data)."""
   ps = _perf_summary()
   res = tmp_path / "sweeps"
   res.mkdir()
@@ -406,6 +407,19 @@ def test_a_retuned_config_of_a_timed_task_counts_for_that_task(tmp_path, monkeyp
   assert report.main() == 0
   assert ("| room_l1_time_to_success_s_fastest_sweep_point | 45.00 (`--config room_l1_fast`) "
           "| <= 60 | yes |") in readme.read_text()
+  assert ps._task("room_curriculum") == "room_curriculum"  # lesson 1's env, but three lessons
+  # the Brax ratio: ours without prior data (room_l1_fast's fill is the heuristic's)
+  brax = dict(config="room_l1", learner="brax", overrides=[], budget_s=80.0, best=None,
+              device="H100", commit="c" * 40, command="tts", seeds=[0],
+              points=[dict(setting={}, seed=0, time_to_success_s=None, success=0.0,
+                           stopped_by="wall_time", wall_time_s=150.0)],
+              settings=[dict(setting={}, seeds_run=1, seeds_reached=0,
+                             median_time_to_success_s=None)])
+  (res / "time_to_success_room_l1_gpu_brax.json").write_text(json.dumps(brax))
+  out = {}
+  ps._sweeps(out)
+  ratio = out["room_l1_time_to_success_ratio_brax_over_ours"]
+  assert (ratio["at_least"], ratio["ours_config"]) == (3.0, "room_l1"), ratio
 
 
 def test_a_time_target_met_on_another_card_than_an_h100_is_not_called_met():

@@ -809,7 +809,7 @@ def test_resume_of_a_run_saved_before_an_option_existed(tmp_path):
   for k in ("impl", "warp_batch", "naconmax", "njmax"):
     del old["env"]["scene"][k]
   del old["env"]["relay_legs"]
-  for k in ("mean_penalty", "target_entropy"):
+  for k in ("mean_penalty", "target_entropy", "fill_with"):
     del old["sac"][k]
   del old["train"]["eval_sample"]
   del old["init_from_alpha"]  # a top-level option
@@ -908,6 +908,17 @@ def test_a_warm_started_run_fills_its_replay_with_the_saved_networks(runs, monke
   assert int(ts.env_steps) == 0  # nothing acted before: the call fills the replay
   # a warm start fills with its policy, not uniform actions; with a pusher named, the pusher's
   assert seen["fill_prior"] is (fill_with != "uniform")
+  # the precompile lowers that same program (fill_prior is static: another value would be a
+  # second compile of the train step at its first call)
+  lowered = {}
+
+  def at_lower(self, ts, env_state, buffer_state, n, fill_prior):
+    lowered.update(fill_prior=fill_prior)
+    raise _AtFill
+  monkeypatch.setattr(SAC, "lower_train_steps", at_lower)
+  with pytest.raises(_AtFill):
+    loop.train(C.apply_overrides(cfg, ["train.precompile=True"]), str(tmp_path / "warm_pc"))
+  assert lowered["fill_prior"] is seen["fill_prior"]
   saved, _ = loop.load_policy_dir(str(run), agent)
   assert_bitwise_equal(ts.policy_params, saved["policy_params"], "policy")
   assert_bitwise_equal(ts.q_params, saved["q_params"], "q")
@@ -1658,7 +1669,8 @@ def test_episodes_that_end_in_the_fill_are_not_counted_as_the_learners():
   """A fill longer than an episode (60 steps, episodes of 50): `collect` counts every episode
   that ended, the train steps' fill (the same acting, `train_step`) none, so that the fill
   policy's episodes (a heuristic pusher's succeed) reach neither train.csv nor
-  ``train.eval_gate``. The steps after the fill count theirs."""
+  ``train.eval_gate``. The steps after the fill count theirs, and so does a fill with the
+  learner's own policy (a warm start's)."""
   tenv = TrainingEnv(PointMass(), PM_EPISODE)
   c = pm_config()
   c.min_replay_size = 60 * c.num_envs
@@ -1672,13 +1684,18 @@ def test_episodes_that_end_in_the_fill_are_not_counted_as_the_learners():
   assert float(m_fill["episode_length_sum"]) == 0
   m_after = agent.train_steps(*fresh(), 100)[3]  # the fill, then 40 steps that learn
   assert int(m_after["episodes"]) > 0
+  # a fill with the learner's own policy (a warm start's, fill_prior=False): its episodes
+  m_warm = agent.train_steps(*fresh(), 60, False)[3]
+  assert float(m_warm["learned_steps"]) == 0 and int(m_warm["episodes"]) >= c.num_envs
 
 
 def test_a_heuristic_fill_puts_the_pushers_successful_episodes_in_the_replay():
-  """``sac.fill_with="heuristic"``: the fill's actions are the heuristic pusher's at the
-  stored observations, whatever the policy's parameters, and its episodes reach the goal
-  (room lesson 1: the success bonus is in the replay before the first SGD step). A pusher on
-  a toy env, or beside ``env.residual``, is refused by name."""
+  """``sac.fill_with="heuristic"``: the train steps' fill (the traced pick between the policy
+  and the fill policy, `SAC._act`) acts with the heuristic pusher at the stored observations,
+  whatever the policy's parameters, and its episodes reach the goal (room lesson 1: the
+  success bonus is in the replay before the first SGD step) without counting as the
+  learner's. A pusher on an env whose observation it cannot read, or beside
+  ``env.residual``, is refused by name."""
   from relay_mjx import make_env
   from relay_mjx.agents.heuristic import make_pusher
   env = make_env("room", lesson=1)
@@ -1687,8 +1704,10 @@ def test_a_heuristic_fill_puts_the_pushers_successful_episodes_in_the_replay():
            max_replay_size=4 * 220, hidden_sizes=(16, 16), fill_with="heuristic")
   agent = SAC(TrainingEnv(env, 250), c)
   ts0, es0, bs0 = jax.device_get(agent.init(jax.random.PRNGKey(0)))
-  filled = lambda ts: jax.device_get(agent.collect(
-      *jax.tree.map(jnp.asarray, (ts, es0, bs0)), 220, False)[2]).data[0]
+  def filled(ts):
+    _, _, bs, m = agent.train_steps(*jax.tree.map(jnp.asarray, (ts, es0, bs0)), 220)
+    assert float(m["learned_steps"]) == 0 and int(m["episodes"]) == 0  # all fill, not counted
+    return jax.device_get(bs).data[0]
   data = filled(ts0)
   other = ts0.replace(policy_params=jax.tree.map(lambda x: x + 0.5, ts0.policy_params))
   assert np.array_equal(data, filled(other))  # the pusher's, not the policy's
@@ -1700,6 +1719,8 @@ def test_a_heuristic_fill_puts_the_pushers_successful_episodes_in_the_replay():
   assert len(envs_reached) >= 3, envs_reached  # the heuristic reaches 0.98 of lesson-1 starts
   with pytest.raises(ValueError, match="PointMass has none"):
     SAC(TrainingEnv(PointMass(), 50), c)
+  with pytest.raises(ValueError, match="StandbyEnv's observation has no 'field_dir' block"):
+    SAC(TrainingEnv(make_env("standby"), 50), c)
   cfg = C.apply_overrides(C.load("room_l1"), ["sac.fill_with=heuristic",
                                               "env.residual=heuristic"])
   with pytest.raises(C.ConfigError, match="set sac.fill_with=uniform"):

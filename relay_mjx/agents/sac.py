@@ -285,7 +285,9 @@ class SAC:
     self.split = NamedSharding(self.mesh, P(AXIS)) if n > 1 else self.replicated
 
   def _make_fill_policy(self, name: str) -> Callable:
-    """``fill_with``'s acting policy ``(obs, key) -> (action, extras)``."""
+    """``fill_with``'s acting policy ``(obs, key) -> (action, extras)``. A pusher acts (as
+    ``jnp.where`` picks) at every train step, also after the fill: its cost beside the
+    physics step was not measured on its own."""
     if name == "uniform":
       return lambda obs, k: (jax.random.uniform(k, (obs.shape[0], self.action_size),
                                                 minval=-1.0, maxval=1.0), {})
@@ -301,6 +303,11 @@ class SAC:
                           if hasattr(base, "obs_layout") else
                           f"reads a pushing env's observation; {type(base).__name__} has none"))
     pusher = make_pusher(name, base)
+    try:  # the observation blocks it reads (a standby env has no push point, say)
+      jax.eval_shape(pusher, jax.ShapeDtypeStruct((1, self.obs_size), jnp.float32))
+    except KeyError as e:
+      raise ValueError(f"sac.fill_with={name!r}: {type(base).__name__}'s observation has no "
+                       f"{e} block, which the pusher reads") from None
     return lambda obs, k: (pusher.sample(obs, k), {})
 
   def _extras(self, done, truncation):
@@ -628,11 +635,13 @@ class SAC:
     ts = jax.tree.map(lambda a, b: jnp.where(filling, a, b), acted, ts)
     learned = jnp.logical_not(filling).astype(jnp.float32)
     metrics = {k: jnp.mean(v) * learned for k, v in m.items()}
-    # the episodes a fill step ends are the fill policy's (a heuristic pusher's succeed): not
-    # counted as the learner's training episodes (train.csv, train.eval_gate); non-finite
-    # states are counted whoever acted
-    ep = {k: v * learned.astype(v.dtype) if k.startswith("episode") else v
-          for k, v in ep.items()}
+    # the episodes a fill step with ``fill_prior`` ends are the fill policy's (a heuristic
+    # pusher's succeed): not counted as the learner's training episodes (train.csv,
+    # train.eval_gate). An episode that began in the fill and ends after it counts, and the
+    # reward terms' means and the non-finite states count every step, whoever acted
+    if fill_prior:
+      ep = {k: v * learned.astype(v.dtype) if k.startswith("episode") else v
+            for k, v in ep.items()}
     metrics.update(ep, learned_steps=learned)
     return ts, env_state, buffer_state, metrics
 

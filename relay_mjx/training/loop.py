@@ -521,6 +521,17 @@ def _startup_jobs(cfg, env, agent, ts, env_state, buffer_state, fill_prior: bool
   return jobs
 
 
+def _fill_prior(cfg, restored: bool) -> bool:
+  """What the train step's replay fill acts with (`SAC.train_step`'s static ``fill_prior``):
+  True, ``sac.fill_with`` (uniform random actions, or a heuristic pusher), for a fresh run (a
+  resumed one's saved replay may still be part-filled); False, the policy's, for a warm start
+  (unless ``sac.fill_with`` names a pusher) or a resume that did not save its replay
+  (``restored``). The precompile and the loop both ask here: a static argument that differs
+  between them is a second compile of the train step at its first call."""
+  pusher_fill = cfg.sac.get("fill_with", "uniform") != "uniform"
+  return not ((cfg.init_from and not pusher_fill) or restored)
+
+
 def _precompile_fresh(cfg, env, agent, key, lesson, sampled) -> dict[str, Any]:
   """A fresh run's precompile (`precompile`), started before its state exists: the programs of
   `SAC.init` and of the first lesson's first calls, lowered on the state's shapes
@@ -530,7 +541,7 @@ def _precompile_fresh(cfg, env, agent, key, lesson, sampled) -> dict[str, Any]:
   eval, lower and compile in the background while training starts (`precompile`'s ``later``).
   -> {"pc": what `precompile` did, "state": the shapes lowered on}."""
   state = agent.abstract_state(key)
-  jobs = _startup_jobs(cfg, env, agent, *state, not cfg.init_from, sampled)
+  jobs = _startup_jobs(cfg, env, agent, *state, _fill_prior(cfg, restored=False), sampled)
   later = []
   if cfg.train.get("precompile_evals_later", False):
     later = [j for j in jobs if j[0].startswith("eval")]
@@ -754,13 +765,7 @@ def _train(cfg, workdir, resume, command, stop, build_ct, on_exit):
     t_lesson, lesson_wall0 = time.time() - lesson_wall0, 0.0
     n_call = int(cfg.train.steps_per_call)
     per_call = n_call * cfg.sac.num_envs
-    # the train step fills the replay while it is short (`SAC.train_step`): with sac.fill_with
-    # (uniform random actions, or a heuristic pusher) for a fresh run (a resumed one's saved
-    # replay may still be part-filled), with the policy's for a warm start (unless
-    # sac.fill_with names a pusher) or a resume that did not save its replay
-    pusher_fill = cfg.sac.get("fill_with", "uniform") != "uniform"
-    fill_prior = not ((cfg.init_from and not pusher_fill)
-                      or (restored_from is not None and need_fill))
+    fill_prior = _fill_prior(cfg, restored=restored_from is not None and need_fill)
     if cfg.train.get("precompile", True) and lesson not in precompiled:
       # the early precompile's background ends first (the state's shapes changed after it):
       # two precompiles do not compile at once
