@@ -439,7 +439,9 @@ def _profile_note(r: dict) -> str | None:
   if not isinstance(ran, list) or not isinstance(cfg, dict):
     return None
   changed, undo = [], []
-  for item in C.cpu_profile_items(str(cfg.get("env_kind", ""))):
+  for item in C.cpu_profile_items(str(cfg.get("env_kind", "")),
+                                  init_from=bool(cfg.get("init_from")),
+                                  residual=bool((cfg.get("env") or {}).get("residual"))):
     if item in ran:
       continue
     key, text = item.split("=", 1)

@@ -742,13 +742,23 @@ BAD_VALUES = {
 
 
 def test_the_room_cpu_profile_gates_the_contact_bonus_and_a_set_turns_it_off_again():
-  """The room skill's CPU profile pays the contact bonus only on steps of progress; KEY=None
-  turns a `NULLABLE` setting off again (how a run before the gate is reproduced), and only
-  such a setting takes None."""
+  """The room skill's CPU profile pays the contact bonus only on steps of progress and fills a
+  fresh run's replay with the heuristic pusher; KEY=None turns a `NULLABLE` setting off again
+  (how a run before the gate is reproduced), and only such a setting takes None."""
   room, corridor = C.load("room_l1"), C.load("corridor_l2")
   C.apply_cpu_profile(room), C.apply_cpu_profile(corridor)
   assert room.env.reward.contact_min_progress == 0.001
   assert corridor.env.reward.contact_min_progress is None  # the room's own, not every kind's
+  assert (room.sac.fill_with, room.sac.min_replay_size) == ("heuristic", 8192)
+  assert (corridor.sac.fill_with, corridor.sac.min_replay_size) == ("uniform", 2048)
+  # a warm start and a residual env keep the profile's uniform fill, and validate
+  for name, over in (("room_l3", ["init_from=results/policies/room_l2"]),
+                     ("room_l3_gen_residual_walls", [])):
+    cfg = C.apply_overrides(C.load(name), over)
+    C.apply_cpu_profile(cfg)
+    assert (cfg.sac.fill_with, cfg.sac.min_replay_size) == ("uniform", 2048), name
+    assert cfg.env.reward.contact_min_progress == 0.001
+    C.validate(cfg, num_devices=1)
   C.apply_overrides(room, ["env.reward.contact_min_progress=None"])
   assert room.env.reward.contact_min_progress is None
   C.validate(room, num_devices=1)
@@ -830,9 +840,10 @@ def test_resume_of_a_run_saved_before_an_option_existed(tmp_path):
 
 
 def test_a_cpu_run_from_before_the_contact_gate_is_told_how_to_resume(tmp_path):
-  """A CPU-profile run saved before the room profile gated the contact bonus: resumed under
-  today's profile the gate is a change, and the error says which --set resumes it as it was;
-  with that --set it resumes."""
+  """A CPU-profile run saved before the room profile gated the contact bonus (or filled the
+  replay with the heuristic pusher): resumed under today's profile that is a change, and the
+  error says which --set resumes it as it was; with those it resumes. A run of the GPU
+  profile is told to resume with its --profile instead."""
   import json
   gate = "env.reward.contact_min_progress"
   cfg = C.load("room_l1")
@@ -844,6 +855,24 @@ def test_a_cpu_run_from_before_the_contact_gate_is_told_how_to_resume(tmp_path):
   with pytest.raises(loop.RunError, match=rf"predates {gate}: resume with --set {gate}=None"):
     loop._check_resume_config(str(path), cfg)
   loop._check_resume_config(str(path), C.apply_overrides(cfg, [f"{gate}=None"]))
+  # saved before the profile's heuristic fill (the option did not exist; 2,048 uniform rows)
+  del old["sac"]["fill_with"]
+  old["sac"]["min_replay_size"] = 2048
+  path.write_text(json.dumps(old))
+  cfg = C.load("room_l1")
+  C.apply_cpu_profile(cfg)
+  C.apply_overrides(cfg, [f"{gate}=None"])  # the run's own gate, as above
+  with pytest.raises(loop.RunError, match="predates sac.fill_with, sac.min_replay_size: resume "
+                     "with --set sac.fill_with=uniform --set sac.min_replay_size=2048"):
+    loop._check_resume_config(str(path), cfg)
+  loop._check_resume_config(str(path), C.apply_overrides(
+      cfg, ["sac.fill_with=uniform", "sac.min_replay_size=2048"]))
+  # a GPU-profile run resumed under the CPU profile: told to use its --profile, not --sets
+  gpu = json.loads(C.load("room_l1").to_json_best_effort())
+  path.write_text(json.dumps(gpu))
+  with pytest.raises(loop.RunError) as e:
+    loop._check_resume_config(str(path), cfg)
+  assert "the run's --profile" in str(e.value) and "predates" not in str(e.value)
 
 
 def test_a_warm_start_takes_the_saved_alpha_only_with_init_from_alpha(tmp_path):

@@ -231,33 +231,46 @@ SMOKE = (
 )
 
 
-# What the CPU profile adds for one env kind, after `CPU_PROFILE`. The room skill's contact
-# bonus is paid only on steps that move the parcel: at the profile's settings, some seeds
-# otherwise push the parcel partway and then hold it in contact to the episode's end
-# (results/reward_terms_room_l1_cpu_profile_seeds.json). On a 2-core CPU, seeds 0-7 of room_l1
-# reached the target 5 times of 8 ungated (results/cpu_profile_room_l1_seed{1..7}.json, seed
-# 0 the profile's own run before the gate: results/cpu_profile_room_l1.json at 6e32647) and
-# 8 times of 8 gated
-# (results/cpu_profile_room_l1_seed*_cgate.json). Under the fast GPU settings the gate moved
-# which seeds fail without curing them (README, "Training runs"), so it is not the configs'
-# default.
+# What the CPU profile adds for one env kind, after `CPU_PROFILE`. For the room skill:
+# - The contact bonus is paid only on steps that move the parcel: at the profile's settings,
+#   some seeds otherwise push the parcel partway and then hold it in contact to the episode's
+#   end (results/reward_terms_room_l1_cpu_profile_seeds.json). On a 2-core CPU, seeds 0-7 of
+#   room_l1 reached the target 5 times of 8 ungated (results/cpu_profile_room_l1_seed{1..7}
+#   .json, seed 0 the profile's own run before the gate: results/cpu_profile_room_l1.json at
+#   6e32647) and 8 times of 8 gated (results/cpu_profile_room_l1_seed*_cgate.json). Under the
+#   fast GPU settings the gate moved which seeds fail without curing them (README, "Training
+#   runs"), so it is not the configs' default.
+# - The replay fill acts with the heuristic pusher for 1,024 steps of the 8 envs (about four
+#   heuristic episodes each; `sac.fill_with`). Gated, seeds 0-7 were confirmed after the env
+#   steps of results/cpu_profile_room_l1_seed*_cgate_hfill8k.json, against
+#   ..._cgate.json's with the uniform fill of 2,048 (README, "On a CPU"); a fill of 2,048 by
+#   the pusher (..._cgate_hfill.json) was faster on some seeds and slower on others.
+# A fresh run's alone take the fill's settings (`FRESH_FILL`): a warm start fills with its
+# policy, and a residual env's zero action already is a pusher's (`validate` refuses a pusher
+# fill beside it).
+FRESH_FILL = ("sac.fill_with", "sac.min_replay_size")
 CPU_PROFILE_BY_KIND = {
-    "room": ("env.reward.contact_min_progress=0.001",),
+    "room": ("env.reward.contact_min_progress=0.001", "sac.fill_with=heuristic",
+             "sac.min_replay_size=8192"),
 }
 
 
-def cpu_profile_items(env_kind: str) -> tuple[str, ...]:
+def cpu_profile_items(env_kind: str, init_from: bool = False,
+                      residual: bool = False) -> tuple[str, ...]:
   """The CPU profile's overrides for a config of ``env_kind``: `CPU_PROFILE`, then the kind's
-  own (`CPU_PROFILE_BY_KIND`)."""
-  return CPU_PROFILE + CPU_PROFILE_BY_KIND.get(env_kind, ())
+  own (`CPU_PROFILE_BY_KIND`). A warm start (``init_from``) keeps the network sizes of the
+  policy it starts from; it and a residual env (``residual``) take no `FRESH_FILL` setting."""
+  items = tuple(o for o in CPU_PROFILE
+                if not (init_from and o.startswith("sac.hidden_sizes=")))
+  return items + tuple(o for o in CPU_PROFILE_BY_KIND.get(env_kind, ())
+                       if not ((init_from or residual) and o.split("=", 1)[0] in FRESH_FILL))
 
 
 def apply_cpu_profile(cfg: ml_collections.ConfigDict) -> list[str]:
-  """Applies the CPU profile (`cpu_profile_items` of the config's env kind) to ``cfg`` (in
-  place); -> the overrides applied. A warm start (``init_from``) keeps the network sizes of the
-  policy it starts from."""
-  items = [o for o in cpu_profile_items(cfg.env_kind)
-           if not (cfg.get("init_from") and o.startswith("sac.hidden_sizes="))]
+  """Applies the CPU profile (`cpu_profile_items` of the config) to ``cfg`` (in place); -> the
+  overrides applied."""
+  items = list(cpu_profile_items(cfg.env_kind, init_from=bool(cfg.get("init_from")),
+                                 residual=bool(cfg.env.get("residual", ""))))
   apply_overrides(cfg, items)
   return items
 

@@ -1205,14 +1205,24 @@ def _check_resume_config(cfg_path: str, cfg) -> None:
   if diff:
     shown = "; ".join(f"{k}: saved {saved.get(k, '(none)')!r}, now {now.get(k, '(none)')!r}"
                       for k in diff[:5]) + ("; ..." if len(diff) > 5 else "")
-    profile = {item.split("=", 1)[0] for item in C.cpu_profile_items(cfg.env_kind)}
+    profile = {item.split("=", 1)[0] for item in C.cpu_profile_items(
+        cfg.env_kind, init_from=bool(cfg.get("init_from")),
+        residual=bool(cfg.env.get("residual", "")))}
     hint = (" (the CPU profile sets some of these: resume with the run's --profile)"
             if profile & set(diff) else "")
-    # a setting the profile gained after the run was saved: the --set that restores the run's
-    off = [k for k in diff if k in C.NULLABLE and saved.get(k) is None and now.get(k) is not None]
-    if off:
+    # a setting the profile gained or changed after the run was saved: the --set that restores
+    # the run's (its saved value, or the default of an option added since)
+    norm = lambda v: tuple(v) if isinstance(v, list) else v
+    # a CPU-profile run: its saved settings are the profile's where no kind's profile or warm
+    # start changes them (the learner's sizes, the steps per call, ...)
+    kinds = {o.split("=", 1)[0] for items in C.CPU_PROFILE_BY_KIND.values() for o in items}
+    cpu_run = all(norm(saved.get(k)) == C._parse_value(v) for k, v in
+                  (o.split("=", 1) for o in C.CPU_PROFILE)
+                  if k != "sac.hidden_sizes" and k not in kinds)
+    off = {k: saved[k] if k in saved else added.get(k) for k in diff if k in profile}
+    if off and cpu_run:  # (a run of another profile: its --profile, above)
       hint += " (the run predates " + ", ".join(off) + ": resume with " + " ".join(
-          f"--set {k}=None" for k in off) + ")"
+          f"--set {k}={v}" for k, v in off.items()) + ")"
     raise RunError(f"--resume: the config differs from {cfg_path} in {len(diff)} key(s): {shown}. "
                    f"A resume may change only {', '.join(RESUMABLE)}; give the run's own --set "
                    f"values{hint}, or use a fresh --workdir")
