@@ -446,6 +446,9 @@ def _profile_note(r: dict) -> str | None:
       continue
     key, text = item.split("=", 1)
     node = C._get(cfg, key)
+    if node is None and key not in C.NULLABLE:  # an option added since: the run had its default
+      node = C._get(C.train_config(str(cfg.get("name", "")), str(cfg.get("env_kind", "")),
+                                   (cfg.get("env") or {}).get("lesson", 1)), key)
     want = C._parse_value(text)
     if isinstance(node, list):
       node = tuple(node)

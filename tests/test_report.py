@@ -628,12 +628,18 @@ def test_a_cpu_profile_run_from_before_a_profile_change_says_how_to_reproduce_it
   from relay_mjx.training import config as C
   today = list(C.cpu_profile_items("room"))
   gate = "env.reward.contact_min_progress"
-  old = dict(profile=list(C.CPU_PROFILE), config=dict(env_kind="room", env=dict(reward={})))
+  # a run of room_l1 before the gate and before sac.fill_with existed (2,048 uniform rows)
+  old = dict(profile=list(C.CPU_PROFILE), config=dict(
+      name="room_l1", env_kind="room", env=dict(lesson=1, reward={}),
+      sac=dict(min_replay_size=2048)))
   note = report._profile_note(old)
-  assert note == (f"(ran before the CPU profile had `{gate}=0.001`; add `--set {gate}=None` to "
-                  "reproduce it)")
-  C.apply_overrides(C.load("room_l1"), [note.split("`--set ")[1].split("`")[0]])  # it parses
-  own = dict(old, config=dict(env_kind="room", env=dict(reward={"contact_min_progress": 0.001})))
+  assert note == (f"(ran before the CPU profile had `{gate}=0.001`, `sac.fill_with=heuristic`, "
+                  f"`sac.min_replay_size=8192`; add `--set {gate}=None --set sac.fill_with="
+                  "uniform --set sac.min_replay_size=2048` to reproduce it)")
+  sets = note.split("add `")[1].split("`")[0].replace("--set ", "").split()
+  C.validate(C.apply_overrides(C.load("room_l1"), sets), num_devices=1)  # they parse and pass
+  own = dict(old, config=dict(old["config"], env=dict(reward={"contact_min_progress": 0.001}),
+                              sac=dict(fill_with="heuristic", min_replay_size=8192)))
   assert report._profile_note(own) is None
   assert report._profile_note(dict(old, profile=today)) is None
   assert report._profile_note(dict(config=old["config"])) is None  # not a CPU-profile run
