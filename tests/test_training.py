@@ -17,7 +17,6 @@ Compiling dominates on a 2-core CPU (~20-50 s per jitted MJX program), so:
 
 from __future__ import annotations
 
-import ast
 import concurrent.futures
 import functools
 import importlib.util
@@ -1317,12 +1316,12 @@ def test_cpu_profile_without_an_accelerator_and_set_wins_over_it(runs):
       node = node[k]
     if key in explicit:  # an explicit --set wins
       want = next(s.split("=", 1)[1] for s in TINY if s.startswith(key + "="))
-      mine += ast.literal_eval(want) != ast.literal_eval(text)  # a --set the profile differs from
+      mine += C._parse_value(want) != C._parse_value(text)  # a --set the profile differs from
     else:
       kept += 1
       want = text
     got = tuple(node) if isinstance(node, list) else node
-    assert got == ast.literal_eval(want), (key, got, want)
+    assert got == C._parse_value(want), (key, got, want)
   assert mine and kept, (mine, kept)
   line = next(ln for ln in runs["one"].stdout.splitlines() if ln.startswith("[profile]"))
   assert "no accelerator" in line and "--profile full" in line, line
