@@ -143,13 +143,21 @@ def _median(xs):
   return statistics.median(xs) if xs else None
 
 
-def _default_target(config: str) -> float | None:
-  """The config's own ``train.target_success`` (None for a config no longer shipped)."""
+@functools.lru_cache(maxsize=None)
+def _config(name: str):
+  """Shipped config ``name`` as loaded once (read, never changed here); None for a config no
+  longer shipped."""
   from relay_mjx.training import config as C
   try:
-    return float(C.load(config).train.target_success)
+    return C.load(name)
   except C.ConfigError:
     return None
+
+
+def _default_target(config: str) -> float | None:
+  """The config's own ``train.target_success`` (None for a config no longer shipped)."""
+  cfg = _config(config)
+  return None if cfg is None else float(cfg.train.target_success)
 
 
 @functools.lru_cache(maxsize=None)
@@ -158,16 +166,14 @@ def _task(config: str) -> str:
   trains: the one with the same env config, affordance settings and target (room_l1_fast is
   room_l1's SAC retuned; corridor_l2_noaff, without the Affordance Net, is not corridor_l2's
   method), else ``config`` itself."""
-  from relay_mjx.training import config as C
-  try:
-    mine = C.load(config)
-  except C.ConfigError:
+  mine = _config(config)
+  if mine is None:
     return config
   for name in (k.removesuffix("_time_to_success_s") for k in TARGETS
                if k.endswith("_time_to_success_s")):
     if name == config:
       return config
-    other = C.load(name)
+    other = _config(name)
     if (other.env.to_dict() == mine.env.to_dict()
         and other.affordance.to_dict() == mine.affordance.to_dict()
         and tuple(other.curriculum.lessons) == tuple(mine.curriculum.lessons)
@@ -233,14 +239,11 @@ def _overrides(r: dict, point: dict) -> list[str]:
 def _fill_with(r: dict, point: dict) -> str:
   """What a sweep point's replay fill acted with (`sac.fill_with`: its overrides', else its
   config's; "uniform" for a config no longer shipped)."""
-  from relay_mjx.training import config as C
   for o in reversed(_overrides(r, point)):
     if o.startswith("sac.fill_with="):
       return o.split("=", 1)[1]
-  try:
-    return str(C.load(r["config"]).sac.get("fill_with", "uniform"))
-  except C.ConfigError:
-    return "uniform"
+  cfg = _config(r["config"])
+  return "uniform" if cfg is None else str(cfg.sac.get("fill_with", "uniform"))
 
 
 def _settings_key(r: dict, point: dict) -> tuple:

@@ -432,16 +432,14 @@ def _republished(res: str | None, name: str, when: str) -> str | None:
 
 def _profile_note(r: dict) -> str | None:
   """For a run of the CPU profile (its file lists the ``profile`` it applied and its whole
-  ``config``): the settings today's profile (`config.cpu_profile_items`) would change in it,
+  ``config``): the settings today's profile (`config.cpu_profile_of`) would change in it,
   and the ``--set`` that keeps the run's own, so that its reproduce line still reproduces it."""
   from relay_mjx.training import config as C
   ran, cfg = r.get("profile"), r.get("config")
   if not isinstance(ran, list) or not isinstance(cfg, dict):
     return None
   changed, undo = [], []
-  for item in C.cpu_profile_items(str(cfg.get("env_kind", "")),
-                                  init_from=bool(cfg.get("init_from")),
-                                  residual=bool((cfg.get("env") or {}).get("residual"))):
+  for item in C.cpu_profile_of(cfg):
     if item in ran:
       continue
     key, text = item.split("=", 1)

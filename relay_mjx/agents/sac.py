@@ -285,9 +285,8 @@ class SAC:
     self.split = NamedSharding(self.mesh, P(AXIS)) if n > 1 else self.replicated
 
   def _make_fill_policy(self, name: str) -> Callable:
-    """``fill_with``'s acting policy ``(obs, key) -> (action, extras)``. A pusher acts (as
-    ``jnp.where`` picks) at every train step, also after the fill: its cost beside the
-    physics step was not measured on its own."""
+    """``fill_with``'s acting policy ``(obs, key) -> (action, extras)``, with the extras of the
+    learner's (none: `_act` picks between the two with ``lax.cond``)."""
     if name == "uniform":
       return lambda obs, k: (jax.random.uniform(k, (obs.shape[0], self.action_size),
                                                 minval=-1.0, maxval=1.0), {})
@@ -454,10 +453,9 @@ class SAC:
     fill = self._fill_policy
     if isinstance(explore, bool):
       policy = sampled if explore else fill
-    else:
+    else:  # one of the two runs (a pusher's observation reading is skipped after the fill)
       def policy(obs, k):
-        (a, extras), (u, _) = sampled(obs, k), fill(obs, k)
-        return jnp.where(explore, a, u), extras
+        return jax.lax.cond(explore, sampled, fill, obs, k)
     env_state, tr = acting.actor_step(self.env, env_state, policy, key,
                                       extra_fields=("truncation", "terminal_obs"))
     trunc = tr.extras["state_extras"]["truncation"]

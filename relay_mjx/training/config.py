@@ -266,11 +266,18 @@ def cpu_profile_items(env_kind: str, init_from: bool = False,
                        if not ((init_from or residual) and o.split("=", 1)[0] in FRESH_FILL))
 
 
+def cpu_profile_of(cfg) -> tuple[str, ...]:
+  """`cpu_profile_items` for config ``cfg`` (a ConfigDict, or a saved run's config as a dict):
+  its env kind, whether it warm-starts and whether its env is residual."""
+  env = cfg.get("env") or {}
+  return cpu_profile_items(str(cfg.get("env_kind", "")), init_from=bool(cfg.get("init_from")),
+                           residual=bool(env.get("residual")))
+
+
 def apply_cpu_profile(cfg: ml_collections.ConfigDict) -> list[str]:
-  """Applies the CPU profile (`cpu_profile_items` of the config) to ``cfg`` (in place); -> the
+  """Applies the CPU profile (`cpu_profile_of` the config) to ``cfg`` (in place); -> the
   overrides applied."""
-  items = list(cpu_profile_items(cfg.env_kind, init_from=bool(cfg.get("init_from")),
-                                 residual=bool(cfg.env.get("residual", ""))))
+  items = list(cpu_profile_of(cfg))
   apply_overrides(cfg, items)
   return items
 

@@ -1205,9 +1205,7 @@ def _check_resume_config(cfg_path: str, cfg) -> None:
   if diff:
     shown = "; ".join(f"{k}: saved {saved.get(k, '(none)')!r}, now {now.get(k, '(none)')!r}"
                       for k in diff[:5]) + ("; ..." if len(diff) > 5 else "")
-    profile = {item.split("=", 1)[0] for item in C.cpu_profile_items(
-        cfg.env_kind, init_from=bool(cfg.get("init_from")),
-        residual=bool(cfg.env.get("residual", "")))}
+    profile = {item.split("=", 1)[0] for item in C.cpu_profile_of(cfg)}
     hint = (" (the CPU profile sets some of these: resume with the run's --profile)"
             if profile & set(diff) else "")
     # a setting the profile gained or changed after the run was saved: the --set that restores
