@@ -390,6 +390,44 @@ def _sweeps(out: dict) -> None:
                           brax_xla_flags=miss.get("xla_flags"))
 
 
+def _published_time(out: dict, name: str) -> None:
+  """``<name>_time_to_success_s``: the time to the first confirmed success of a published run
+  (``train.py --set train.publish=True``: ``results/<config>.json``) of any shipped config that
+  trains ``name``'s task (`_task`: room_l1_fast for room_l1), the fastest by `_rank` (for a
+  target on one H100, an H100 run first); ``config`` names whose run it is. A run that never
+  reached its target is shown only if no run of the task did."""
+  from relay_mjx.training import config as C
+  runs = []
+  for config in C.available():
+    if _task(config) != name:
+      continue
+    r, p = _load(f"{config}.json")
+    if r is None or "first_success_at_target" not in r:
+      continue
+    first = r["first_success_at_target"]
+    fig = dict(value=None if first is None else first["wall_time_s"], config=config,
+               target_success=r["config"]["train"]["target_success"],
+               init_from=r["config"].get("init_from") or None,
+               # a warm start that also took the saved entropy temperature
+               **({"init_from_alpha": True} if r["config"].get("init_from_alpha") else {}),
+               compile_s=r.get("compile_s"),
+               **({} if first else {"why": "the run never reached its target"}),
+               **_src(r, p))
+    runs.append(fig)
+  key = f"{name}_time_to_success_s"
+  reached = [f for f in runs if f["value"] is not None]
+  if reached:
+    out[key] = min(reached, key=lambda f: _rank(name, f))
+    others = [dict(config=f["config"], value=f["value"], device=f["device"], file=f["file"])
+              for f in runs if f is not out[key]]
+    if others:
+      out[key]["other_published_runs"] = others
+  elif runs:
+    out[key] = runs[0]
+  else:
+    out[key] = dict(value=None, why=f"no published run of {name} yet")
+
+
 def _mark_targets(out: dict) -> None:
   """Each target figure gets its target and whether it was met (null: not measured, or
   measured on another card than the target names)."""
@@ -441,20 +479,7 @@ def main() -> int:
             shares_at_largest_batch=rows[-1]["shares"], batch=rows[-1]["batch"], scene=scene,
             **_src(r, p))
   for name in ("room_l1", "room_l3", "corridor_l2"):
-    r, p = _load(f"{name}.json")
-    key = f"{name}_time_to_success_s"
-    if r is None:
-      out[key] = dict(value=None, why=f"no {name} run yet")
-      continue
-    first = r.get("first_success_at_target")
-    out[key] = dict(value=None if first is None else first["wall_time_s"],
-                    target_success=r["config"]["train"]["target_success"],
-                    init_from=r["config"].get("init_from") or None,
-                    # a warm start that also took the saved entropy temperature
-                    **({"init_from_alpha": True} if r["config"].get("init_from_alpha") else {}),
-                    compile_s=r.get("compile_s"),
-                    **({} if first else {"why": "the run never reached its target"}),
-                    **_src(r, p))
+    _published_time(out, name)
   scal = _sac_scaling()
   if scal:
     out["sac_sps_by_num_envs"] = scal

@@ -169,7 +169,7 @@ def table() -> str:
                   f"C MuJoCo's {f['c_physics_steps_per_s'] / 1e6:.2f}M on {f['c_threads']} "
                   "threads, physics steps/s)")
       task = key.split("_time_to_success_s")[0]
-      if f.get("config") and "_time_to_success_s_" in key and f["config"] != task:
+      if f.get("config") and "_time_to_success_s" in key and f["config"] != task:
         shown += f" (`--config {f['config']}`)"  # another config of the same task
       if f.get("seeds_run", 0) > 1:  # a fastest point: how every seed of its settings ended
         shown += (f" (seed {f['seed']}; {f['seeds_reached']} of {f['seeds_run']} seeds of "

@@ -518,3 +518,24 @@ def test_the_eval_gate_replay_takes_off_the_evals_a_higher_gate_skips():
   # a skipped eval without its train row (a thinned train curve): not made up
   thin = dict(point, train_curve=point["train_curve"][1:])
   assert egr.replay(thin, 0.6, 0.5, 100.0)["time_to_success_s"] is None
+
+
+def test_compile_flags_records_a_variant_xla_refuses_and_checks_its_input(tmp_path):
+  """benchmarks/compile_flags.py: each variant is its own process, so flags XLA does not know
+  fail that variant alone, with XLA's own message kept in the file; bad arguments are refused
+  before any process starts."""
+  bench = _load("compile_flags")
+  out = tmp_path / "cf.json"
+  assert bench.main(["--variant", "bad=--xla_no_such_flag_here=1", "--out", str(out)]) == 0
+  r = json.loads(out.read_text())
+  bad = r["variants"]["bad"]
+  assert bad["returncode"] != 0 and "compile_s" not in bad
+  assert any("xla_no_such_flag_here" in line for line in bad["error"]), bad
+  assert r["config"] == "room_l1_fast" and r["commit"]
+  for argv, said in ((["--variant", "noequals"], "expected NAME=FLAGS"),
+                     (["--variant", "a=", "--variant", "a=x"], "given twice"),
+                     (["--calls", "0"], "at least 1"),
+                     (["--config", "no_such_config"], "not a shipped config")):
+    with pytest.raises(SystemExit) as e:
+      bench.main([*argv, "--out", str(tmp_path / "x.json")])
+    assert said in str(e.value), (argv, e.value)

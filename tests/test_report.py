@@ -643,3 +643,52 @@ def test_a_cpu_profile_run_from_before_a_profile_change_says_how_to_reproduce_it
   assert report._profile_note(own) is None
   assert report._profile_note(dict(old, profile=today)) is None
   assert report._profile_note(dict(config=old["config"])) is None  # not a CPU-profile run
+
+
+def test_the_headline_time_is_the_fastest_published_run_of_the_task(tmp_path, monkeypatch):
+  """perf_summary: ``room_l1_time_to_success_s`` reads every published run (results/<config>.json)
+  of a config training room_l1's task, the fastest on an H100 first, and names its config; a
+  run that never reached the target does not hide one that did; without any, it says so."""
+  ps = _perf_summary()
+  res = tmp_path / "results"
+  res.mkdir()
+
+  def run(config, t, device="NVIDIA H100 80GB HBM3"):
+    r = dict(config=dict(train=dict(target_success=0.9), init_from=""), compile_s=1.0,
+             first_success_at_target=None if t is None else dict(env_steps=1, wall_time_s=t),
+             device=device, commit="c" * 40, command=f"train.py --config {config}")
+    (res / f"{config}.json").write_text(json.dumps(r))
+  run("room_l1", 213.7)
+  run("room_l1_fast", 52.0)
+  run("corridor_l2_noaff", 10.0)  # another method of corridor_l2's env: not its time
+  monkeypatch.setattr(ps, "RES", str(res))
+  out = {}
+  for name in ("room_l1", "corridor_l2", "room_l3"):
+    ps._published_time(out, name)
+  fig = out["room_l1_time_to_success_s"]
+  assert (fig["value"], fig["config"]) == (52.0, "room_l1_fast"), fig
+  assert [o["config"] for o in fig["other_published_runs"]] == ["room_l1"]
+  assert out["corridor_l2_time_to_success_s"]["value"] is None
+  assert "no published run" in out["room_l3_time_to_success_s"]["why"]
+  ps._mark_targets(out)
+  (tmp_path / "repo").mkdir()
+  readme = _repo(tmp_path / "repo", {"perf.json": dict(figures=out)})
+  monkeypatch.setattr(report, "REPO", str(tmp_path / "repo"))
+  assert report.main() == 0
+  assert ("| room_l1_time_to_success_s | 52.00 (`--config room_l1_fast`) | <= 60 | yes |"
+          in readme.read_text()), readme.read_text()
+  run("room_l1_fast", 40.0, device="NVIDIA H200")  # faster, on another card than the target's
+  run("room_l1", 100.0)
+  out = {}
+  ps._published_time(out, "room_l1")
+  assert out["room_l1_time_to_success_s"]["config"] == "room_l1"  # the H100's run first
+  run("room_l1", None)  # and the slow one now never reached it
+  out = {}
+  ps._published_time(out, "room_l1")
+  assert out["room_l1_time_to_success_s"]["config"] == "room_l1_fast"
+  assert out["room_l1_time_to_success_s"]["value"] == 40.0  # the only one that reached it
+  run("room_l1_fast", None)
+  out = {}
+  ps._published_time(out, "room_l1")
+  assert out["room_l1_time_to_success_s"]["value"] is None
+  assert "never reached" in out["room_l1_time_to_success_s"]["why"]

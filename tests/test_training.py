@@ -967,8 +967,9 @@ def test_init_from_alpha_needs_init_from_and_a_resume_keeps_it():
   msg = str(e.value)
   assert "init_from_alpha=True" in msg and "set init_from=" in msg and "\n" not in msg, msg
   C.validate(C.apply_overrides(cfg, ["init_from=results/policies/room_l1"]), num_devices=1)
-  for name in C.available():  # every shipped config as it is (no warm start takes alpha)
-    assert C.load(name).init_from_alpha is False, name
+  for name in C.available():  # a shipped config takes a saved alpha only with a warm start
+    shipped = C.load(name)
+    assert shipped.init_from or shipped.init_from_alpha is False, name
   assert "init_from_alpha" not in loop.RESUMABLE and "init_from" not in loop.RESUMABLE
 
 

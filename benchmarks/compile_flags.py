@@ -1,0 +1,160 @@
+"""What XLA's compile-time flags do to a config's train step: its compile and its run time.
+
+    python benchmarks/compile_flags.py [--config room_l1_fast] [--variant NAME=FLAGS ...]
+        [--calls 5] [--out results/compile_flags_<config>_<device>.json]
+
+The train step (`SAC.train_steps`: a whole env step and the SGD steps) is the critical path of
+a fresh run's precompile on a GPU (`programs_timeline` in a time-to-success file), so each
+variant is one fresh process with ``XLA_FLAGS`` set to its flags and no persistent compile
+cache. It builds the config's envs and learner, lowers the train step on the real state and
+compiles it (timed apart), fills the replay, then times ``--calls`` learning calls (each
+``train.steps_per_call`` steps; the first learning call is not timed) and reads out a checksum
+of the policy parameters. A flag that shortens the compile but slows every call, or changes
+the numerics (the checksum), shows here before a time-to-success run pays for it. A variant
+whose flags XLA does not know fails on its own and is recorded as such. The default variants
+(each with ``--xla_gpu_autotune_level=0``, the timed runs' setting):
+
+- ``base``: that flag alone;
+- ``O1``: ``--xla_backend_optimization_level=1`` (LLVM's optimisation level, 3 by default);
+- ``ptxas_O0``: ``--xla_gpu_disable_gpuasm_optimizations=true`` (ptxas without optimisations);
+- ``O1_ptxas_O0``: both;
+- ``par16``: ``--xla_gpu_force_compilation_parallelism=16`` (LLVM module splits).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+BASE = "--xla_gpu_autotune_level=0"
+VARIANTS = {
+    "base": BASE,
+    "O1": f"{BASE} --xla_backend_optimization_level=1",
+    "ptxas_O0": f"{BASE} --xla_gpu_disable_gpuasm_optimizations=true",
+    "O1_ptxas_O0": f"{BASE} --xla_backend_optimization_level=1 "
+                   "--xla_gpu_disable_gpuasm_optimizations=true",
+    "par16": f"{BASE} --xla_gpu_force_compilation_parallelism=16",
+}
+
+
+def parse_variants(items: list[str]) -> dict[str, str]:
+  """``["NAME=FLAGS", ...]`` -> ``{NAME: FLAGS}`` (``FLAGS`` may be empty: XLA's defaults)."""
+  out = {}
+  for it in items:
+    name, sep, flags = it.partition("=")
+    if not sep or not name.strip():
+      raise SystemExit(f"--variant {it!r}: expected NAME=FLAGS")
+    if name in out:
+      raise SystemExit(f"--variant {name} given twice")
+    out[name.strip()] = flags.strip()
+  return out
+
+
+def child(config: str, calls: int) -> dict:
+  """One variant, in this process (its XLA_FLAGS already set): the measurements as a dict."""
+  import jax
+  import numpy as np
+  from relay_mjx.training import config as C, loop
+  cfg = C.load(config)
+  C.validate(cfg)
+  t = time.time()
+  key = jax.block_until_ready(jax.random.PRNGKey(int(cfg.seed)))
+  env, tenv, agent = loop.build(cfg)
+  ts, es, bs = agent.init(key)
+  jax.block_until_ready((ts, es, bs))
+  build_s = time.time() - t
+  n = int(cfg.train.steps_per_call)
+  fill = loop._fill_prior(cfg, restored=False)
+  t = time.time()
+  lowered = agent.lower_train_steps(ts, es, bs, n, fill)
+  lower_s = time.time() - t
+  t = time.time()
+  lowered.compile()
+  compile_s = time.time() - t
+  # the fill: train calls until the replay holds min_replay_size (they learn nothing)
+  fill_calls = -(-int(cfg.sac.min_replay_size) // (n * int(cfg.sac.num_envs))) + 1
+  t = time.time()
+  for _ in range(fill_calls):
+    ts, es, bs, _ = agent.train_steps(ts, es, bs, n, fill)
+  jax.block_until_ready(ts)
+  first_s = time.time() - t
+  per_call = []
+  for _ in range(calls):
+    t = time.time()
+    ts, es, bs, _ = agent.train_steps(ts, es, bs, n, fill)
+    jax.block_until_ready(ts)
+    per_call.append(time.time() - t)
+  leaves = jax.tree.leaves(ts.policy_params)
+  checksum = float(sum(np.abs(np.asarray(x, np.float64)).sum() for x in leaves))
+  return dict(build_s=round(build_s, 2), lower_s=round(lower_s, 2),
+              compile_s=round(compile_s, 2), fill_and_first_calls=fill_calls,
+              fill_and_first_calls_s=round(first_s, 2),
+              per_call_s=[round(x, 4) for x in per_call],
+              median_call_s=round(sorted(per_call)[len(per_call) // 2], 4),
+              env_steps_per_call=n * int(cfg.sac.num_envs),
+              policy_checksum=checksum, device=str(jax.devices()[0].device_kind))
+
+
+def main(argv: list[str] | None = None) -> int:
+  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  ap.add_argument("--config", default="room_l1_fast")
+  ap.add_argument("--variant", action="append", default=[],
+                  help="NAME=FLAGS (repeatable); default: the variants in the docstring")
+  ap.add_argument("--calls", type=int, default=5, help="timed learning calls per variant")
+  ap.add_argument("--out", default=None)
+  ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+  a = ap.parse_args(argv)
+  if a.calls < 1:
+    raise SystemExit(f"--calls {a.calls}: needs at least 1")
+  if a.child:
+    print("RESULT " + json.dumps(child(a.config, a.calls)), flush=True)
+    return 0
+  from relay_mjx import compile_cache, provenance
+  from relay_mjx.training import config as C
+  if a.config not in C.available():
+    raise SystemExit(f"--config {a.config}: not a shipped config ({', '.join(C.available())})")
+  variants = parse_variants(a.variant) if a.variant else VARIANTS
+  cmd = f"python benchmarks/compile_flags.py --config {a.config} --calls {a.calls}" + "".join(
+      f" --variant '{k}={v}'" for k, v in variants.items() if a.variant)
+  prov = provenance.provenance(cmd)
+  dev = "gpu" if "cuda" in str(prov.get("device", "")).lower() or "NVIDIA" in str(
+      prov.get("device", "")) else "cpu"
+  out = a.out or os.path.join(ROOT, "results", f"compile_flags_{a.config}_{dev}.json")
+  rows = {}
+  env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION")}
+  env[compile_cache.ENV] = "off"  # every variant compiles from nothing
+  for name, flags in variants.items():
+    env["XLA_FLAGS"] = flags
+    t = time.time()
+    p = subprocess.run([sys.executable, os.path.abspath(__file__), "--child", "--config",
+                        a.config, "--calls", str(a.calls)], cwd=ROOT, env=env,
+                       capture_output=True, text=True)
+    got = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
+    if p.returncode == 0 and got:
+      rows[name] = dict(flags=flags, process_wall_s=round(time.time() - t, 1),
+                        **json.loads(got[-1][len("RESULT "):]))
+    else:  # an unknown flag, an OOM: the variant's own failure, the others still run
+      rows[name] = dict(flags=flags, error=(p.stderr or p.stdout).strip().splitlines()[-3:],
+                        returncode=p.returncode)
+    print(f"{name}: {rows[name]}", flush=True)
+    base = rows.get("base", {})
+    for r in rows.values():  # against the base variant, where both ran
+      if "compile_s" in r and "compile_s" in base:
+        r["compile_saved_s"] = round(base["compile_s"] - r["compile_s"], 2)
+        r["call_time_ratio"] = round(r["median_call_s"] / base["median_call_s"], 3)
+        r["same_numerics_as_base"] = r["policy_checksum"] == base["policy_checksum"]
+    provenance.write_json(out, dict(name="compile_flags", config=a.config, calls=a.calls,
+                                    variants=rows, **prov))
+  print(f"wrote {out}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
