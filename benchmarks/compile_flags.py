@@ -17,7 +17,6 @@ whose flags XLA does not know fails on its own and is recorded as such. The defa
 - ``base``: that flag alone;
 - ``O1``: ``--xla_backend_optimization_level=1`` (LLVM's optimisation level, 3 by default);
 - ``ptxas_O0``: ``--xla_gpu_disable_gpuasm_optimizations=true`` (ptxas without optimisations);
-- ``O1_ptxas_O0``: both;
 - ``par16``: ``--xla_gpu_force_compilation_parallelism=16`` (LLVM module splits).
 """
 
@@ -38,8 +37,6 @@ VARIANTS = {
     "base": BASE,
     "O1": f"{BASE} --xla_backend_optimization_level=1",
     "ptxas_O0": f"{BASE} --xla_gpu_disable_gpuasm_optimizations=true",
-    "O1_ptxas_O0": f"{BASE} --xla_backend_optimization_level=1 "
-                   "--xla_gpu_disable_gpuasm_optimizations=true",
     "par16": f"{BASE} --xla_gpu_force_compilation_parallelism=16",
 }
 
