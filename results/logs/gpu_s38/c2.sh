@@ -3,7 +3,7 @@ LOGDIR=results/logs/gpu_s38 source scripts/device_common.sh
 # (learning rates 1e-3, the saved alpha) with evals every 200,000 env steps gated at 0.85 and
 # compiled in the background; three learners zipped (512 envs x 16 SGD steps per env step at batch
 # 512; 512 x 8; 1024 x 16 at batch 1024), seed 0 (s34's seed: the tuning seed). Two earlier tries of this
-# call (the second with the compile-flags probe after it) were taken back mid-call
+# call (an H100 one with the compile-flags probe after it, then an H200 one) were taken back mid-call
 # and returned nothing.
 export XLA_FLAGS=--xla_gpu_autotune_level=0
 step tts_l3_sweep 350 python benchmarks/time_to_success.py --config room_l3 --budget-s 70 --resume \
