@@ -17,7 +17,10 @@ whose flags XLA does not know fails on its own and is recorded as such. The defa
 - ``base``: that flag alone;
 - ``O1``: ``--xla_backend_optimization_level=1`` (LLVM's optimisation level, 3 by default);
 - ``ptxas_O0``: ``--xla_gpu_disable_gpuasm_optimizations=true`` (ptxas without optimisations);
-- ``par16``: ``--xla_gpu_force_compilation_parallelism=16`` (LLVM module splits).
+- ``par16``: ``--xla_gpu_force_compilation_parallelism=16`` (LLVM module splits);
+- ``cmdbuf_loops``: CUDA graphs also around loops and conditionals
+  (``--xla_gpu_enable_command_buffer=...,WHILE,CONDITIONAL``): fewer kernel launches per call
+  of the scanned SGD steps, if XLA can capture them.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ VARIANTS = {
     "O1": f"{BASE} --xla_backend_optimization_level=1",
     "ptxas_O0": f"{BASE} --xla_gpu_disable_gpuasm_optimizations=true",
     "par16": f"{BASE} --xla_gpu_force_compilation_parallelism=16",
+    "cmdbuf_loops": f"{BASE} --xla_gpu_enable_command_buffer="
+                    "FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,WHILE,CONDITIONAL",
 }
 
 
