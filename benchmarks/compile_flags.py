@@ -8,8 +8,9 @@ a fresh run's precompile on a GPU (`programs_timeline` in a time-to-success file
 variant is one fresh process with ``XLA_FLAGS`` set to its flags and no persistent compile
 cache. It builds the config's envs and learner, lowers the train step on the real state and
 compiles it (timed apart), fills the replay, then times ``--calls`` learning calls (each
-``train.steps_per_call`` steps; the first learning call is not timed) and reads out a checksum
-of the policy parameters. A flag that shortens the compile but slows every call, or changes
+``train.steps_per_call`` steps; the first learning call is not timed), then an evaluation of
+``train.eval_episodes`` (its first call, compile included, and three more), and reads out a
+checksum of the policy parameters. A flag that shortens the compile but slows every call, or changes
 the numerics (the checksum), shows here before a time-to-success run pays for it. A variant
 whose flags XLA does not know fails on its own and is recorded as such. The default variants
 (each with ``--xla_gpu_autotune_level=0``, the timed runs' setting):
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -59,12 +61,12 @@ def parse_variants(items: list[str]) -> dict[str, str]:
   return out
 
 
-def child(config: str, calls: int) -> dict:
+def child(config: str, calls: int, sets: tuple[str, ...] = ()) -> dict:
   """One variant, in this process (its XLA_FLAGS already set): the measurements as a dict."""
   import jax
   import numpy as np
   from relay_mjx.training import config as C, loop
-  cfg = C.load(config)
+  cfg = C.apply_overrides(C.load(config), list(sets))
   C.validate(cfg)
   t = time.time()
   key = jax.block_until_ready(jax.random.PRNGKey(int(cfg.seed)))
@@ -93,6 +95,17 @@ def child(config: str, calls: int) -> dict:
     ts, es, bs, _ = agent.train_steps(ts, es, bs, n, fill)
     jax.block_until_ready(ts)
     per_call.append(time.time() - t)
+  # an evaluation of eval_episodes after that training (the program every eval of a run
+  # calls): its compile (in the background of a run with precompile_evals_later) and its call
+  episodes = int(cfg.train.eval_episodes)
+  t = time.time()
+  loop._evaluate(env, agent, ts, jax.random.PRNGKey(1), episodes)
+  eval_first_s = time.time() - t
+  eval_calls = []
+  for i in range(3):
+    t = time.time()
+    ev = loop._evaluate(env, agent, ts, jax.random.PRNGKey(2 + i), episodes)
+    eval_calls.append(time.time() - t)
   leaves = jax.tree.leaves(ts.policy_params)
   checksum = float(sum(np.abs(np.asarray(x, np.float64)).sum() for x in leaves))
   return dict(build_s=round(build_s, 2), lower_s=round(lower_s, 2),
@@ -101,6 +114,10 @@ def child(config: str, calls: int) -> dict:
               per_call_s=[round(x, 4) for x in per_call],
               median_call_s=round(sorted(per_call)[len(per_call) // 2], 4),
               env_steps_per_call=n * int(cfg.sac.num_envs),
+              eval_episodes=episodes, eval_first_call_s=round(eval_first_s, 2),
+              eval_call_s=[round(x, 3) for x in eval_calls],
+              median_eval_call_s=round(sorted(eval_calls)[1], 3),
+              eval_mean_length=round(float(ev["length"]), 1),
               policy_checksum=checksum, device=str(jax.devices()[0].device_kind))
 
 
@@ -110,21 +127,29 @@ def main(argv: list[str] | None = None) -> int:
   ap.add_argument("--variant", action="append", default=[],
                   help="NAME=FLAGS (repeatable); default: the variants in the docstring")
   ap.add_argument("--calls", type=int, default=5, help="timed learning calls per variant")
+  ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                  help="a config override for every variant (repeatable)")
   ap.add_argument("--out", default=None)
   ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
   a = ap.parse_args(argv)
   if a.calls < 1:
     raise SystemExit(f"--calls {a.calls}: needs at least 1")
   if a.child:
-    print("RESULT " + json.dumps(child(a.config, a.calls)), flush=True)
+    print("RESULT " + json.dumps(child(a.config, a.calls, tuple(a.set))), flush=True)
     return 0
   from relay_mjx import compile_cache, provenance
   from relay_mjx.training import config as C
   if a.config not in C.available():
     raise SystemExit(f"--config {a.config}: not a shipped config ({', '.join(C.available())})")
+  try:  # a bad override fails here, once, not in every variant's process
+    C.validate(C.apply_overrides(C.load(a.config), list(a.set)))
+  except C.ConfigError as e:
+    raise SystemExit(f"--set: {e}") from None
   variants = parse_variants(a.variant) if a.variant else VARIANTS
-  cmd = f"python benchmarks/compile_flags.py --config {a.config} --calls {a.calls}" + "".join(
-      f" --variant '{k}={v}'" for k, v in variants.items() if a.variant)
+  cmd = (f"python benchmarks/compile_flags.py --config {a.config} --calls {a.calls}"
+         + "".join(f" --set {shlex.quote(x)}" for x in a.set)
+         + "".join(f" --variant {shlex.quote(f'{k}={v}')}" for k, v in variants.items()
+                   if a.variant))
   prov = provenance.provenance(cmd)
   dev = "gpu" if "cuda" in str(prov.get("device", "")).lower() or "NVIDIA" in str(
       prov.get("device", "")) else "cpu"
@@ -136,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     env["XLA_FLAGS"] = flags
     t = time.time()
     p = subprocess.run([sys.executable, os.path.abspath(__file__), "--child", "--config",
-                        a.config, "--calls", str(a.calls)], cwd=ROOT, env=env,
+                        a.config, "--calls", str(a.calls),
+                        *(x for kv in a.set for x in ("--set", kv))], cwd=ROOT, env=env,
                        capture_output=True, text=True)
     got = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
     if p.returncode == 0 and got:
@@ -151,8 +177,10 @@ def main(argv: list[str] | None = None) -> int:
       if "compile_s" in r and "compile_s" in base:
         r["compile_saved_s"] = round(base["compile_s"] - r["compile_s"], 2)
         r["call_time_ratio"] = round(r["median_call_s"] / base["median_call_s"], 3)
+        r["eval_time_ratio"] = round(r["median_eval_call_s"] / base["median_eval_call_s"], 3)
         r["same_numerics_as_base"] = r["policy_checksum"] == base["policy_checksum"]
     provenance.write_json(out, dict(name="compile_flags", config=a.config, calls=a.calls,
+                                    overrides=list(a.set),
                                     variants=rows, **prov))
   print(f"wrote {out}")
   return 0

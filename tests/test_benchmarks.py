@@ -535,7 +535,8 @@ def test_compile_flags_records_a_variant_xla_refuses_and_checks_its_input(tmp_pa
   for argv, said in ((["--variant", "noequals"], "expected NAME=FLAGS"),
                      (["--variant", "a=", "--variant", "a=x"], "given twice"),
                      (["--calls", "0"], "at least 1"),
-                     (["--config", "no_such_config"], "not a shipped config")):
+                     (["--config", "no_such_config"], "not a shipped config"),
+                     (["--set", "sac.num_envs=-3"], "--set")):
     with pytest.raises(SystemExit) as e:
       bench.main([*argv, "--out", str(tmp_path / "x.json")])
     assert said in str(e.value), (argv, e.value)

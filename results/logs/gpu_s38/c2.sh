@@ -13,3 +13,9 @@ step tts_l3_sweep 350 python benchmarks/time_to_success.py --config room_l3 --bu
   --set train.eval_every=200000 --set train.eval_gate=0.85 --set train.precompile_evals_later=True \
   --zip --sweep sac.num_envs=512,512,1024 --sweep sac.batch_size=512,512,1024 \
   --sweep sac.grad_updates_per_step=16,8,16
+# then the compile-flags probe, three variants (the device time left allows no more)
+step cflags 130 python benchmarks/compile_flags.py --config room_l1_fast \
+  --variant base=--xla_gpu_autotune_level=0 \
+  --variant "cmdbuf_loops=--xla_gpu_autotune_level=0 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,WHILE,CONDITIONAL" \
+  --variant "O1=--xla_gpu_autotune_level=0 --xla_backend_optimization_level=1" \
+  --out results/compile_flags_room_l1_fast_gpu.json
