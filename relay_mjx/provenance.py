@@ -42,6 +42,19 @@ def device_name() -> str:
   return getattr(d, "device_kind", d.platform)
 
 
+def host_cpu() -> str:
+  """The host's CPU model and core count: compiling runs on the host's CPUs, so two machines
+  with the same accelerator can compile one program at different speeds (session 38: 27.3 s
+  against 14.0 s for one train step on two H100 machines)."""
+  model = ""
+  try:
+    with open("/proc/cpuinfo", encoding="utf-8") as f:
+      model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), "")
+  except OSError:  # not Linux
+    pass
+  return f"{model or platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+
+
 def this_command() -> str:
   """This process's command line, as typed: ``python -m NAME ...`` for a module run with ``-m``
   (whose ``sys.argv[0]`` is the module's file path, not what was typed)."""
@@ -68,7 +81,7 @@ def _physics_versions() -> dict[str, str]:
 def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
   out = dict(
       commit=git_commit(), device=device_name(), jax=jax.__version__, **_physics_versions(),
-      num_devices=jax.device_count(),
+      num_devices=jax.device_count(), host_cpu=host_cpu(),
       command=command if command is not None else this_command(),
       date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
   if jax.config.jax_compilation_cache_dir:  # programs may have come from the persistent cache

@@ -30,3 +30,16 @@ def test_provenance_names_the_physics_versions_that_ran():
   p = provenance.provenance("given")
   assert p["mujoco"] == metadata.version("mujoco")
   assert p["mujoco_mjx"] == metadata.version("mujoco-mjx")
+
+
+def test_provenance_names_the_host_cpu_that_compiled(monkeypatch, tmp_path):
+  # compile times follow the host's CPUs, not the accelerator: each result says which host
+  import os
+  p = provenance.provenance("given")
+  assert p["host_cpu"].endswith(f", {os.cpu_count()} cores") and len(p["host_cpu"]) > 8
+  fake = tmp_path / "cpuinfo"
+  fake.write_text("processor\t: 0\nmodel name\t: Some CPU @ 2.0GHz\n")
+  real_open = open
+  monkeypatch.setattr("builtins.open", lambda path, *a, **k: real_open(
+      fake if path == "/proc/cpuinfo" else path, *a, **k))
+  assert provenance.host_cpu() == f"Some CPU @ 2.0GHz, {os.cpu_count()} cores"
