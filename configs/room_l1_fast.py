@@ -11,13 +11,11 @@ compile cache): these settings as room_l1 overrides on one H100, seeds 4-7
 reached the target on half the seeds tried (README, "Training runs").
 """
 
-from relay_mjx.training.config import train_config
+from relay_mjx.training.config import FAST_SAC, train_config
 
 
 def get_config():
   c = train_config("room_l1_fast", "room", lesson=1)
-  c.sac.update(learning_rate=1e-3, alpha_learning_rate=1e-3, hidden_sizes=(64, 64),
-               num_envs=512, batch_size=512, grad_updates_per_step=16,
-               fill_with="heuristic", min_replay_size=131_072)
+  c.sac.update(**FAST_SAC, fill_with="heuristic", min_replay_size=131_072)
   c.train.update(eval_every=100_000, eval_gate=0.7, precompile_evals_later=True)
   return c

@@ -9,14 +9,8 @@ last link is timed for issue 13's room_l3 target (see the README, "A minute to r
 GPU"); publish it with `python train.py --config room_l2_fast --set train.publish=True`.
 """
 
-from relay_mjx.training.config import train_config
+from relay_mjx.training.config import room_fast_link
 
 
 def get_config():
-  c = train_config("room_l2_fast", "room", lesson=2)
-  c.sac.update(learning_rate=1e-3, alpha_learning_rate=1e-3, hidden_sizes=(64, 64),
-               num_envs=512, batch_size=512, grad_updates_per_step=16)
-  c.train.update(eval_every=100_000, eval_gate=0.5, precompile_evals_later=True)
-  c.init_from = "results/policies/room_l1_fast"
-  c.init_from_alpha = True
-  return c
+  return room_fast_link("room_l2_fast", lesson=2, init_from="results/policies/room_l1_fast")

@@ -10,14 +10,8 @@ the 256x256 policy reached 0.9 after 1.41M env steps. Kept as measured; timed wi
 benchmarks/time_to_success.py --config room_l3_fast`.
 """
 
-from relay_mjx.training.config import train_config
+from relay_mjx.training.config import room_fast_link
 
 
 def get_config():
-  c = train_config("room_l3_fast", "room", lesson=3)
-  c.sac.update(learning_rate=1e-3, alpha_learning_rate=1e-3, hidden_sizes=(64, 64),
-               num_envs=512, batch_size=512, grad_updates_per_step=16)
-  c.train.update(eval_every=100_000, eval_gate=0.5, precompile_evals_later=True)
-  c.init_from = "results/policies/room_l2_fast"
-  c.init_from_alpha = True
-  return c
+  return room_fast_link("room_l3_fast", lesson=3, init_from="results/policies/room_l2_fast")

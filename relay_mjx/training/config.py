@@ -424,3 +424,22 @@ def corridor_config(name: str, lesson: int, affordance: bool) -> ml_collections.
     c.curriculum.lessons = (1, 2)
     c.curriculum.budget_s = (200.0, 340.0)
   return c
+
+
+# room_l1_fast's small learner: 64x64 networks, learning rates 1e-3, 512 envs, batch 512, 16 SGD
+# steps per env step (results/time_to_success_room_l1_fast_gpu.json)
+FAST_SAC = dict(learning_rate=1e-3, alpha_learning_rate=1e-3, hidden_sizes=(64, 64),
+                num_envs=512, batch_size=512, grad_updates_per_step=16)
+
+
+def room_fast_link(name: str, lesson: int, init_from: str) -> ml_collections.ConfigDict:
+  """A link of the fast room chain (room_l2_fast, room_l3_fast): room lesson ``lesson``,
+  warm-started from ``init_from`` (the lesson before's published 64x64 policy, with its entropy
+  temperature) with `FAST_SAC`, evals every 100,000 env steps gated at 0.5 and compiled in
+  the background. The fill acts with the warm-started policy (a warm start's default)."""
+  c = train_config(name, "room", lesson=lesson)
+  c.sac.update(**FAST_SAC)
+  c.train.update(eval_every=100_000, eval_gate=0.5, precompile_evals_later=True)
+  c.init_from = init_from
+  c.init_from_alpha = True
+  return c
