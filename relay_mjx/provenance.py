@@ -44,8 +44,9 @@ def device_name() -> str:
 
 def host_cpu() -> str:
   """The host's CPU model and core count: compiling runs on the host's CPUs, so two machines
-  with the same accelerator can compile one program at different speeds (session 38: 27.3 s
-  against 14.0 s for one train step on two H100 machines)."""
+  with the same accelerator can compile one program at different speeds (one train step: 27.3 s
+  and 14.0 s on two H100 machines, the ``programs_timeline`` of
+  results/time_to_success_room_l3_gpu_s38_sweep.json and ..._s34_alpha.json)."""
   model = ""
   try:
     with open("/proc/cpuinfo", encoding="utf-8") as f:
