@@ -1,7 +1,8 @@
 """What XLA's compile-time flags do to a config's train step: its compile and its run time.
 
     python benchmarks/compile_flags.py [--config room_l1_fast] [--variant NAME=FLAGS ...]
-        [--calls 5] [--out results/compile_flags_<config>_<device>.json]
+        [--set KEY=VALUE ...] [--calls 5] [--timeout-s 300]
+        [--out results/compile_flags_<config>_<device>.json]
 
 The train step (`SAC.train_steps`: a whole env step and the SGD steps) is the critical path of
 a fresh run's precompile on a GPU (`programs_timeline` in a time-to-success file), so each
@@ -12,7 +13,8 @@ compiles it (timed apart), fills the replay, then times ``--calls`` learning cal
 ``train.eval_episodes`` (its first call, compile included, and three more), and reads out a
 checksum of the policy parameters. A flag that shortens the compile but slows every call, or changes
 the numerics (the checksum), shows here before a time-to-success run pays for it. A variant
-whose flags XLA does not know fails on its own and is recorded as such. The default variants
+whose flags XLA does not know fails on its own and is recorded as such, as is one stopped
+after ``--timeout-s`` or by Ctrl-C (the file is rewritten after every variant). The default variants
 (each with ``--xla_gpu_autotune_level=0``, the timed runs' setting):
 
 - ``base``: that flag alone;
@@ -53,11 +55,12 @@ def parse_variants(items: list[str]) -> dict[str, str]:
   out = {}
   for it in items:
     name, sep, flags = it.partition("=")
-    if not sep or not name.strip():
+    name = name.strip()
+    if not sep or not name:
       raise SystemExit(f"--variant {it!r}: expected NAME=FLAGS")
     if name in out:
       raise SystemExit(f"--variant {name} given twice")
-    out[name.strip()] = flags.strip()
+    out[name] = flags.strip()
   return out
 
 
@@ -98,13 +101,18 @@ def child(config: str, calls: int, sets: tuple[str, ...] = ()) -> dict:
   # an evaluation of eval_episodes after that training (the program every eval of a run
   # calls): its compile (in the background of a run with precompile_evals_later) and its call
   episodes = int(cfg.train.eval_episodes)
+  from relay_mjx.training.rollout import evaluate_policy
+
+  def evaluate(seed):
+    return evaluate_policy(env, key=jax.random.PRNGKey(seed), episodes=episodes,
+                           **loop._eval_args(agent, ts, bool(cfg.train.eval_sample)))
   t = time.time()
-  loop._evaluate(env, agent, ts, jax.random.PRNGKey(1), episodes)
+  evaluate(1)
   eval_first_s = time.time() - t
   eval_calls = []
   for i in range(3):
     t = time.time()
-    ev = loop._evaluate(env, agent, ts, jax.random.PRNGKey(2 + i), episodes)
+    ev = evaluate(2 + i)
     eval_calls.append(time.time() - t)
   leaves = jax.tree.leaves(ts.policy_params)
   checksum = float(sum(np.abs(np.asarray(x, np.float64)).sum() for x in leaves))
@@ -117,8 +125,42 @@ def child(config: str, calls: int, sets: tuple[str, ...] = ()) -> dict:
               eval_episodes=episodes, eval_first_call_s=round(eval_first_s, 2),
               eval_call_s=[round(x, 3) for x in eval_calls],
               median_eval_call_s=round(sorted(eval_calls)[1], 3),
-              eval_mean_length=round(float(ev["length"]), 1),
+              eval_mean_length=round(float(np.mean(ev["length"])), 1),
+              # the rollout runs until its slowest episode ends: the steps its last call ran
+              eval_steps_run=int(np.max(ev["length"])),
+              eval_s_per_step=round(sorted(eval_calls)[1] / max(1, int(np.max(ev["length"]))),
+                                    5),
               policy_checksum=checksum, device=str(jax.devices()[0].device_kind))
+
+
+def _row(flags: str, p: subprocess.CompletedProcess, wall: float) -> dict:
+  """One variant's record from its process: the child's RESULT line, whatever its exit status
+  (a crash at teardown keeps the measurements, with its status); else its error, with XLA's
+  own lines about its flags kept whatever follows them."""
+  got = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
+  if got:
+    row = dict(flags=flags, process_wall_s=round(wall, 1), **json.loads(got[-1][len("RESULT "):]))
+    if p.returncode != 0:
+      row["returncode"] = p.returncode
+    return row
+  lines = (p.stderr or p.stdout or "").strip().splitlines()
+  said = [ln for ln in lines if "XLA_FLAGS" in ln or "Unknown flag" in ln]
+  if p.returncode == 0:
+    said = ["exited 0 but printed no RESULT line"] + said
+  return dict(flags=flags, error=said + [ln for ln in lines[-3:] if ln not in said],
+              returncode=p.returncode)
+
+
+def _compare(rows: dict) -> None:
+  """Each measured variant against ``base``, where both ran: compile seconds saved, call and
+  eval time ratios, and whether the policy trained to the same parameters."""
+  base = rows.get("base", {})
+  for r in rows.values():
+    if "compile_s" in r and "compile_s" in base:
+      r["compile_saved_s"] = round(base["compile_s"] - r["compile_s"], 2)
+      r["call_time_ratio"] = round(r["median_call_s"] / base["median_call_s"], 3)
+      r["eval_time_ratio"] = round(r["median_eval_call_s"] / base["median_eval_call_s"], 3)
+      r["same_numerics_as_base"] = r["policy_checksum"] == base["policy_checksum"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -129,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
   ap.add_argument("--calls", type=int, default=5, help="timed learning calls per variant")
   ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                   help="a config override for every variant (repeatable)")
+  ap.add_argument("--timeout-s", type=float, default=300.0,
+                  help="a variant's process is stopped after this long (recorded as such)")
   ap.add_argument("--out", default=None)
   ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
   a = ap.parse_args(argv)
@@ -137,6 +181,11 @@ def main(argv: list[str] | None = None) -> int:
   if a.child:
     print("RESULT " + json.dumps(child(a.config, a.calls, tuple(a.set))), flush=True)
     return 0
+  if a.timeout_s <= 0:
+    raise SystemExit(f"--timeout-s {a.timeout_s}: must be > 0")
+  # this process only writes the file: it must not take the GPU's memory from the variants'
+  # processes (jax preallocates most of it at the first device query, provenance's)
+  os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
   from relay_mjx import compile_cache, provenance
   from relay_mjx.training import config as C
   if a.config not in C.available():
@@ -151,37 +200,38 @@ def main(argv: list[str] | None = None) -> int:
          + "".join(f" --variant {shlex.quote(f'{k}={v}')}" for k, v in variants.items()
                    if a.variant))
   prov = provenance.provenance(cmd)
+  prov.pop("xla_flags", None)  # this process's own: each variant records its flags
   dev = "gpu" if "cuda" in str(prov.get("device", "")).lower() or "NVIDIA" in str(
       prov.get("device", "")) else "cpu"
   out = a.out or os.path.join(ROOT, "results", f"compile_flags_{a.config}_{dev}.json")
   rows = {}
   env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION")}
   env[compile_cache.ENV] = "off"  # every variant compiles from nothing
+  env.pop("XLA_PYTHON_CLIENT_PREALLOCATE", None)  # the variants run as a training run does
+
+  def write():
+    provenance.write_json(out, dict(name="compile_flags", config=a.config, calls=a.calls,
+                                    overrides=list(a.set), timeout_s=a.timeout_s,
+                                    variants=rows, **prov))
   for name, flags in variants.items():
     env["XLA_FLAGS"] = flags
+    argv_child = [sys.executable, os.path.abspath(__file__), "--child", "--config", a.config,
+                  "--calls", str(a.calls), *(x for kv in a.set for x in ("--set", kv))]
     t = time.time()
-    p = subprocess.run([sys.executable, os.path.abspath(__file__), "--child", "--config",
-                        a.config, "--calls", str(a.calls),
-                        *(x for kv in a.set for x in ("--set", kv))], cwd=ROOT, env=env,
-                       capture_output=True, text=True)
-    got = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
-    if p.returncode == 0 and got:
-      rows[name] = dict(flags=flags, process_wall_s=round(time.time() - t, 1),
-                        **json.loads(got[-1][len("RESULT "):]))
-    else:  # an unknown flag, an OOM: the variant's own failure, the others still run
-      rows[name] = dict(flags=flags, error=(p.stderr or p.stdout).strip().splitlines()[-3:],
-                        returncode=p.returncode)
+    try:
+      p = subprocess.run(argv_child, cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=a.timeout_s)
+    except subprocess.TimeoutExpired:
+      rows[name] = dict(flags=flags, error=f"timed out after {a.timeout_s:g} s (--timeout-s)")
+    except KeyboardInterrupt:  # the file says which variant was cut, then the stop goes on
+      rows[name] = dict(flags=flags, error=f"interrupted after {time.time() - t:.0f} s")
+      write()
+      raise
+    else:
+      rows[name] = _row(flags, p, time.time() - t)
     print(f"{name}: {rows[name]}", flush=True)
-    base = rows.get("base", {})
-    for r in rows.values():  # against the base variant, where both ran
-      if "compile_s" in r and "compile_s" in base:
-        r["compile_saved_s"] = round(base["compile_s"] - r["compile_s"], 2)
-        r["call_time_ratio"] = round(r["median_call_s"] / base["median_call_s"], 3)
-        r["eval_time_ratio"] = round(r["median_eval_call_s"] / base["median_eval_call_s"], 3)
-        r["same_numerics_as_base"] = r["policy_checksum"] == base["policy_checksum"]
-    provenance.write_json(out, dict(name="compile_flags", config=a.config, calls=a.calls,
-                                    overrides=list(a.set),
-                                    variants=rows, **prov))
+    _compare(rows)
+    write()
   print(f"wrote {out}")
   return 0
 

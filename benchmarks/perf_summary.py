@@ -1,4 +1,4 @@
-"""results/perf.json: the headline performance figures, each taken from its latest result file.
+"""results/perf.json: the headline performance figures, each from the result files measuring it.
 
   python benchmarks/perf_summary.py
 
@@ -390,42 +390,86 @@ def _sweeps(out: dict) -> None:
                           brax_xla_flags=miss.get("xla_flags"))
 
 
+# a time target warm-started from a policy of the lesson before ("room_l3 from the lesson-2
+# policy"): the lesson that policy was trained on; the other targets start from nothing
+WARM_FROM_LESSON = {"room_l3": 2}
+
+
+def _warm_lesson(init_from: str | None) -> int | None:
+  """The lesson of a warm start's policy (its relay_mjx.json under results/policies/ or a run
+  dir's policy/), None if it names none or cannot be read."""
+  if not init_from:
+    return None
+  root = os.path.join(RES, "..")
+  for d in (init_from, os.path.join(init_from, "policy")):
+    meta = os.path.join(d if os.path.isabs(d) else os.path.join(root, d), "relay_mjx.json")
+    try:
+      with open(meta, encoding="utf-8") as f:
+        return int(json.load(f)["lesson"])
+    except (OSError, ValueError, KeyError, TypeError):
+      continue
+  return None
+
+
 def _published_time(out: dict, name: str) -> None:
   """``<name>_time_to_success_s``: the time to the first confirmed success of a published run
   (``train.py --set train.publish=True``: ``results/<config>.json``) of any shipped config that
   trains ``name``'s task (`_task`: room_l1_fast for room_l1), the fastest by `_rank` (for a
-  target on one H100, an H100 run first); ``config`` names whose run it is. A run that never
-  reached its target is shown only if no run of the task did."""
+  target on one H100, an H100 run first); ``config`` names whose run it is. A run counts only
+  if what it recorded is the task: the task's target, env lesson and curriculum, and its start
+  (`WARM_FROM_LESSON`: a policy of that lesson; else no warm start); others are listed under
+  ``not_the_task`` with the reason. A run that never reached the target is shown only if no
+  run of the task did."""
   from relay_mjx.training import config as C
-  runs = []
+  task_cfg = _config(name)
+  runs, other = [], []
   for config in C.available():
-    if _task(config) != name:
-      continue
     r, p = _load(f"{config}.json")
-    if r is None or "first_success_at_target" not in r:
+    if r is None or not isinstance(r.get("config"), dict) or _task(config) != name:
+      continue
+    rc = r["config"]
+    init_from = rc.get("init_from") or None
+    why = None
+    if "first_success_at_target" not in r:
+      why = "not a training run's result (no first_success_at_target)"
+    elif rc.get("train", {}).get("target_success") != task_cfg.train.target_success:
+      why = f"its target was {rc.get('train', {}).get('target_success')}"
+    elif (rc.get("env", {}).get("lesson") != task_cfg.env.lesson
+          or tuple(rc.get("curriculum", {}).get("lessons", ())) != tuple(
+              task_cfg.curriculum.lessons)):
+      why = "it trained another lesson or curriculum"
+    elif name in WARM_FROM_LESSON and _warm_lesson(init_from) != WARM_FROM_LESSON[name]:
+      why = f"it did not start from a lesson-{WARM_FROM_LESSON[name]} policy"
+    elif name not in WARM_FROM_LESSON and init_from:
+      why = f"it was warm-started ({init_from})"
+    if why:
+      other.append(dict(config=config, why=why, file=f"results/{os.path.basename(p)}"))
       continue
     first = r["first_success_at_target"]
-    fig = dict(value=None if first is None else first["wall_time_s"], config=config,
-               target_success=r["config"]["train"]["target_success"],
-               init_from=r["config"].get("init_from") or None,
-               # a warm start that also took the saved entropy temperature
-               **({"init_from_alpha": True} if r["config"].get("init_from_alpha") else {}),
-               compile_s=r.get("compile_s"),
-               **({} if first else {"why": "the run never reached its target"}),
-               **_src(r, p))
-    runs.append(fig)
+    runs.append(dict(
+        value=None if first is None else first["wall_time_s"], config=config,
+        target_success=rc["train"]["target_success"], init_from=init_from,
+        # a warm start that also took the saved entropy temperature
+        **({"init_from_alpha": True} if rc.get("init_from_alpha") else {}),
+        seed=rc.get("seed"), fill_with=rc.get("sac", {}).get("fill_with", "uniform"),
+        # the precompile's wall time, and the first train call after it (its compile, if any)
+        precompile_s=(r.get("startup") or {}).get("precompile_s"), compile_s=r.get("compile_s"),
+        **({} if first else {"why": "the run never reached its target"}), **_src(r, p)))
   key = f"{name}_time_to_success_s"
   reached = [f for f in runs if f["value"] is not None]
   if reached:
     out[key] = min(reached, key=lambda f: _rank(name, f))
-    others = [dict(config=f["config"], value=f["value"], device=f["device"], file=f["file"])
-              for f in runs if f is not out[key]]
-    if others:
-      out[key]["other_published_runs"] = others
-  elif runs:
-    out[key] = runs[0]
+  elif runs:  # none reached it: an H100 run first where the target names one
+    out[key] = min(runs, key=lambda f: (_rank(name, {**f, "value": 0.0}), f["config"]))
   else:
-    out[key] = dict(value=None, why=f"no published run of {name} yet")
+    out[key] = dict(value=None, why=f"no published run of {name} yet" if not other else
+                    f"no published run did {name}'s task (not_the_task)")
+  others = [dict(config=f["config"], value=f["value"], device=f["device"], file=f["file"])
+            for f in runs if f is not out[key]]
+  if others:
+    out[key]["other_published_runs"] = others
+  if other:
+    out[key]["not_the_task"] = other
 
 
 def _mark_targets(out: dict) -> None:

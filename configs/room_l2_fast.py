@@ -4,9 +4,10 @@ target with room_l1_fast's small learner (64x64 networks, learning rates 1e-3, 5
 100,000 env steps once the training episodes succeed half the time, compiled in the background.
 
 The replay fill acts with the warm-started policy (a warm start's default), not the heuristic
-pusher. The first step of the fast chain room_l1_fast -> room_l2_fast -> room_l3_fast, whose
-last link is timed for issue 13's room_l3 target (see the README, "A minute to room_l1 on one
-GPU"); publish it with `python train.py --config room_l2_fast --set train.publish=True`.
+pusher. The first warm-started link of the fast chain room_l1_fast -> room_l2_fast ->
+room_l3_fast, whose last link was timed for issue 13's room_l3 target (see the README, "A
+minute to room_l1 on one GPU"); publish it with `python train.py --config room_l2_fast --set
+train.publish=True`.
 """
 
 from relay_mjx.training.config import room_fast_link

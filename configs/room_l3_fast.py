@@ -4,10 +4,11 @@ learning rates 1e-3, 512 envs, batch 512, 16 SGD steps per env step, the saved e
 temperature, evals every 100,000 env steps gated at 0.5, compiled in the background).
 
 room_l3 itself warm-starts from room_l2's 256x256 policy. Measured on one H100, this chain does
-not reach the target in a minute: seed 0 ended at 0.70 after 111 s and 2.43M env steps, seed 1
-was cut at 0.77 after 98 s (results/time_to_success_room_l3_fast_gpu.json), where room_l3 from
-the 256x256 policy reached 0.9 after 1.41M env steps. Kept as measured; timed with `python
-benchmarks/time_to_success.py --config room_l3_fast`.
+not reach the target in a minute: seed 0's last eval was 0.70 at 111 s and 2.43M env steps
+(its final eval 0.68), seed 1 was cut at 0.77 after 98 s
+(results/time_to_success_room_l3_fast_gpu.json), where room_l3 from the 256x256 policy reached
+0.9 after 1.41M env steps. Kept as measured; timed with `python benchmarks/time_to_success.py
+--config room_l3_fast`.
 """
 
 from relay_mjx.training.config import room_fast_link

@@ -540,3 +540,46 @@ def test_compile_flags_records_a_variant_xla_refuses_and_checks_its_input(tmp_pa
     with pytest.raises(SystemExit) as e:
       bench.main([*argv, "--out", str(tmp_path / "x.json")])
     assert said in str(e.value), (argv, e.value)
+
+
+def test_compile_flags_keeps_a_childs_result_compares_with_base_and_records_a_timeout(
+    tmp_path, monkeypatch):
+  """benchmarks/compile_flags.py's parent: a child's RESULT line is its record even when the
+  child then exits non-zero; a child with no RESULT line is an error saying so; each variant
+  is set against ``base``; a variant past --timeout-s is recorded as timed out and the next
+  one still runs."""
+  import subprocess
+  bench = _load("compile_flags")
+  res = dict(compile_s=10.0, median_call_s=0.5, median_eval_call_s=2.0, policy_checksum=1.0)
+
+  def done(rc, result=None, err=""):
+    out = "noise\n" + ("RESULT " + json.dumps(result) if result else "")
+    return subprocess.CompletedProcess([], rc, stdout=out, stderr=err)
+  base = bench._row("f0", done(0, res), 12.0)
+  fast = bench._row("f1", done(-6, dict(res, compile_s=4.0, median_call_s=1.0)), 6.0)
+  quiet = bench._row("f2", done(0, err="some log\nlast"), 1.0)
+  assert fast["returncode"] == -6 and fast["compile_s"] == 4.0  # kept despite the crash
+  assert quiet["error"][0] == "exited 0 but printed no RESULT line"
+  rows = dict(base=base, fast=fast, quiet=quiet)
+  bench._compare(rows)
+  assert (fast["compile_saved_s"], fast["call_time_ratio"], fast["eval_time_ratio"]) == (
+      6.0, 2.0, 1.0)
+  assert fast["same_numerics_as_base"] and base["compile_saved_s"] == 0.0
+  assert "compile_saved_s" not in quiet
+  calls, real_run = [], subprocess.run
+
+  def fake_run(argv, **kw):
+    if "--child" not in argv:  # provenance's git, say
+      return real_run(argv, **kw)
+    calls.append(kw["env"]["XLA_FLAGS"])
+    if len(calls) == 1:
+      raise subprocess.TimeoutExpired(argv, kw["timeout"])
+    return done(0, res)
+  monkeypatch.setattr(bench.subprocess, "run", fake_run)
+  out = tmp_path / "cf.json"
+  assert bench.main(["--variant", "slow=--a", "--variant", "base=--b", "--timeout-s", "7",
+                     "--out", str(out)]) == 0
+  r = json.loads(out.read_text())
+  assert calls == ["--a", "--b"]
+  assert r["variants"]["slow"]["error"] == "timed out after 7 s (--timeout-s)"
+  assert r["variants"]["base"]["compile_s"] == 10.0 and r["timeout_s"] == 7.0

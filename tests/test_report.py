@@ -653,8 +653,12 @@ def test_the_headline_time_is_the_fastest_published_run_of_the_task(tmp_path, mo
   res = tmp_path / "results"
   res.mkdir()
 
-  def run(config, t, device="NVIDIA H100 80GB HBM3"):
-    r = dict(config=dict(train=dict(target_success=0.9), init_from=""), compile_s=1.0,
+  def run(config, t, device="NVIDIA H100 80GB HBM3", target=0.9, init_from="", lesson=None):
+    lesson = lesson or {"room_l3": 3, "room_l3_fast": 3, "corridor_l2_noaff": 2}.get(config, 1)
+    r = dict(config=dict(train=dict(target_success=target), init_from=init_from,
+                         env=dict(lesson=lesson), curriculum=dict(lessons=[]), seed=0,
+                         sac=dict(fill_with="heuristic" if "fast" in config else "uniform")),
+             compile_s=1.0, startup=dict(precompile_s=20.0),
              first_success_at_target=None if t is None else dict(env_steps=1, wall_time_s=t),
              device=device, commit="c" * 40, command=f"train.py --config {config}")
     (res / f"{config}.json").write_text(json.dumps(r))
@@ -692,3 +696,24 @@ def test_the_headline_time_is_the_fastest_published_run_of_the_task(tmp_path, mo
   ps._published_time(out, "room_l1")
   assert out["room_l1_time_to_success_s"]["value"] is None
   assert "never reached" in out["room_l1_time_to_success_s"]["why"]
+  # what a run recorded decides whether it did the task: a lower target, a warm start
+  run("room_l1_fast", 10.0, target=0.5)
+  run("room_l1", 30.0, init_from="results/policies/room_l1")
+  out = {}
+  ps._published_time(out, "room_l1")
+  fig = out["room_l1_time_to_success_s"]
+  assert fig["value"] is None and "no published run did" in fig["why"], fig
+  assert {x["config"]: x["why"] for x in fig["not_the_task"]} == {
+      "room_l1_fast": "its target was 0.5",
+      "room_l1": "it was warm-started (results/policies/room_l1)"}
+  # room_l3's target is from a lesson-2 policy: the warm start's own record says its lesson
+  for d, lesson in (("l2", 2), ("l3", 3)):
+    (res / "policies" / d).mkdir(parents=True)
+    (res / "policies" / d / "relay_mjx.json").write_text(json.dumps(dict(lesson=lesson)))
+  run("room_l3", 90.0, init_from="results/policies/l2")
+  run("room_l3_fast", 50.0, init_from="results/policies/l3")
+  out = {}
+  ps._published_time(out, "room_l3")
+  fig = out["room_l3_time_to_success_s"]
+  assert (fig["value"], fig["config"], fig["precompile_s"]) == (90.0, "room_l3", 20.0), fig
+  assert fig["not_the_task"][0]["why"] == "it did not start from a lesson-2 policy"
