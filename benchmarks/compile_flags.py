@@ -85,8 +85,10 @@ def child(config: str, calls: int, sets: tuple[str, ...] = ()) -> dict:
   t = time.time()
   lowered.compile()
   compile_s = time.time() - t
-  # the fill: train calls until the replay holds min_replay_size (they learn nothing)
-  fill_calls = -(-int(cfg.sac.min_replay_size) // (n * int(cfg.sac.num_envs))) + 1
+  # the fill: the train calls whose steps fill the replay to the learner's `fill_rows` (they
+  # learn nothing), then one that learns (untimed)
+  fill_steps = -(-agent.fill_rows // (int(cfg.sac.num_envs) // agent.num_devices))
+  fill_calls = -(-fill_steps // n) + 1
   t = time.time()
   for _ in range(fill_calls):
     ts, es, bs, _ = agent.train_steps(ts, es, bs, n, fill)

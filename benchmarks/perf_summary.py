@@ -396,19 +396,17 @@ WARM_FROM_LESSON = {"room_l3": 2}
 
 
 def _warm_lesson(init_from: str | None) -> int | None:
-  """The lesson of a warm start's policy (its relay_mjx.json under results/policies/ or a run
-  dir's policy/), None if it names none or cannot be read."""
+  """The lesson of a warm start's policy (its marker, `policy.read_marker`: a directory under
+  results/policies/ or a run dir, relative to the repo), None if it names none or cannot be
+  read."""
   if not init_from:
     return None
-  root = os.path.join(RES, "..")
-  for d in (init_from, os.path.join(init_from, "policy")):
-    meta = os.path.join(d if os.path.isabs(d) else os.path.join(root, d), "relay_mjx.json")
-    try:
-      with open(meta, encoding="utf-8") as f:
-        return int(json.load(f)["lesson"])
-    except (OSError, ValueError, KeyError, TypeError):
-      continue
-  return None
+  from relay_mjx.agents.policy import read_marker
+  from relay_mjx.training.checkpoint import CheckpointError
+  try:
+    return int(read_marker(os.path.join(RES, "..", init_from))["lesson"])
+  except (CheckpointError, KeyError, TypeError, ValueError):
+    return None
 
 
 def _published_time(out: dict, name: str) -> None:
