@@ -61,6 +61,12 @@ def reproduce(command: str | None) -> str:
   return " ".join(out)
 
 
+def _ran_with(r: dict) -> str | None:
+  """A result's ``XLA_FLAGS``, which its command line does not show (they change what runs and
+  how fast: provenance records them), as a reproduce line's note."""
+  return f"(ran with `XLA_FLAGS={r['xla_flags']}`)" if r.get("xla_flags") else None
+
+
 def _reproduce_list(items: list[tuple]) -> str:
   """Under a table: one line per row (rows of one file share its line), naming the command
   (``(label, command)``, or ``(label, command, note)`` with a note after it)."""
@@ -118,7 +124,8 @@ def table() -> str:
     elif "success" in r:
       # a file named other than its result (another seed or override of it): named by its file
       title = r["name"] if name == f"{r['name']}.json" else os.path.splitext(name)[0]
-      again.append((title, r.get("command"), _warm_start_note(res, r), _profile_note(r)))
+      again.append((title, r.get("command"), _ran_with(r), _warm_start_note(res, r),
+                    _profile_note(r)))
       lo, hi = r["success_ci95"]
       lines.append(f"| {title}{_sampled(r)} | {r['success']:.3f} ({lo:.3f}-{hi:.3f}) | "
                    f"{PAPER_BY_RESULT.get(r['name'], '-')} | {r['episodes']} | "
@@ -200,7 +207,8 @@ def table() -> str:
     perf_again = [("`results/perf.json`", perf_r.get("command"))]
     for f in files:
       path = os.path.join(REPO, f)
-      perf_again.append((f"`{f}`", _load(path).get("command") if os.path.exists(path) else None))
+      rf = _load(path) if os.path.exists(path) else {}
+      perf_again.append((f"`{f}`", rf.get("command"), _ran_with(rf)))
     out += "\n\n" + _reproduce_list(perf_again)
   summ = os.path.join(res, "corridor_summary.json")
   if os.path.exists(summ):  # benchmarks/corridor_summary.py: corridor seeds and transfer

@@ -36,7 +36,8 @@ def test_table_copies_the_result_files(tmp_path, monkeypatch):
       "room_l9_seed1.json": dict(name="room_l9", success=0.25, success_ci95=[0.1, 0.4],
                                  episodes=16, env_steps=99, wall_time_s=4.0, device="cpu",
                                  commit="abc" * 5,
-                                 command="python train.py --config room_l9 --seed 1"),
+                                 command="python train.py --config room_l9 --seed 1",
+                                 xla_flags="--xla_gpu_autotune_level=0"),
       "room_l9_noisy.json": dict(name="room_l9_noisy", success=0.5, success_ci95=[0.4, 0.6],
                                  episodes=16, env_steps=1, wall_time_s=1.0, device="cpu",
                                  commit="abc" * 5, actions="sampled"),
@@ -51,7 +52,10 @@ def test_table_copies_the_result_files(tmp_path, monkeypatch):
   # another file of the same result (a seed of it): its own row name and reproduce line
   assert "| room_l9_seed1 | 0.250 (0.100-0.400) | - | 16 |" in text
   assert "- room_l9: `python train.py --config room_l9`" in text
-  assert "- room_l9_seed1: `python train.py --config room_l9 --seed 1`" in text
+  # with the XLA_FLAGS it ran with, which its command line does not show
+  assert ("- room_l9_seed1: `python train.py --config room_l9 --seed 1` (ran with "
+          "`XLA_FLAGS=--xla_gpu_autotune_level=0`)") in text
+  assert "- room_l9: `python train.py --config room_l9`\n" in text
   assert "old table" not in text and text.startswith("# title") and text.endswith("tail text\n")
 
 
