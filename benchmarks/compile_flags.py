@@ -1,7 +1,7 @@
 """What XLA's compile-time flags do to a config's train step: its compile and its run time.
 
     python benchmarks/compile_flags.py [--config room_l1_fast] [--variant NAME=FLAGS ...]
-        [--set KEY=VALUE ...] [--calls 5] [--timeout-s 300]
+        [--set KEY=VALUE ...] [--calls 5] [--no-eval] [--timeout-s 300]
         [--out results/compile_flags_<config>_<device>.json]
 
 The train step (`SAC.train_steps`: a whole env step and the SGD steps) is the critical path of
@@ -10,14 +10,19 @@ variant is one fresh process with ``XLA_FLAGS`` set to its flags and no persiste
 cache. It builds the config's envs and learner, lowers the train step on the real state and
 compiles it (timed apart), fills the replay, then times ``--calls`` learning calls (each
 ``train.steps_per_call`` steps; the first learning call is not timed), then an evaluation of
-``train.eval_episodes`` (its first call, compile included, and three more), and reads out a
+``train.eval_episodes`` (its first call, compile included, and three more; ``--no-eval`` skips
+it), and reads out a
 checksum of the policy parameters. A flag that shortens the compile but slows every call, or changes
 the numerics (the checksum), shows here before a time-to-success run pays for it. A variant
 whose flags XLA does not know fails on its own and is recorded as such, as is one stopped
 after ``--timeout-s`` or by Ctrl-C (the file is rewritten after every variant). The default variants
-(each with ``--xla_gpu_autotune_level=0``, the timed runs' setting):
+(each but ``autotune`` with ``--xla_gpu_autotune_level=0``, the timed runs' setting):
 
 - ``base``: that flag alone;
+- ``autotune``: no flags (XLA's defaults: GEMM autotuning on): a longer compile, and the call
+  time that autotuning buys;
+- ``no_triton``: ``--xla_gpu_enable_triton_gemm=false`` (GEMMs go to cuBLAS with its own
+  heuristics instead of Triton kernels compiled with an untuned default tiling);
 - ``O1``: ``--xla_backend_optimization_level=1`` (LLVM's optimisation level, 3 by default);
 - ``ptxas_O0``: ``--xla_gpu_disable_gpuasm_optimizations=true`` (ptxas without optimisations);
 - ``par16``: ``--xla_gpu_force_compilation_parallelism=16`` (LLVM module splits);
@@ -42,6 +47,8 @@ sys.path.insert(0, ROOT)
 BASE = "--xla_gpu_autotune_level=0"
 VARIANTS = {
     "base": BASE,
+    "autotune": "",
+    "no_triton": f"{BASE} --xla_gpu_enable_triton_gemm=false",
     "O1": f"{BASE} --xla_backend_optimization_level=1",
     "ptxas_O0": f"{BASE} --xla_gpu_disable_gpuasm_optimizations=true",
     "par16": f"{BASE} --xla_gpu_force_compilation_parallelism=16",
@@ -64,7 +71,7 @@ def parse_variants(items: list[str]) -> dict[str, str]:
   return out
 
 
-def child(config: str, calls: int, sets: tuple[str, ...] = ()) -> dict:
+def child(config: str, calls: int, sets: tuple[str, ...] = (), eval_: bool = True) -> dict:
   """One variant, in this process (its XLA_FLAGS already set): the measurements as a dict."""
   import jax
   import numpy as np
@@ -100,6 +107,17 @@ def child(config: str, calls: int, sets: tuple[str, ...] = ()) -> dict:
     ts, es, bs, _ = agent.train_steps(ts, es, bs, n, fill)
     jax.block_until_ready(ts)
     per_call.append(time.time() - t)
+  leaves = jax.tree.leaves(ts.policy_params)
+  checksum = float(sum(np.abs(np.asarray(x, np.float64)).sum() for x in leaves))
+  row = dict(build_s=round(build_s, 2), lower_s=round(lower_s, 2),
+             compile_s=round(compile_s, 2), fill_and_first_calls=fill_calls,
+             fill_and_first_calls_s=round(first_s, 2),
+             per_call_s=[round(x, 4) for x in per_call],
+             median_call_s=round(sorted(per_call)[len(per_call) // 2], 4),
+             env_steps_per_call=n * int(cfg.sac.num_envs),
+             policy_checksum=checksum, device=str(jax.devices()[0].device_kind))
+  if not eval_:
+    return row
   # an evaluation of eval_episodes after that training (the program every eval of a run
   # calls): its compile (in the background of a run with precompile_evals_later) and its call
   episodes = int(cfg.train.eval_episodes)
@@ -116,23 +134,14 @@ def child(config: str, calls: int, sets: tuple[str, ...] = ()) -> dict:
     t = time.time()
     ev = evaluate(2 + i)
     eval_calls.append(time.time() - t)
-  leaves = jax.tree.leaves(ts.policy_params)
-  checksum = float(sum(np.abs(np.asarray(x, np.float64)).sum() for x in leaves))
-  return dict(build_s=round(build_s, 2), lower_s=round(lower_s, 2),
-              compile_s=round(compile_s, 2), fill_and_first_calls=fill_calls,
-              fill_and_first_calls_s=round(first_s, 2),
-              per_call_s=[round(x, 4) for x in per_call],
-              median_call_s=round(sorted(per_call)[len(per_call) // 2], 4),
-              env_steps_per_call=n * int(cfg.sac.num_envs),
-              eval_episodes=episodes, eval_first_call_s=round(eval_first_s, 2),
+  return dict(row, eval_episodes=episodes, eval_first_call_s=round(eval_first_s, 2),
               eval_call_s=[round(x, 3) for x in eval_calls],
               median_eval_call_s=round(sorted(eval_calls)[1], 3),
               eval_mean_length=round(float(np.mean(ev["length"])), 1),
               # the rollout runs until its slowest episode ends: the steps its last call ran
               eval_steps_run=int(np.max(ev["length"])),
               eval_s_per_step=round(sorted(eval_calls)[1] / max(1, int(np.max(ev["length"]))),
-                                    5),
-              policy_checksum=checksum, device=str(jax.devices()[0].device_kind))
+                                    5))
 
 
 def _row(flags: str, p: subprocess.CompletedProcess, wall: float) -> dict:
@@ -161,7 +170,8 @@ def _compare(rows: dict) -> None:
     if "compile_s" in r and "compile_s" in base:
       r["compile_saved_s"] = round(base["compile_s"] - r["compile_s"], 2)
       r["call_time_ratio"] = round(r["median_call_s"] / base["median_call_s"], 3)
-      r["eval_time_ratio"] = round(r["median_eval_call_s"] / base["median_eval_call_s"], 3)
+      if "median_eval_call_s" in r and "median_eval_call_s" in base:
+        r["eval_time_ratio"] = round(r["median_eval_call_s"] / base["median_eval_call_s"], 3)
       r["same_numerics_as_base"] = r["policy_checksum"] == base["policy_checksum"]
 
 
@@ -171,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
   ap.add_argument("--variant", action="append", default=[],
                   help="NAME=FLAGS (repeatable); default: the variants in the docstring")
   ap.add_argument("--calls", type=int, default=5, help="timed learning calls per variant")
+  ap.add_argument("--no-eval", action="store_true",
+                  help="skip the evaluation (its compile and calls) in every variant")
   ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                   help="a config override for every variant (repeatable)")
   ap.add_argument("--timeout-s", type=float, default=300.0,
@@ -181,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
   if a.calls < 1:
     raise SystemExit(f"--calls {a.calls}: needs at least 1")
   if a.child:
-    print("RESULT " + json.dumps(child(a.config, a.calls, tuple(a.set))), flush=True)
+    print("RESULT " + json.dumps(child(a.config, a.calls, tuple(a.set), not a.no_eval)),
+          flush=True)
     return 0
   if a.timeout_s <= 0:
     raise SystemExit(f"--timeout-s {a.timeout_s}: must be > 0")
@@ -198,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     raise SystemExit(f"--set: {e}") from None
   variants = parse_variants(a.variant) if a.variant else VARIANTS
   cmd = (f"python benchmarks/compile_flags.py --config {a.config} --calls {a.calls}"
+         + (" --no-eval" if a.no_eval else "")
          + "".join(f" --set {shlex.quote(x)}" for x in a.set)
          + "".join(f" --variant {shlex.quote(f'{k}={v}')}" for k, v in variants.items()
                    if a.variant))
@@ -213,12 +227,14 @@ def main(argv: list[str] | None = None) -> int:
 
   def write():
     provenance.write_json(out, dict(name="compile_flags", config=a.config, calls=a.calls,
+                                    eval=not a.no_eval,
                                     overrides=list(a.set), timeout_s=a.timeout_s,
                                     variants=rows, **prov))
   for name, flags in variants.items():
     env["XLA_FLAGS"] = flags
     argv_child = [sys.executable, os.path.abspath(__file__), "--child", "--config", a.config,
-                  "--calls", str(a.calls), *(x for kv in a.set for x in ("--set", kv))]
+                  "--calls", str(a.calls), *(["--no-eval"] if a.no_eval else []),
+                  *(x for kv in a.set for x in ("--set", kv))]
     t = time.time()
     try:
       p = subprocess.run(argv_child, cwd=ROOT, env=env, capture_output=True, text=True,

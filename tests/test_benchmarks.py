@@ -583,3 +583,19 @@ def test_compile_flags_keeps_a_childs_result_compares_with_base_and_records_a_ti
   assert calls == ["--a", "--b"]
   assert r["variants"]["slow"]["error"] == "timed out after 7 s (--timeout-s)"
   assert r["variants"]["base"]["compile_s"] == 10.0 and r["timeout_s"] == 7.0
+  # --no-eval reaches every child; rows without an eval are compared on the rest
+  argvs = []
+
+  def no_eval_run(argv, **kw):
+    if "--child" not in argv:
+      return real_run(argv, **kw)
+    argvs.append(argv)
+    return done(0, {k: v for k, v in res.items() if k != "median_eval_call_s"})
+  monkeypatch.setattr(bench.subprocess, "run", no_eval_run)
+  assert bench.main(["--variant", "base=--b", "--variant", "o=--c", "--no-eval",
+                     "--out", str(out)]) == 0
+  r = json.loads(out.read_text())
+  assert all("--no-eval" in a for a in argvs) and len(argvs) == 2
+  assert r["eval"] is False and "--no-eval" in r["command"]
+  assert r["variants"]["o"]["call_time_ratio"] == 1.0
+  assert "eval_time_ratio" not in r["variants"]["o"]
