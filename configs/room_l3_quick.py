@@ -1,0 +1,23 @@
+"""Room Pushing, lesson 3, warm-started from room_l2's published 256x256 policy, sized for a
+minute to a confirmed 0.9 on one GPU.
+
+room_l3's env, target and networks with learning rates 1e-3, the saved entropy temperature
+(`init_from_alpha`), and evals every 200,000 env steps that run only once the training episodes
+succeed 0.85 of the time (`train.eval_gate`), compiled in the background. These are the
+settings of room_l3's fastest timed runs on one H100 (seed 0, compiles included, an empty
+compile cache): 79.7 s with evals every 100,000 steps gated at 0.5
+(results/time_to_success_room_l3_gpu_s34_alpha.json), and the same training with these evals in
+83.3 s on a host that compiled slower (results/time_to_success_room_l3_gpu_s38_sweep.json).
+room_l3_fast (the 64x64 chain) did not reach 0.9 in that time.
+"""
+
+from relay_mjx.training.config import train_config
+
+
+def get_config():
+  c = train_config("room_l3_quick", "room", lesson=3)
+  c.sac.update(learning_rate=1e-3, alpha_learning_rate=1e-3)
+  c.train.update(eval_every=200_000, eval_gate=0.85, precompile_evals_later=True)
+  c.init_from = "results/policies/room_l2"
+  c.init_from_alpha = True
+  return c
