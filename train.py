@@ -67,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
   if not args.distributed and (args.coordinator or args.num_processes is not None
                                or args.process_id is not None):
     p.error("--coordinator/--num-processes/--process-id need --distributed")
+  from relay_mjx import xla_flags
+  xla_flags.apply_defaults()  # before jax starts its backend, which reads XLA_FLAGS
   import jax
   if args.distributed:  # before anything touches a device
     jax.distributed.initialize(coordinator_address=args.coordinator,

@@ -11,18 +11,21 @@ cache. It builds the config's envs and learner, lowers the train step on the rea
 compiles it (timed apart), fills the replay, then times ``--calls`` learning calls (each
 ``train.steps_per_call`` steps; the first learning call is not timed), then an evaluation of
 ``train.eval_episodes`` (its first call, compile included, and three more; ``--no-eval`` skips
-it), and reads out a
-checksum of the policy parameters. A flag that shortens the compile but slows every call, or changes
-the numerics (the checksum), shows here before a time-to-success run pays for it. A variant
-whose flags XLA does not know fails on its own and is recorded as such, as is one stopped
-after ``--timeout-s`` or by Ctrl-C (the file is rewritten after every variant). The default variants
-(each but ``autotune`` with ``--xla_gpu_autotune_level=0``, the timed runs' setting):
+it), and reads out a checksum of the policy parameters. A flag that shortens the compile but
+slows every call, or changes the numerics (the checksum), shows here before a time-to-success
+run pays for it. A variant whose flags XLA does not know fails on its own and is recorded as
+such, as is one stopped after ``--timeout-s`` or by Ctrl-C (the file is rewritten after every
+variant). A variant's flags are exactly its own: the tools' defaults (`relay_mjx.xla_flags`)
+are not added. The default variants (each but the two ``autotune`` ones with
+``--xla_gpu_autotune_level=0``, the setting of the timed runs before session 39):
 
 - ``base``: that flag alone;
-- ``autotune``: no flags (XLA's defaults: GEMM autotuning on): a longer compile, and the call
-  time that autotuning buys;
+- ``autotune``: no flags (XLA's defaults: GEMM autotuning on): what autotuning costs in
+  compile time and buys in call time;
 - ``no_triton``: ``--xla_gpu_enable_triton_gemm=false`` (GEMMs go to cuBLAS with its own
   heuristics instead of Triton kernels compiled with an untuned default tiling);
+- ``autotune_no_triton``: that flag alone, autotuning on: the tools' default
+  (`relay_mjx.xla_flags`);
 - ``O1``: ``--xla_backend_optimization_level=1`` (LLVM's optimisation level, 3 by default);
 - ``ptxas_O0``: ``--xla_gpu_disable_gpuasm_optimizations=true`` (ptxas without optimisations);
 - ``par16``: ``--xla_gpu_force_compilation_parallelism=16`` (LLVM module splits);
@@ -49,6 +52,7 @@ VARIANTS = {
     "base": BASE,
     "autotune": "",
     "no_triton": f"{BASE} --xla_gpu_enable_triton_gemm=false",
+    "autotune_no_triton": "--xla_gpu_enable_triton_gemm=false",
     "O1": f"{BASE} --xla_backend_optimization_level=1",
     "ptxas_O0": f"{BASE} --xla_gpu_disable_gpuasm_optimizations=true",
     "par16": f"{BASE} --xla_gpu_force_compilation_parallelism=16",

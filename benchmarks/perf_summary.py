@@ -470,6 +470,39 @@ def _published_time(out: dict, name: str) -> None:
     out[key]["not_the_task"] = other
 
 
+def _flag_sets(out: dict) -> None:
+  """``xla_flag_sets``: per GPU run of benchmarks/compile_flags.py (each variant its own
+  process, no compile cache), each XLA flag set's train-step compile and call time, and what
+  they cost one run of the task together: ``compile_s + calls x median_call_s``, where
+  ``calls`` is the train calls the task's headline run (``<task>_time_to_success_s``, a
+  published run: call after `_published_time`) took to its target. The least of them is
+  ``best``. A variant that failed is listed with its error."""
+  for path in sorted(glob.glob(os.path.join(RES, "compile_flags_*_gpu*.json"))):
+    r, p = _load(os.path.basename(path))
+    config, variants = r.get("config"), r.get("variants") or {}
+    head = out.get(f"{_task(config)}_time_to_success_s") or {}
+    run = _load(os.path.basename(head["file"]))[0] if head.get("file") else {}
+    first = (run or {}).get("first_success_at_target") or {}
+    per_call = next((v["env_steps_per_call"] for v in variants.values()
+                     if "env_steps_per_call" in v), None)
+    calls = (-(-int(first["env_steps"]) // int(per_call))
+             if first.get("env_steps") and per_call else None)
+    rows = {}
+    for name, v in variants.items():
+      if "compile_s" not in v:
+        rows[name] = dict(flags=v.get("flags"), error=v.get("error"))
+        continue
+      rows[name] = dict(flags=v["flags"], compile_s=v["compile_s"],
+                        median_call_s=v["median_call_s"],
+                        compile_plus_calls_s=(None if calls is None else
+                                              round(v["compile_s"] + calls * v["median_call_s"], 1)))
+    timed = {k: v for k, v in rows.items() if v.get("compile_plus_calls_s") is not None}
+    out.setdefault("xla_flag_sets", []).append(dict(
+        config=config, calls=calls, calls_from=head.get("file"), variants=rows,
+        best=min(timed, key=lambda k: timed[k]["compile_plus_calls_s"]) if timed else None,
+        **_src(r, p)))
+
+
 def _mark_targets(out: dict) -> None:
   """Each target figure gets its target and whether it was met (null: not measured, or
   measured on another card than the target names)."""
@@ -522,6 +555,7 @@ def main() -> int:
             **_src(r, p))
   for name in ("room_l1", "room_l3", "corridor_l2"):
     _published_time(out, name)
+  _flag_sets(out)
   scal = _sac_scaling()
   if scal:
     out["sac_sps_by_num_envs"] = scal

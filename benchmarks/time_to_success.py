@@ -51,7 +51,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from relay_mjx import compile_cache, provenance  # noqa: E402
+from relay_mjx import compile_cache, provenance, xla_flags  # noqa: E402
 
 
 def parse_sweep(items: list[str]) -> list[tuple[str, list[str]]]:
@@ -415,6 +415,8 @@ def main(argv=None) -> dict[str, Any]:
   # this process only starts the training processes and records the device: it must not take
   # the GPU's memory from them (JAX preallocates most of it when it first starts a backend)
   os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+  # train.py's XLA flags, here too: the file's provenance records what its points ran with
+  xla_flags.apply_defaults()
   from env_throughput import platform_name
   out = a.out or os.path.join(ROOT, "results",
                               f"time_to_success_{a.config}_{platform_name()}"

@@ -195,8 +195,9 @@ def main(argv=None) -> int:
   a = p.parse_args(argv)
   if a.episodes < 1:
     p.error("--episodes must be at least 1")
-  from relay_mjx import compile_cache
+  from relay_mjx import compile_cache, xla_flags
   from relay_mjx.training.checkpoint import CheckpointError, quiet_orbax
+  xla_flags.apply_defaults()
   compile_cache.enable()
   try:
     with quiet_orbax():  # a corrupt policy: one line below, not orbax's tracebacks

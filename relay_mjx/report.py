@@ -190,8 +190,8 @@ def table() -> str:
       perf.append(f"| {key} | {shown} | {f.get('target', '-')} | {met} | {f.get('device', '-')} "
                   f"| {_commit(f) if f.get('commit') else '-'} | `{f.get('file', '-')}` |")
     out += "\n\n" + "\n".join(perf)
-    out += "".join("\n\n" + t for t in (_backend_throughput_table(figs), _sweep_tables(figs))
-                   if t)
+    out += "".join("\n\n" + t for t in (_backend_throughput_table(figs), _flag_sets_table(figs),
+                                          _sweep_tables(figs)) if t)
     w = scaling_sweep(figs)
     if w is not None and os.path.exists(os.path.join(res, SCALING_PNG)):  # main drew it
       out += (f"\n\n![Time to a confirmed success against the number of parallel envs]"
@@ -367,6 +367,33 @@ def _backend_throughput_table(figs) -> str:
         for c in cells)
         + f" | {b.get('device', '-')} | `{b['file']}` |")
   return "Physics steps/s by backend and batch (`results/perf.json`):\n\n" + "\n".join(lines)
+
+
+def _flag_sets_table(figs) -> str:
+  """perf.json's ``xla_flag_sets``: each probe's flag sets, their train-step compile and call
+  time, and the two together over the calls of the task's headline run."""
+  probes = figs.get("xla_flag_sets") or []
+  if not probes:
+    return ""
+  lines = ["| config | flag set | `XLA_FLAGS` | compile (s) | call (s) | compile + calls (s) "
+           "| device | file |", "|---|---|---|---|---|---|---|---|"]
+  for pr in probes:
+    for name, v in pr["variants"].items():
+      both = v.get("compile_plus_calls_s")
+      timed = sum(x.get("compile_plus_calls_s") is not None for x in pr["variants"].values())
+      least = name == pr["best"] and timed > 1
+      shown = ("-" if both is None else f"{both:.1f}") + (" (least)" if least else "")
+      cells = ([f"{v['compile_s']:.1f}", f"{v['median_call_s']:.3f}", shown]
+               if "compile_s" in v else ["failed: " + ("; ".join(v["error"]) if isinstance(
+                   v.get("error"), list) else str(v.get("error"))), "-", "-"])
+      lines.append(f"| {pr['config']} | {name} | `{v.get('flags') or '(none)'}` | "
+                   + " | ".join(cells) + f" | {pr.get('device', '-')} | `{pr['file']}` |")
+  calls = "; ".join(dict.fromkeys(f"{pr['config']}: {pr['calls']} calls (`{pr['calls_from']}`)"
+                                  for pr in probes if pr.get("calls")))
+  return ("XLA flag sets on a train step (`results/perf.json`'s `xla_flag_sets`, from "
+          "`benchmarks/compile_flags.py`: a fresh process per set, no compile cache; a call is "
+          "`train.steps_per_call` steps; compile + calls counts the calls the task's headline "
+          f"run took to its target: {calls or 'none yet'}):\n\n" + "\n".join(lines))
 
 
 def _sweep_tables(figs) -> str:

@@ -721,3 +721,36 @@ def test_the_headline_time_is_the_fastest_published_run_of_the_task(tmp_path, mo
   fig = out["room_l3_time_to_success_s"]
   assert (fig["value"], fig["config"], fig["precompile_s"]) == (90.0, "room_l3", 20.0), fig
   assert fig["not_the_task"][0]["why"] == "it did not start from a lesson-2 policy"
+
+
+def test_xla_flag_sets_add_each_compile_to_the_headline_runs_calls(tmp_path, monkeypatch):
+  """perf_summary's ``xla_flag_sets``: per compile-flags probe, each flag set's compile plus
+  its call time over the train calls the task's headline run took (rounded up), the least of
+  them named; a failed set is listed with its error; the README's table shows them."""
+  ps = _perf_summary()
+  res = tmp_path / "results"
+  res.mkdir()
+  (res / "room_l1_fast.json").write_text(json.dumps(dict(
+      first_success_at_target=dict(env_steps=250, wall_time_s=40.0))))
+  row = lambda c, t: dict(flags=f"--f{c}", compile_s=c, median_call_s=t, env_steps_per_call=100)
+  (res / "compile_flags_room_l1_fast_gpu_x.json").write_text(json.dumps(dict(
+      config="room_l1_fast", device="NVIDIA H200", commit="c" * 40, command="cf",
+      variants=dict(slow_compile=row(20.0, 1.0), slow_calls=row(10.0, 4.0),
+                    bad=dict(flags="--nope", error=["Unknown flag --nope"])))))
+  monkeypatch.setattr(ps, "RES", str(res))
+  out = dict(room_l1_time_to_success_s=dict(value=40.0, file="results/room_l1_fast.json"))
+  ps._flag_sets(out)
+  (fs,) = out["xla_flag_sets"]
+  assert fs["calls"] == 3 and fs["calls_from"] == "results/room_l1_fast.json"  # 250 / 100
+  v = fs["variants"]
+  assert (v["slow_compile"]["compile_plus_calls_s"], v["slow_calls"]["compile_plus_calls_s"]) \
+      == (23.0, 22.0)
+  assert fs["best"] == "slow_calls" and v["bad"]["error"] == ["Unknown flag --nope"]
+  # without a headline run of the task: the sets, but no sum and no least
+  out = {}
+  ps._flag_sets(out)
+  assert out["xla_flag_sets"][0]["calls"] is None and out["xla_flag_sets"][0]["best"] is None
+  text = report._flag_sets_table(dict(xla_flag_sets=[fs]))
+  assert "| room_l1_fast | slow_calls | `--f10.0` | 10.0 | 4.000 | 22.0 (least) |" in text, text
+  assert "| room_l1_fast | slow_compile | `--f20.0` | 20.0 | 1.000 | 23.0 |" in text
+  assert "| failed: Unknown flag --nope | - | - |" in text and "room_l1_fast: 3 calls" in text

@@ -117,7 +117,8 @@ def main(argv=None) -> int:
     p.error("--resume needs --out (the report to continue)")
   if a.patience is not None and a.patience < 0:
     p.error("--patience must be at least 0 (0: a parcel waits at a zone for ever)")
-  from relay_mjx import compile_cache, provenance
+  from relay_mjx import compile_cache, provenance, xla_flags
+  xla_flags.apply_defaults()
   compile_cache.enable()
   from relay_mjx.maps.layout import MapError, load_map
   from relay_mjx.relay.route import NoRelay, derive_route
