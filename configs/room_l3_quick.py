@@ -9,6 +9,11 @@ compile cache): 79.7 s with evals every 100,000 steps gated at 0.5
 (results/time_to_success_room_l3_gpu_s34_alpha.json), and the same training with these evals in
 83.3 s on a host that compiled slower (results/time_to_success_room_l3_gpu_s38_sweep.json).
 room_l3_fast (the 64x64 chain) did not reach 0.9 in that time.
+
+Published from an empty compile cache on one H200 (results/room_l3_quick.json): confirmed at
+0.902 after 85.8 s and 1.61M env steps; seed 1 timed with benchmarks/time_to_success.py:
+98.6 s and 2.41M env steps (results/time_to_success_room_l3_quick_gpu.json). Not a minute:
+see the README, "Training runs".
 """
 
 from relay_mjx.training.config import train_config
