@@ -117,6 +117,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
   p.add_argument("--seed", type=int, default=None)
   p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
   a = p.parse_args(argv)
+  from relay_mjx import xla_flags
+  xla_flags.apply_defaults()  # train.py's XLA flags: the two learners compared at equal flags
   import jax
   from relay_mjx import compile_cache
   from relay_mjx.envs.wrappers import TrainingEnv

@@ -23,9 +23,9 @@ are not added. The default variants (each but the two ``autotune`` ones with
 - ``autotune``: no flags (XLA's defaults: GEMM autotuning on): what autotuning costs in
   compile time and buys in call time;
 - ``no_triton``: ``--xla_gpu_enable_triton_gemm=false`` (GEMMs go to cuBLAS with its own
-  heuristics instead of Triton kernels compiled with an untuned default tiling);
-- ``autotune_no_triton``: that flag alone, autotuning on: the tools' default
-  (`relay_mjx.xla_flags`);
+  heuristics instead of Triton kernels compiled with an untuned default tiling): the tools'
+  default (`relay_mjx.xla_flags`);
+- ``autotune_no_triton``: that flag alone, autotuning on;
 - ``O1``: ``--xla_backend_optimization_level=1`` (LLVM's optimisation level, 3 by default);
 - ``ptxas_O0``: ``--xla_gpu_disable_gpuasm_optimizations=true`` (ptxas without optimisations);
 - ``par16``: ``--xla_gpu_force_compilation_parallelism=16`` (LLVM module splits);

@@ -480,13 +480,20 @@ def _flag_sets(out: dict) -> None:
   for path in sorted(glob.glob(os.path.join(RES, "compile_flags_*_gpu*.json"))):
     r, p = _load(os.path.basename(path))
     config, variants = r.get("config"), r.get("variants") or {}
+    if not isinstance(config, str) or not isinstance(variants, dict):
+      continue  # not a compile-flags result
     head = out.get(f"{_task(config)}_time_to_success_s") or {}
-    run = _load(os.path.basename(head["file"]))[0] if head.get("file") else {}
-    first = (run or {}).get("first_success_at_target") or {}
+    run = (_load(os.path.basename(head["file"]))[0] or {}) if head.get("file") else {}
+    first = run.get("first_success_at_target") or {}
     per_call = next((v["env_steps_per_call"] for v in variants.values()
                      if "env_steps_per_call" in v), None)
+    # the headline run's own call: its envs times its steps per call (a probe of other
+    # settings times other calls: no sum)
+    rc = run.get("config") if isinstance(run.get("config"), dict) else {}
+    head_call = ((rc.get("sac") or {}).get("num_envs", 0)
+                 * (rc.get("train") or {}).get("steps_per_call", 0))
     calls = (-(-int(first["env_steps"]) // int(per_call))
-             if first.get("env_steps") and per_call else None)
+             if first.get("env_steps") and per_call and head_call == per_call else None)
     rows = {}
     for name, v in variants.items():
       if "compile_s" not in v:
@@ -497,8 +504,11 @@ def _flag_sets(out: dict) -> None:
                         compile_plus_calls_s=(None if calls is None else
                                               round(v["compile_s"] + calls * v["median_call_s"], 1)))
     timed = {k: v for k, v in rows.items() if v.get("compile_plus_calls_s") is not None}
+    why = ({} if calls is not None or not first.get("env_steps") or not per_call else
+           {"calls_why": f"the headline run's calls were {head_call} env steps, the probe's "
+                         f"{per_call}"})
     out.setdefault("xla_flag_sets", []).append(dict(
-        config=config, calls=calls, calls_from=head.get("file"), variants=rows,
+        config=config, calls=calls, calls_from=head.get("file"), **why, variants=rows,
         best=min(timed, key=lambda k: timed[k]["compile_plus_calls_s"]) if timed else None,
         **_src(r, p)))
 

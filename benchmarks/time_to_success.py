@@ -415,8 +415,11 @@ def main(argv=None) -> dict[str, Any]:
   # this process only starts the training processes and records the device: it must not take
   # the GPU's memory from them (JAX preallocates most of it when it first starts a backend)
   os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
-  # train.py's XLA flags, here too: the file's provenance records what its points ran with
-  xla_flags.apply_defaults()
+  # train.py's XLA flags, for every training process (Brax's too: equal flags) and in this
+  # file's provenance, which records what its points ran with
+  xla_flags.apply_defaults(CHILD_ENV)
+  if "XLA_FLAGS" in CHILD_ENV:
+    os.environ["XLA_FLAGS"] = CHILD_ENV["XLA_FLAGS"]
   from env_throughput import platform_name
   out = a.out or os.path.join(ROOT, "results",
                               f"time_to_success_{a.config}_{platform_name()}"

@@ -1,5 +1,6 @@
-"""Room Pushing, lesson 3, warm-started from room_l2's published 256x256 policy, sized for a
-minute to a confirmed 0.9 on one GPU.
+"""Room Pushing, lesson 3, from room_l2's 256x256 policy with room_l3's fastest timed settings.
+
+Warm-started from room_l2's published policy; 86-99 s to a confirmed 0.9 on one H200 (below).
 
 room_l3's env, target and networks with learning rates 1e-3, the saved entropy temperature
 (`init_from_alpha`), and evals every 200,000 env steps that run only once the training episodes

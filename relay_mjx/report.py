@@ -63,8 +63,20 @@ def reproduce(command: str | None) -> str:
 
 def _ran_with(r: dict) -> str | None:
   """A result's ``XLA_FLAGS``, which its command line does not show (they change what runs and
-  how fast: provenance records them), as a reproduce line's note."""
-  return f"(ran with `XLA_FLAGS={r['xla_flags']}`)" if r.get("xla_flags") else None
+  how fast: provenance records them), as a reproduce line's note. A GPU result whose flags lack
+  one of the tools' defaults (`relay_mjx.xla_flags`: it ran before them, or without them) says
+  how to rerun it as it ran: the tools would add them."""
+  from relay_mjx import xla_flags
+  flags = r.get("xla_flags") or ""
+  gpu = "nvidia" in str(r.get("device", "")).lower()
+  own = {f.split("=", 1)[0] for f in flags.split()}
+  lacks = gpu and (r.get("xla_defaults") != "off"
+                   and any(d.split("=", 1)[0] not in own for d in xla_flags.DEFAULTS))
+  said = f"ran with `XLA_FLAGS={flags}`" if flags else ("ran with no `XLA_FLAGS`" if lacks else "")
+  if lacks:
+    added = " ".join(f"`{d}`" for d in xla_flags.DEFAULTS if d.split("=", 1)[0] not in own)
+    said += f"; rerun it with `{xla_flags.ENV}=off`: the tools now add {added}"
+  return f"({said})" if said else None
 
 
 def _reproduce_list(items: list[tuple]) -> str:
@@ -383,9 +395,12 @@ def _flag_sets_table(figs) -> str:
       timed = sum(x.get("compile_plus_calls_s") is not None for x in pr["variants"].values())
       least = name == pr["best"] and timed > 1
       shown = ("-" if both is None else f"{both:.1f}") + (" (least)" if least else "")
+      err = v.get("error")
+      cut = isinstance(err, str) and err.startswith(("interrupted", "timed out"))
+      said = "; ".join(err) if isinstance(err, list) else str(err)
       cells = ([f"{v['compile_s']:.1f}", f"{v['median_call_s']:.3f}", shown]
-               if "compile_s" in v else ["failed: " + ("; ".join(v["error"]) if isinstance(
-                   v.get("error"), list) else str(v.get("error"))), "-", "-"])
+               if "compile_s" in v else
+               [("not measured: " if cut else "failed: ") + said, "-", "-"])
       lines.append(f"| {pr['config']} | {name} | `{v.get('flags') or '(none)'}` | "
                    + " | ".join(cells) + f" | {pr.get('device', '-')} | `{pr['file']}` |")
   calls = "; ".join(dict.fromkeys(f"{pr['config']}: {pr['calls']} calls (`{pr['calls_from']}`)"

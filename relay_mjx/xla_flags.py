@@ -1,38 +1,47 @@
-"""The XLA flags the training tools run with on a GPU, unless the user's ``XLA_FLAGS`` says
+"""The XLA flags the command-line tools run with on a GPU, unless the user's ``XLA_FLAGS`` says
 otherwise.
 
 `apply_defaults` appends each flag of `DEFAULTS` whose name ``XLA_FLAGS`` does not already set
-(the user's own value of a flag always wins), and does nothing when
-``RELAY_MJX_XLA_DEFAULTS=off``. jax reads ``XLA_FLAGS`` when its backend starts, so it must run
-before the first computation (train.py, ``python -m relay_mjx.evaluate``, ``python -m
-relay_mjx.relay`` and benchmarks/time_to_success.py call it first thing);
-the flags then reach the result files' provenance (``xla_flags``) and the reproduce lines of the
-README. The CPU backend ignores ``--xla_gpu_*`` flags.
+(the user's own value of a flag always wins). It does nothing when
+``RELAY_MJX_XLA_DEFAULTS=off``, when ``XLA_FLAGS`` names a flag file (a value that does not start
+with ``-``, which XLA reads as a path), or once jax's backend has started (it reads ``XLA_FLAGS``
+then, so a flag added later would be recorded but never applied). train.py,
+``python -m relay_mjx.evaluate``, ``python -m relay_mjx.relay`` and
+benchmarks/time_to_success.py (for its training processes, ours and Brax's alike) call it before
+anything starts the backend; the flags then reach the result files' provenance (``xla_flags``)
+and the README's reproduce lines. The CPU backend ignores ``--xla_gpu_*`` flags.
 
 Why these: `benchmarks/compile_flags.py` ran room_l3's train step (256x256 networks) and
 room_l1_fast's (64x64) under four flag sets on one H200, each in a fresh process with no compile
 cache (results/compile_flags_room_l3_gpu_autotune.json,
-results/compile_flags_room_l1_fast_gpu_autotune.json; README, "XLA flags"):
+results/compile_flags_room_l1_fast_gpu_autotune.json; the README's "XLA flags" and its table
+"XLA flag sets"):
 
 - ``--xla_gpu_enable_triton_gemm=false`` sends the matmuls to cuBLAS instead of Triton kernels
-  that XLA generates and compiles per fusion: the train step compiles several seconds faster.
-- GEMM autotuning stays on (XLA's default). The timed runs before this turned it off
-  (``--xla_gpu_autotune_level=0``) to save compile time; on these steps it saved none, and
-  room_l3's train calls ran slower without it.
+  that XLA generates and compiles per fusion (without autotuning, with an untuned default
+  tiling). With cuBLAS the train steps compiled 4-6 s faster; room_l3's calls ran faster and
+  room_l1_fast's slower, and compile plus calls over the task's headline run came out ahead on
+  both (perf.json's ``xla_flag_sets``).
+- ``--xla_gpu_autotune_level=0`` (no GEMM autotuning), the setting of the timed GPU runs since
+  session 30: it cut that session's room_l1 precompile from 61.3 to 56.4 s, and with it a run
+  took the same learning path on two machines (results/logs/gpu_s30/README.md); the autotuner
+  picks kernels by timing them, which can change the numerics from one process to the next.
+  With Triton off, autotuning made the calls only 4-5% faster on these steps.
 
-perf.json's ``xla_flag_sets`` adds each set's compile to the calls of the task's headline run
-(``compile_plus_calls_s``). This default comes near the least on both configs
-and well under ``--xla_gpu_autotune_level=0`` on room_l3. Each figure is one process on
-one host: compiles of one step on one card type have ranged 14-27 s between hosts.
+XLA's own defaults (autotuning on, Triton on) ran room_l3's calls fastest of all, at a longer
+compile: for a long run of a 256x256 config, ``RELAY_MJX_XLA_DEFAULTS=off`` with no
+``XLA_FLAGS`` may finish sooner. Each figure is one process on one host; compiles of one train
+step have differed by up to 2x between hosts of one card type (README, "Training runs").
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import MutableMapping
 
 ENV = "RELAY_MJX_XLA_DEFAULTS"
-DEFAULTS = ("--xla_gpu_enable_triton_gemm=false",)
+DEFAULTS = ("--xla_gpu_autotune_level=0", "--xla_gpu_enable_triton_gemm=false")
 
 
 def _name(flag: str) -> str:
@@ -41,24 +50,36 @@ def _name(flag: str) -> str:
 
 def with_defaults(flags: str, defaults: tuple[str, ...] | None = None) -> str:
   """``flags`` (an ``XLA_FLAGS`` value) plus each of ``defaults`` (`DEFAULTS`) whose name it
-  does not set."""
+  does not set; a flag file's path (not starting with ``-``) is returned as it is."""
   defaults = DEFAULTS if defaults is None else defaults
+  if flags.strip() and not flags.strip().startswith("-"):
+    return flags
   have = {_name(f) for f in flags.split()}
   extra = [d for d in defaults if _name(d) not in have]
   return " ".join([flags.strip(), *extra]).strip()
 
 
+def _backend_started() -> bool:
+  if "jax" not in sys.modules:
+    return False
+  from jax._src import xla_bridge
+  return bool(xla_bridge.backends_are_initialized())
+
+
 def apply_defaults(environ: MutableMapping[str, str] | None = None) -> list[str]:
   """Adds `DEFAULTS` to ``environ["XLA_FLAGS"]`` (``os.environ`` by default) as
-  `with_defaults` does, unless ``environ[ENV]`` is ``off``; -> the flags it added."""
-  environ = os.environ if environ is None else environ
+  `with_defaults` does, unless ``environ[ENV]`` is ``off`` or (for ``os.environ``) jax's
+  backend has started; -> the flags it added."""
+  own = environ is None
+  environ = os.environ if own else environ
   setting = environ.get(ENV, "").strip().lower()
-  if setting == "off":
-    return []
-  if setting not in ("", "on"):
+  if setting not in ("", "on", "off"):
     raise SystemExit(f"{ENV}={environ[ENV]!r}: must be 'on' (the default) or 'off'")
+  if setting == "off" or (own and _backend_started()):
+    return []
   before = environ.get("XLA_FLAGS", "")
   after = with_defaults(before)
-  if after != before.strip():
-    environ["XLA_FLAGS"] = after
+  if after == before or after == before.strip():
+    return []
+  environ["XLA_FLAGS"] = after
   return after.split()[len(before.split()):]

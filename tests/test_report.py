@@ -730,13 +730,16 @@ def test_xla_flag_sets_add_each_compile_to_the_headline_runs_calls(tmp_path, mon
   ps = _perf_summary()
   res = tmp_path / "results"
   res.mkdir()
-  (res / "room_l1_fast.json").write_text(json.dumps(dict(
-      first_success_at_target=dict(env_steps=250, wall_time_s=40.0))))
+  head = lambda n: dict(first_success_at_target=dict(env_steps=250, wall_time_s=40.0),
+                       config=dict(sac=dict(num_envs=n), train=dict(steps_per_call=10)))
+  (res / "room_l1_fast.json").write_text(json.dumps(head(10)))
+  (res / "compile_flags_odd_gpu.json").write_text(json.dumps(dict(name="something else")))
   row = lambda c, t: dict(flags=f"--f{c}", compile_s=c, median_call_s=t, env_steps_per_call=100)
   (res / "compile_flags_room_l1_fast_gpu_x.json").write_text(json.dumps(dict(
       config="room_l1_fast", device="NVIDIA H200", commit="c" * 40, command="cf",
       variants=dict(slow_compile=row(20.0, 1.0), slow_calls=row(10.0, 4.0),
-                    bad=dict(flags="--nope", error=["Unknown flag --nope"])))))
+                    bad=dict(flags="--nope", error=["Unknown flag --nope"]),
+                    cut=dict(flags="--c", error="interrupted after 60 s")))))
   monkeypatch.setattr(ps, "RES", str(res))
   out = dict(room_l1_time_to_success_s=dict(value=40.0, file="results/room_l1_fast.json"))
   ps._flag_sets(out)
@@ -750,7 +753,35 @@ def test_xla_flag_sets_add_each_compile_to_the_headline_runs_calls(tmp_path, mon
   out = {}
   ps._flag_sets(out)
   assert out["xla_flag_sets"][0]["calls"] is None and out["xla_flag_sets"][0]["best"] is None
+  # a headline run of other calls (20 envs x 10 steps) than the probe's (100): no sum, and why
+  (res / "room_l1_fast.json").write_text(json.dumps(head(20)))
+  out = dict(room_l1_time_to_success_s=dict(value=40.0, file="results/room_l1_fast.json"))
+  ps._flag_sets(out)
+  (other,) = out["xla_flag_sets"]  # the file that is no probe's was skipped
+  assert other["calls"] is None and other["best"] is None
+  assert other["calls_why"] == "the headline run's calls were 200 env steps, the probe's 100"
   text = report._flag_sets_table(dict(xla_flag_sets=[fs]))
   assert "| room_l1_fast | slow_calls | `--f10.0` | 10.0 | 4.000 | 22.0 (least) |" in text, text
   assert "| room_l1_fast | slow_compile | `--f20.0` | 20.0 | 1.000 | 23.0 |" in text
-  assert "| failed: Unknown flag --nope | - | - |" in text and "room_l1_fast: 3 calls" in text
+  assert "| failed: Unknown flag --nope | - | - |" in text
+  assert "| `--c` | not measured: interrupted after 60 s | - | - |" in text  # cut, not failed and "room_l1_fast: 3 calls" in text
+
+
+def test_a_gpu_results_reproduce_line_says_how_to_rerun_it_without_the_flag_defaults():
+  """report._ran_with: a GPU result whose XLA_FLAGS lack one of relay_mjx.xla_flags' defaults
+  ran without it, and the tools would now add it: its reproduce note names the variable that
+  turns them off and the flags they would add; a CPU result, or one with the defaults, does
+  not."""
+  from relay_mjx import xla_flags
+  gpu = "NVIDIA H100 80GB HBM3"
+  old = report._ran_with(dict(device=gpu, xla_flags="--xla_gpu_autotune_level=0"))
+  assert old.startswith("(ran with `XLA_FLAGS=--xla_gpu_autotune_level=0`; rerun it with "
+                        f"`{xla_flags.ENV}=off`: the tools now add `"), old
+  assert "--xla_gpu_enable_triton_gemm=false" in old and old.count("autotune") == 1
+  bare = report._ran_with(dict(device=gpu))
+  assert bare.startswith("(ran with no `XLA_FLAGS`; rerun it with") and all(
+      d in bare for d in xla_flags.DEFAULTS)
+  assert report._ran_with(dict(device=gpu, xla_flags=" ".join(xla_flags.DEFAULTS))) == (
+      f"(ran with `XLA_FLAGS={' '.join(xla_flags.DEFAULTS)}`)")
+  assert report._ran_with(dict(device=gpu, xla_defaults="off")) is None
+  assert report._ran_with(dict(device="cpu (x86_64, 2 cores)")) is None

@@ -1,8 +1,10 @@
 """relay_mjx.xla_flags: the GPU flag defaults the command-line tools add to XLA_FLAGS."""
 
+import importlib.util
 import os
 import subprocess
 import sys
+import warnings
 
 import pytest
 
@@ -25,6 +27,9 @@ def test_defaults_join_the_users_flags_and_never_override_them():
   env = {"XLA_FLAGS": mine}
   assert xla_flags.apply_defaults(env) == [] and env["XLA_FLAGS"] == mine
   assert xla_flags.with_defaults("", ("--a=1", "--b")) == "--a=1 --b"
+  # XLA reads a value that does not start with "-" as a file of flags: left as it is
+  env = {"XLA_FLAGS": "/etc/my_xla_flags.txt"}
+  assert xla_flags.apply_defaults(env) == [] and env["XLA_FLAGS"] == "/etc/my_xla_flags.txt"
   assert xla_flags.with_defaults("--b=0", ("--a=1", "--b")) == "--b=0 --a=1"
   # off: nothing added; a value that is neither on nor off is refused, naming the variable
   env = {xla_flags.ENV: "off"}
@@ -38,7 +43,8 @@ def test_defaults_reach_jax_after_the_package_is_imported():
   """jax reads XLA_FLAGS when its backend starts: importing relay_mjx (and jax) must not start
   it, or the defaults the tools add after their imports would be silently ignored. A CPU flag
   stands in for the GPU ones here."""
-  code = ("import relay_mjx, relay_mjx.training.loop, relay_mjx.xla_flags as X\n"
+  code = ("import relay_mjx, relay_mjx.training.loop, relay_mjx.evaluate, relay_mjx.relay.run\n"
+          "import relay_mjx.xla_flags as X\n"
           "X.DEFAULTS = ('--xla_force_host_platform_device_count=3',)\n"
           "X.apply_defaults()\n"
           "import jax\n"
@@ -51,8 +57,48 @@ def test_defaults_reach_jax_after_the_package_is_imported():
   assert p.stdout.split()[-1] == "3", p.stdout
 
 
+def test_no_flags_are_added_once_the_backend_has_started(monkeypatch):
+  """In a process whose jax backend runs (this one: a test, a notebook), XLA_FLAGS is read
+  already: a flag added now would be recorded in provenance but never applied."""
+  import jax
+  jax.numpy.zeros(1).block_until_ready()
+  monkeypatch.delenv("XLA_FLAGS", raising=False)
+  monkeypatch.delenv(xla_flags.ENV, raising=False)
+  assert xla_flags.apply_defaults() == [] and "XLA_FLAGS" not in os.environ
+
+
+def test_time_to_success_gives_every_learner_the_defaults(monkeypatch, tmp_path):
+  """benchmarks/time_to_success.py: its training processes, Brax's as ours, get the defaults
+  (train.py would add them to ours alone), and the file records the flags they got."""
+  spec = importlib.util.spec_from_file_location(
+      "tts_for_flags", os.path.join(ROOT, "benchmarks", "time_to_success.py"))
+  tts = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(tts)
+  monkeypatch.setattr(tts, "CHILD_ENV", {"PATH": os.environ.get("PATH", "")})
+  monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))  # restored afterwards
+  got, real = [], tts.subprocess.Popen
+
+  class Stop(Exception):
+    pass
+
+  def popen(cmd, env=None, **kw):
+    if "--workdir" not in cmd:  # provenance's git, say
+      return real(cmd, env=env, **kw)
+    got.append((cmd, env))
+    raise Stop
+  monkeypatch.setattr(tts.subprocess, "Popen", popen)
+  with pytest.raises(Stop):
+    tts.main(["--config", "room_l1", "--learner", "brax", "--seeds", "0", "--budget-s", "5",
+              "--out", str(tmp_path / "t.json")])
+  (cmd, env), = got
+  assert "brax_sac_run.py" in " ".join(cmd)
+  assert env["XLA_FLAGS"].split() == list(xla_flags.DEFAULTS)
+  assert os.environ["XLA_FLAGS"] == env["XLA_FLAGS"]  # what the file's provenance reads
+
+
 def test_train_adds_the_defaults_before_it_starts(monkeypatch, tmp_path):
   import train
+  monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)  # train.main sets it
   seen = []
   monkeypatch.setattr(xla_flags, "apply_defaults", lambda *a: seen.append(1) or [])
   # a bad override: refused once the config loads, after the defaults
