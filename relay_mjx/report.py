@@ -69,12 +69,10 @@ def _ran_with(r: dict) -> str | None:
   from relay_mjx import xla_flags
   flags = r.get("xla_flags") or ""
   gpu = "nvidia" in str(r.get("device", "")).lower()
-  own = {f.split("=", 1)[0] for f in flags.split()}
-  lacks = gpu and (r.get("xla_defaults") != "off"
-                   and any(d.split("=", 1)[0] not in own for d in xla_flags.DEFAULTS))
+  lacks = xla_flags.missing(flags) if gpu and r.get("xla_defaults") != "off" else []
   said = f"ran with `XLA_FLAGS={flags}`" if flags else ("ran with no `XLA_FLAGS`" if lacks else "")
   if lacks:
-    added = " ".join(f"`{d}`" for d in xla_flags.DEFAULTS if d.split("=", 1)[0] not in own)
+    added = " ".join(f"`{d}`" for d in lacks)
     said += f"; rerun it with `{xla_flags.ENV}=off`: the tools now add {added}"
   return f"({said})" if said else None
 

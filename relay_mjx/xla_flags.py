@@ -48,15 +48,19 @@ def _name(flag: str) -> str:
   return flag.split("=", 1)[0].strip()
 
 
+def missing(flags: str, defaults: tuple[str, ...] | None = None) -> list[str]:
+  """The flags of ``defaults`` (`DEFAULTS`) whose name ``flags`` (an ``XLA_FLAGS`` value)
+  does not set."""
+  have = {_name(f) for f in flags.split()}
+  return [d for d in (DEFAULTS if defaults is None else defaults) if _name(d) not in have]
+
+
 def with_defaults(flags: str, defaults: tuple[str, ...] | None = None) -> str:
-  """``flags`` (an ``XLA_FLAGS`` value) plus each of ``defaults`` (`DEFAULTS`) whose name it
-  does not set; a flag file's path (not starting with ``-``) is returned as it is."""
-  defaults = DEFAULTS if defaults is None else defaults
+  """``flags`` plus `missing`'s flags; a flag file's path (not starting with ``-``) is
+  returned as it is."""
   if flags.strip() and not flags.strip().startswith("-"):
     return flags
-  have = {_name(f) for f in flags.split()}
-  extra = [d for d in defaults if _name(d) not in have]
-  return " ".join([flags.strip(), *extra]).strip()
+  return " ".join([flags.strip(), *missing(flags, defaults)]).strip()
 
 
 def _backend_started() -> bool:
