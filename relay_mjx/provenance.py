@@ -89,8 +89,9 @@ def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
     out["compile_cache"] = jax.config.jax_compilation_cache_dir
   if os.environ.get("XLA_FLAGS"):  # they change what runs, and how fast
     out["xla_flags"] = os.environ["XLA_FLAGS"]
-  if os.environ.get("RELAY_MJX_XLA_DEFAULTS", "").strip().lower() == "off":
-    out["xla_defaults"] = "off"  # the tools added none of theirs (relay_mjx.xla_flags)
+  from relay_mjx import xla_flags
+  if os.environ.get(xla_flags.ENV, "").strip().lower() == "off":
+    out["xla_defaults"] = "off"  # the tools added none of theirs
   out.update(extra)
   return out
 

@@ -105,3 +105,13 @@ def test_train_adds_the_defaults_before_it_starts(monkeypatch, tmp_path):
   assert train.main(["--config", "room_l1", "--set", "sac.no_such_key=1",
                      "--workdir", str(tmp_path / "run")]) != 0
   assert seen == [1]
+
+
+def test_provenance_records_a_run_without_the_defaults(monkeypatch):
+  """A run with RELAY_MJX_XLA_DEFAULTS=off says so in its provenance, so that its reproduce
+  line does not tell a reader to add what it never had (report._ran_with)."""
+  from relay_mjx import provenance
+  monkeypatch.setenv(xla_flags.ENV, "off")
+  assert provenance.provenance("x")["xla_defaults"] == "off"
+  monkeypatch.setenv(xla_flags.ENV, "on")
+  assert "xla_defaults" not in provenance.provenance("x")
