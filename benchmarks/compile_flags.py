@@ -221,9 +221,9 @@ def main(argv: list[str] | None = None) -> int:
                    if a.variant))
   prov = provenance.provenance(cmd)
   prov.pop("xla_flags", None)  # this process's own: each variant records its flags
-  dev = "gpu" if "cuda" in str(prov.get("device", "")).lower() or "NVIDIA" in str(
-      prov.get("device", "")) else "cpu"
-  out = a.out or os.path.join(ROOT, "results", f"compile_flags_{a.config}_{dev}.json")
+  sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+  from env_throughput import platform_name
+  out = a.out or os.path.join(ROOT, "results", f"compile_flags_{a.config}_{platform_name()}.json")
   rows = {}
   env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION")}
   env[compile_cache.ENV] = "off"  # every variant compiles from nothing

@@ -450,6 +450,10 @@ def _published_time(out: dict, name: str) -> None:
         # a warm start that also took the saved entropy temperature
         **({"init_from_alpha": True} if rc.get("init_from_alpha") else {}),
         seed=rc.get("seed"), fill_with=rc.get("sac", {}).get("fill_with", "uniform"),
+        env_steps=None if first is None else first.get("env_steps"),
+        # one train call's env steps: its envs times its steps per call (`_flag_sets`)
+        env_steps_per_call=(rc.get("sac", {}).get("num_envs", 0)
+                            * rc.get("train", {}).get("steps_per_call", 0)),
         # the precompile's wall time, and the first train call after it (its compile, if any)
         precompile_s=(r.get("startup") or {}).get("precompile_s"), compile_s=r.get("compile_s"),
         **({} if first else {"why": "the run never reached its target"}), **_src(r, p)))
@@ -483,17 +487,12 @@ def _flag_sets(out: dict) -> None:
     if not isinstance(config, str) or not isinstance(variants, dict):
       continue  # not a compile-flags result
     head = out.get(f"{_task(config)}_time_to_success_s") or {}
-    run = (_load(os.path.basename(head["file"]))[0] or {}) if head.get("file") else {}
-    first = run.get("first_success_at_target") or {}
+    steps, head_call = head.get("env_steps"), head.get("env_steps_per_call")
     per_call = next((v["env_steps_per_call"] for v in variants.values()
                      if "env_steps_per_call" in v), None)
-    # the headline run's own call: its envs times its steps per call (a probe of other
-    # settings times other calls: no sum)
-    rc = run.get("config") if isinstance(run.get("config"), dict) else {}
-    head_call = ((rc.get("sac") or {}).get("num_envs", 0)
-                 * (rc.get("train") or {}).get("steps_per_call", 0))
-    calls = (-(-int(first["env_steps"]) // int(per_call))
-             if first.get("env_steps") and per_call and head_call == per_call else None)
+    # a probe of other settings than the headline run's times other calls: no sum
+    calls = (-(-int(steps) // int(per_call))
+             if steps and per_call and head_call == per_call else None)
     rows = {}
     for name, v in variants.items():
       if "compile_s" not in v:
@@ -504,7 +503,7 @@ def _flag_sets(out: dict) -> None:
                         compile_plus_calls_s=(None if calls is None else
                                               round(v["compile_s"] + calls * v["median_call_s"], 1)))
     timed = {k: v for k, v in rows.items() if v.get("compile_plus_calls_s") is not None}
-    why = ({} if calls is not None or not first.get("env_steps") or not per_call else
+    why = ({} if calls is not None or not steps or not per_call else
            {"calls_why": f"the headline run's calls were {head_call} env steps, the probe's "
                          f"{per_call}"})
     out.setdefault("xla_flag_sets", []).append(dict(

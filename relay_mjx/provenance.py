@@ -12,6 +12,8 @@ from typing import Any
 
 import jax
 
+from relay_mjx import xla_flags
+
 
 def git_commit(short: bool = False) -> str:
   """HEAD's commit, with ``+dirty`` when the working tree has uncommitted changes to tracked files
@@ -89,7 +91,6 @@ def provenance(command: str | None = None, **extra: Any) -> dict[str, Any]:
     out["compile_cache"] = jax.config.jax_compilation_cache_dir
   if os.environ.get("XLA_FLAGS"):  # they change what runs, and how fast
     out["xla_flags"] = os.environ["XLA_FLAGS"]
-  from relay_mjx import xla_flags
   if os.environ.get(xla_flags.ENV, "").strip().lower() == "off":
     out["xla_defaults"] = "off"  # the tools added none of theirs
   out.update(extra)

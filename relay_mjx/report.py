@@ -388,9 +388,9 @@ def _flag_sets_table(figs) -> str:
   lines = ["| config | flag set | `XLA_FLAGS` | compile (s) | call (s) | compile + calls (s) "
            "| device | file |", "|---|---|---|---|---|---|---|---|"]
   for pr in probes:
+    timed = sum(x.get("compile_plus_calls_s") is not None for x in pr["variants"].values())
     for name, v in pr["variants"].items():
       both = v.get("compile_plus_calls_s")
-      timed = sum(x.get("compile_plus_calls_s") is not None for x in pr["variants"].values())
       least = name == pr["best"] and timed > 1
       shown = ("-" if both is None else f"{both:.1f}") + (" (least)" if least else "")
       err = v.get("error")

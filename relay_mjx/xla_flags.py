@@ -55,10 +55,14 @@ def missing(flags: str, defaults: tuple[str, ...] | None = None) -> list[str]:
   return [d for d in (DEFAULTS if defaults is None else defaults) if _name(d) not in have]
 
 
+def _is_file(flags: str) -> bool:  # XLA reads such a value as the path of a file of flags
+  return bool(flags.strip()) and not flags.strip().startswith("-")
+
+
 def with_defaults(flags: str, defaults: tuple[str, ...] | None = None) -> str:
   """``flags`` plus `missing`'s flags; a flag file's path (not starting with ``-``) is
   returned as it is."""
-  if flags.strip() and not flags.strip().startswith("-"):
+  if _is_file(flags):
     return flags
   return " ".join([flags.strip(), *missing(flags, defaults)]).strip()
 
@@ -82,8 +86,7 @@ def apply_defaults(environ: MutableMapping[str, str] | None = None) -> list[str]
   if setting == "off" or (own and _backend_started()):
     return []
   before = environ.get("XLA_FLAGS", "")
-  after = with_defaults(before)
-  if after == before or after == before.strip():
-    return []
-  environ["XLA_FLAGS"] = after
-  return after.split()[len(before.split()):]
+  added = [] if _is_file(before) else missing(before)
+  if added:
+    environ["XLA_FLAGS"] = with_defaults(before)
+  return added

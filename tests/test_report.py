@@ -659,9 +659,11 @@ def test_the_headline_time_is_the_fastest_published_run_of_the_task(tmp_path, mo
 
   def run(config, t, device="NVIDIA H100 80GB HBM3", target=0.9, init_from="", lesson=None):
     lesson = lesson or {"room_l3": 3, "room_l3_fast": 3, "corridor_l2_noaff": 2}.get(config, 1)
-    r = dict(config=dict(train=dict(target_success=target), init_from=init_from,
-                         env=dict(lesson=lesson), curriculum=dict(lessons=[]), seed=0,
-                         sac=dict(fill_with="heuristic" if "fast" in config else "uniform")),
+    r = dict(config=dict(train=dict(target_success=target, steps_per_call=50),
+                         init_from=init_from, env=dict(lesson=lesson),
+                         curriculum=dict(lessons=[]), seed=0,
+                         sac=dict(fill_with="heuristic" if "fast" in config else "uniform",
+                                  num_envs=512)),
              compile_s=1.0, startup=dict(precompile_s=20.0),
              first_success_at_target=None if t is None else dict(env_steps=1, wall_time_s=t),
              device=device, commit="c" * 40, command=f"train.py --config {config}")
@@ -676,6 +678,7 @@ def test_the_headline_time_is_the_fastest_published_run_of_the_task(tmp_path, mo
   fig = out["room_l1_time_to_success_s"]
   assert (fig["value"], fig["config"]) == (52.0, "room_l1_fast"), fig
   assert [o["config"] for o in fig["other_published_runs"]] == ["room_l1"]
+  assert (fig["env_steps"], fig["env_steps_per_call"]) == (1, 512 * 50)  # for xla_flag_sets
   assert out["corridor_l2_time_to_success_s"]["value"] is None
   assert "no published run" in out["room_l3_time_to_success_s"]["why"]
   ps._mark_targets(out)
@@ -730,9 +733,10 @@ def test_xla_flag_sets_add_each_compile_to_the_headline_runs_calls(tmp_path, mon
   ps = _perf_summary()
   res = tmp_path / "results"
   res.mkdir()
-  head = lambda n: dict(first_success_at_target=dict(env_steps=250, wall_time_s=40.0),
-                       config=dict(sac=dict(num_envs=n), train=dict(steps_per_call=10)))
-  (res / "room_l1_fast.json").write_text(json.dumps(head(10)))
+  # the headline figure as `_published_time` writes it: 250 env steps to the target, calls
+  # of n envs x 10 steps
+  head = lambda n: dict(room_l1_time_to_success_s=dict(
+      value=40.0, file="results/room_l1_fast.json", env_steps=250, env_steps_per_call=n * 10))
   (res / "compile_flags_odd_gpu.json").write_text(json.dumps(dict(name="something else")))
   row = lambda c, t: dict(flags=f"--f{c}", compile_s=c, median_call_s=t, env_steps_per_call=100)
   (res / "compile_flags_room_l1_fast_gpu_x.json").write_text(json.dumps(dict(
@@ -741,7 +745,7 @@ def test_xla_flag_sets_add_each_compile_to_the_headline_runs_calls(tmp_path, mon
                     bad=dict(flags="--nope", error=["Unknown flag --nope"]),
                     cut=dict(flags="--c", error="interrupted after 60 s")))))
   monkeypatch.setattr(ps, "RES", str(res))
-  out = dict(room_l1_time_to_success_s=dict(value=40.0, file="results/room_l1_fast.json"))
+  out = head(10)
   ps._flag_sets(out)
   (fs,) = out["xla_flag_sets"]
   assert fs["calls"] == 3 and fs["calls_from"] == "results/room_l1_fast.json"  # 250 / 100
@@ -754,8 +758,7 @@ def test_xla_flag_sets_add_each_compile_to_the_headline_runs_calls(tmp_path, mon
   ps._flag_sets(out)
   assert out["xla_flag_sets"][0]["calls"] is None and out["xla_flag_sets"][0]["best"] is None
   # a headline run of other calls (20 envs x 10 steps) than the probe's (100): no sum, and why
-  (res / "room_l1_fast.json").write_text(json.dumps(head(20)))
-  out = dict(room_l1_time_to_success_s=dict(value=40.0, file="results/room_l1_fast.json"))
+  out = head(20)
   ps._flag_sets(out)
   (other,) = out["xla_flag_sets"]  # the file that is no probe's was skipped
   assert other["calls"] is None and other["best"] is None
@@ -764,7 +767,8 @@ def test_xla_flag_sets_add_each_compile_to_the_headline_runs_calls(tmp_path, mon
   assert "| room_l1_fast | slow_calls | `--f10.0` | 10.0 | 4.000 | 22.0 (least) |" in text, text
   assert "| room_l1_fast | slow_compile | `--f20.0` | 20.0 | 1.000 | 23.0 |" in text
   assert "| failed: Unknown flag --nope | - | - |" in text
-  assert "| `--c` | not measured: interrupted after 60 s | - | - |" in text  # cut, not failed and "room_l1_fast: 3 calls" in text
+  assert "| `--c` | not measured: interrupted after 60 s | - | - |" in text  # cut, not failed
+  assert "room_l1_fast: 3 calls" in text
 
 
 def test_a_gpu_results_reproduce_line_says_how_to_rerun_it_without_the_flag_defaults():
